@@ -69,7 +69,7 @@ class Limits:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Transition:
     """One transition. x0, xT: boundary states (7,) with unwrapped angles; T [s]."""
 
@@ -156,9 +156,15 @@ def load_catalogue(path: str | Path | None = None) -> Catalogue:
     else:
         source = str(path)
         try:
-            text = Path(path).read_text()
+            text = Path(path).read_bytes().decode("utf-8")
         except FileNotFoundError:
             raise CatalogueError(f"{source}: no such catalogue file") from None
+        except OSError as e:
+            raise CatalogueError(
+                f"{source}: cannot read the catalogue file ({e.strerror})"
+            ) from None
+        except UnicodeDecodeError as e:
+            raise CatalogueError(f"{source}: not valid UTF-8 ({e})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:

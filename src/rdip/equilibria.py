@@ -19,16 +19,27 @@ from rdip.params import Params
 
 def wrap_angle(angle):
     """Wrap angles [rad] into [-pi, pi). Works elementwise on arrays."""
-    return (np.asarray(angle, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+    w = (np.asarray(angle, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+    # The float modulo can round up to exactly 2 pi just below -pi.
+    return np.where(w >= np.pi, -np.pi, w) if np.ndim(w) else (-np.pi if w >= np.pi else float(w))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Equilibrium:
-    """One equilibrium point. `state`: shape (2 n + 3,), rates and int_theta zero."""
+    """One equilibrium point. `state`: shape (2 n + 3,), rates and int_theta zero.
+    Equality and hash go by (index, ups): the state follows from them."""
 
     index: int
     ups: tuple[bool, ...]
     state: np.ndarray
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Equilibrium):
+            return NotImplemented
+        return (self.index, self.ups) == (other.index, other.ups)
+
+    def __hash__(self) -> int:
+        return hash((self.index, self.ups))
 
     @property
     def name(self) -> str:

@@ -116,7 +116,10 @@ class Params:
 
     def content_hash(self) -> str:
         """Stable 16-hex-digit SHA-256 of the values (shortest round-trip repr), order-fixed."""
-        payload = json.dumps({n: repr(float(v)) for n, v in self.as_dict().items()}, sort_keys=True)
+        # + 0.0 maps -0.0 to 0.0, so equal objects hash equal.
+        payload = json.dumps(
+            {n: repr(float(v) + 0.0) for n, v in self.as_dict().items()}, sort_keys=True
+        )
         return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
     # ---- files -------------------------------------------------------------------------------
@@ -127,11 +130,13 @@ class Params:
         ignored here (it records how the values were obtained). Errors name the file and field."""
         path = Path(path)
         try:
-            data = tomllib.loads(path.read_text())
+            data = tomllib.loads(path.read_bytes().decode("utf-8"))
         except FileNotFoundError:
             raise ParamsError(f"{path}: no such parameter file") from None
+        except OSError as e:
+            raise ParamsError(f"{path}: cannot read the parameter file ({e.strerror})") from None
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-            raise ParamsError(f"{path}: not valid TOML ({e})") from None
+            raise ParamsError(f"{path}: not valid UTF-8 TOML ({e})") from None
         return cls.from_mapping(data, source=str(path))
 
     @classmethod

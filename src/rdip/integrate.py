@@ -1,0 +1,81 @@
+"""Accurate fixed-step propagation of the model, batched: many independent intervals at once.
+
+Each interval starts at its own state and runs for its own duration h under an input that is
+quadratic in time through (0, u_a), (h/2, u_m), (h, u_b); a linear input is the special case
+u_m = (u_a + u_b) / 2. Classical RK4 with `substeps` steps per interval, built in CasADi from the
+one model definition and mapped over the batch.
+
+Accuracy: RK4's global error is O((h/substeps)^4). With the rig's fastest mode at ~13.5 rad/s and
+steps of at most 0.5 ms, (lambda dt)^4 ~ 2e-15; the tests check it against SciPy's DOP853.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import casadi as ca
+import numpy as np
+
+from rdip.model import NX, symbolic
+from rdip.params import Params
+
+
+@functools.cache
+def _interval_step(substeps: int) -> ca.Function:
+    f = symbolic().f
+    x0 = ca.SX.sym("x0", NX)
+    ua, um, ub, h = ca.SX.sym("ua"), ca.SX.sym("um"), ca.SX.sym("ub"), ca.SX.sym("h")
+    p = ca.SX.sym("p", symbolic().p.shape[0])
+
+    def u_at(s):
+        return 2 * (s - 0.5) * (s - 1) * ua - 4 * s * (s - 1) * um + 2 * s * (s - 0.5) * ub
+
+    dt = h / substeps
+    x = x0
+    for i in range(substeps):
+        s0 = i / substeps
+        sm = (i + 0.5) / substeps
+        s1 = (i + 1) / substeps
+        k1 = f(x, u_at(s0), p)
+        k2 = f(x + dt / 2 * k1, u_at(sm), p)
+        k3 = f(x + dt / 2 * k2, u_at(sm), p)
+        k4 = f(x + dt * k3, u_at(s1), p)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function(f"rk4_interval_{substeps}", [x0, ua, um, ub, h, p], [x])
+
+
+@functools.cache
+def _mapped(substeps: int, n: int) -> ca.Function:
+    return _interval_step(substeps).map(n, "serial")
+
+
+def propagate_intervals(
+    x0: np.ndarray, u_a, u_m, u_b, h, params: Params | None = None, substeps: int = 16
+) -> np.ndarray:
+    """End states of independent intervals. x0: (M, 7); u_a, u_m, u_b, h: scalars or (M,)
+    [rad/s^2, s]. Returns (M, 7)."""
+    x0 = np.atleast_2d(np.asarray(x0, dtype=float))
+    M = x0.shape[0]
+    cols = [np.broadcast_to(np.asarray(v, dtype=float), (M,))[None, :] for v in (u_a, u_m, u_b, h)]
+    p = (params or Params()).vector()
+    fn = _mapped(substeps, M)
+    out = fn(x0.T, *cols, np.repeat(p[:, None], M, axis=1))
+    return np.asarray(out).T
+
+
+def simulate_linear_input(
+    x0: np.ndarray, t: np.ndarray, u: np.ndarray, params: Params | None = None, substeps: int = 4
+) -> np.ndarray:
+    """Integrate from x0 (7,) over the grid t (K,) under u linearly interpolated between the
+    samples u (K,). Returns the states at the grid times, (K, 7)."""
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    step = _interval_step(substeps)
+    p = (params or Params()).vector()
+    out = np.empty((t.size, NX))
+    out[0] = x0
+    x = ca.DM(np.asarray(x0, dtype=float))
+    for k in range(t.size - 1):
+        x = step(x, u[k], (u[k] + u[k + 1]) / 2, u[k + 1], t[k + 1] - t[k], p)
+        out[k + 1] = np.asarray(x).ravel()
+    return out
