@@ -135,8 +135,10 @@ class Params:
             raise ParamsError(f"{path}: no such parameter file") from None
         except OSError as e:
             raise ParamsError(f"{path}: cannot read the parameter file ({e.strerror})") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-            raise ParamsError(f"{path}: not valid UTF-8 TOML ({e})") from None
+        except UnicodeDecodeError as e:
+            raise ParamsError(f"{path}: not valid UTF-8 ({e})") from None
+        except tomllib.TOMLDecodeError as e:
+            raise ParamsError(f"{path}: not valid TOML ({e})") from None
         return cls.from_mapping(data, source=str(path))
 
     @classmethod
