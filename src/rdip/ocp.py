@@ -87,9 +87,10 @@ class TransitionProblem:
             self.limits_override,
         )
 
-    def state_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Path bounds on x, shapes (7,), +-inf where unbounded."""
-        lim = self.limits
+    def state_bounds(self, backoff: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Path bounds on x, shapes (7,), +-inf where unbounded; `backoff` tightens every
+        finite limit by that fraction (so interpolants stay inside the true limits)."""
+        lim = self.limits.scaled(1.0 - backoff) if backoff else self.limits
         lo, hi = np.full(NX, -np.inf), np.full(NX, np.inf)
         lo[0], hi[0] = -lim.theta_max, lim.theta_max
         lo[3], hi[3] = -lim.theta_dot_max, lim.theta_dot_max

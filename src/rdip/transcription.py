@@ -99,16 +99,19 @@ class Transcription:
         guess: np.ndarray,
         T_guess: float | None = None,
         max_iter: int = 3000,
+        backoff: float = 1e-4,
     ) -> CollocationSolution:
         """Solve from `guess` (P, 8) on this transcription's points. Never raises on solver
-        failure: `success` and `status` say what happened."""
+        failure: `success` and `status` say what happened. Path limits are imposed tightened by
+        the fraction `backoff`, so that the interpolant between the constrained points stays
+        inside the true limits (checked by `rdip.verify`)."""
         limited = problem.limited_states()
         nlp = self.nlp(n_segments, limited)
         P = self.n_points(n_segments)
         if guess.shape != (P, NW):
             raise ValueError(f"guess: expected shape ({P}, {NW}), got {guess.shape}")
-        lbx, ubx = _variable_bounds(problem, P)
-        lbg, ubg = self._constraint_bounds(problem, n_segments, limited)
+        lbx, ubx = _variable_bounds(problem, P, backoff)
+        lbg, ubg = self._constraint_bounds(problem, n_segments, limited, backoff)
         z0 = np.concatenate([guess.reshape(-1), [T_guess or problem.T]])
         p = np.concatenate([problem.params.vector(), [problem.time_weight, problem.energy_weight]])
         solver = nlp.solver(max_iter)
@@ -142,9 +145,9 @@ class Transcription:
             active=_active_constraints(problem, points, T, lbx, ubx),
         )
 
-    def _constraint_bounds(self, problem, n_segments, limited):
-        lo, hi = problem.state_bounds()
-        ilo, ihi = self.interior_bounds(lo, hi, problem.limits.u_max, limited)
+    def _constraint_bounds(self, problem, n_segments, limited, backoff=0.0):
+        lo, hi = problem.state_bounds(backoff)
+        ilo, ihi = self.interior_bounds(lo, hi, problem.limits.u_max * (1 - backoff), limited)
         n_def = self.n_defects
         seg_lo = np.concatenate([np.zeros(n_def), ilo])
         seg_hi = np.concatenate([np.zeros(n_def), ihi])
@@ -277,9 +280,9 @@ def _build_nlp(tr: Transcription, n_segments: int, limited: tuple[int, ...]) -> 
     return _NLP(n_segments, P, problem, energy_fn, {})
 
 
-def _variable_bounds(problem: TransitionProblem, P: int) -> tuple[np.ndarray, np.ndarray]:
-    lo, hi = problem.state_bounds()
-    u_max = problem.limits.u_max
+def _variable_bounds(problem: TransitionProblem, P: int, backoff: float = 0.0):
+    lo, hi = problem.state_bounds(backoff)
+    u_max = problem.limits.u_max * (1 - backoff)
     lbw = np.tile(np.append(lo, -u_max), (P, 1))
     ubw = np.tile(np.append(hi, u_max), (P, 1))
     lbw[0, :NX] = ubw[0, :NX] = problem.x0
@@ -291,7 +294,7 @@ def _variable_bounds(problem: TransitionProblem, P: int) -> tuple[np.ndarray, np
     return np.append(lbw.ravel(), T_lo), np.append(ubw.ravel(), T_hi)
 
 
-def _active_constraints(problem, points, T, lbx, ubx, rel: float = 1e-6) -> tuple[str, ...]:
+def _active_constraints(problem, points, T, lbx, ubx, rel: float = 1e-3) -> tuple[str, ...]:
     """Names of path limits that the solution touches (within `rel` of the limit)."""
     names = ("theta", "alpha", "beta", "theta_dot", "alpha_dot", "beta_dot", "int_theta", "u")
     P = points.shape[0]
