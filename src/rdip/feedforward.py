@@ -38,19 +38,22 @@ class SolverSettings:
     explore: tuple[str, ...] = ("trapezoidal", "hermite-simpson")
     final: str = "hermite-simpson"
     n_coarse: int = 50
-    n_fine: int = 160
-    n_max: int = 800
-    starts: int = 3
-    refine_top: int = 2
+    mesh_ladder: tuple[int, ...] = (80, 100, 120, 150, 180, 220, 270, 330, 400, 500, 640, 800)
+    starts: int = 5
+    refine_top: int = 3
     seed: int = 0
     sample_rate: float = 1000.0
     tol: Tolerances = field(default_factory=Tolerances)
-    max_iter: int = 3000
+    max_iter: int = 1000
+    refine_max_iter: int = 150
+    max_mesh_growth: float = 2.5
+    backoff: float = 5e-4
 
     def as_dict(self) -> dict:
         d = dict(self.__dict__)
         d["tol"] = dict(self.tol.__dict__)
         d["explore"] = list(self.explore)
+        d["mesh_ladder"] = list(self.mesh_ladder)
         return d
 
 
@@ -111,24 +114,36 @@ def solve_transition(problem: TransitionProblem, settings: SolverSettings | None
     candidates = _explore(problem, settings, attempts, progress)
     if not candidates:
         raise SolveError(_failure_message(problem, attempts, "no coarse solve converged"))
-    kept: list[tuple[CollocationSolution, Trajectory, Trajectory, Verification, str]] = []
-    n_start = _first_fine_mesh(problem, candidates, settings)
+    # Polish: every distinct motion is re-solved with the final transcription on the coarse
+    # mesh (cheap), which gives comparable costs and the error estimate for the fine mesh.
+    polished = []
     for sol, origin in _distinct(candidates, settings.refine_top, problem):
-        refined = _refine(problem, sol, origin, settings, attempts, progress, n_start)
-        if refined is not None:
-            kept.append(refined)
-    if not kept:
+        if sol.transcription != settings.final:
+            sol = _polish(problem, sol, origin, settings, attempts)
+        if sol is not None:
+            polished.append((sol, origin))
+    polished = _distinct(polished, settings.refine_top, problem)
+    first = []
+    best = None
+    for sol, origin in polished:  # cheapest first; the next takes over if one fails
+        coarse = Trajectory.from_solution(sol, problem.params)
+        n_first = min(_first_fine_mesh(problem, [(sol, origin)], settings),
+                      _next_rung(settings, settings.max_mesh_growth * sol.n_segments))
+        step = _refine_step(problem, coarse, n_first, origin, settings, attempts, progress)
+        if step is None:
+            continue
+        first.append(step)
+        best = _refine(problem, step, settings, attempts, progress)
+        if best is not None:
+            break
+    if best is None:
         raise SolveError(_failure_message(problem, attempts, "no refined solution passed verification"))
-    kept.sort(key=lambda r: r[0].energy)
-    best = kept[0]
-    others = ", ".join(f"{r[4]}: J = {r[0].energy:.2f}" for r in kept[1:])
+    others = ", ".join(f"{o}: J = {c.energy:.2f} on N = {c.n_segments}"
+                       for c, o in polished if o != best[4])
     why = (f"kept {best[4]} refined to {best[0].transcription} N = {best[0].n_segments}: "
-           f"lowest verified cost J = {best[0].energy:.2f}")
+           f"lowest-cost verified solution, J = {best[0].energy:.2f}")
     if others:
-        why += f" (other verified: {others})"
-    rejected = len(candidates) - len(kept)
-    if rejected > 0:
-        why += f"; {rejected} coarse candidate(s) not refined or not verified"
+        why += f" (other motions on the coarse mesh: {others})"
     progress(f"{problem.label}: {why}")
     return FeedforwardResult(problem, best[1], best[2], best[0], best[3], tuple(attempts), why,
                              time.perf_counter() - t_start)
@@ -145,7 +160,7 @@ def _explore(problem, settings, attempts, progress) -> list[tuple[CollocationSol
     found = []
     for name in settings.explore:
         tr = get_transcription(name)
-        sol = tr.solve(problem, N, straight_line(problem, tr, N), max_iter=settings.max_iter)
+        sol = tr.solve(problem, N, straight_line(problem, tr, N), max_iter=settings.max_iter, backoff=settings.backoff)
         _record(attempts, "explore", "straight line", sol)
         progress(f"{problem.label}: {name} N={N} straight line: {sol.status} "
                  f"J={sol.energy:.2f} ({sol.iterations} it, {sol.solve_time:.2f} s)")
@@ -157,7 +172,7 @@ def _explore(problem, settings, attempts, progress) -> list[tuple[CollocationSol
                 found.append(rescued)
         for i in range(settings.starts if name == settings.explore[0] else 0):
             guess = seeded(problem, tr, N, rng)
-            sol = tr.solve(problem, N, guess, max_iter=settings.max_iter)
+            sol = tr.solve(problem, N, guess, max_iter=settings.max_iter, backoff=settings.backoff)
             _record(attempts, "explore", f"seed {i}", sol)
             if sol.success:
                 found.append((sol, f"{name} seeded start {i}"))
@@ -172,13 +187,13 @@ def _continuation(problem, tr, N, settings, attempts, progress):
         ("limit continuation x1.5", problem.with_limits(problem.limits.scaled(1.5))),
         ("T continuation x1.3", problem.with_duration(problem.T * 1.3)),
     ):
-        sol = tr.solve(easier, N, straight_line(easier, tr, N), max_iter=settings.max_iter)
+        sol = tr.solve(easier, N, straight_line(easier, tr, N), max_iter=settings.max_iter, backoff=settings.backoff)
         _record(attempts, "rescue", label + " (easier problem)", sol)
         if not sol.success:
             continue
         traj = Trajectory.from_solution(sol, problem.params)
         guess = resampled(traj, tr, N, problem.T)
-        sol = tr.solve(problem, N, guess, max_iter=settings.max_iter)
+        sol = tr.solve(problem, N, guess, max_iter=settings.max_iter, backoff=settings.backoff)
         _record(attempts, "rescue", label, sol)
         progress(f"{problem.label}: {tr.name} rescue by {label}: {sol.status}")
         if sol.success:
@@ -204,7 +219,7 @@ def _distinct(candidates, k, problem, separation: float = 0.2):
 
 def _first_fine_mesh(problem, candidates, settings) -> int:
     """N for the first refinement, predicted from the coarse Hermite-Simpson error (HS's error
-    over a knot interval falls as N^-4); `n_fine` when there is no HS candidate."""
+    over a knot interval falls as N^-4); the ladder's first rung when there is no HS candidate."""
     from rdip.verify import knot_interval_errors
 
     estimates = []
@@ -213,40 +228,76 @@ def _first_fine_mesh(problem, candidates, settings) -> int:
             traj = Trajectory.from_solution(sol, problem.params)
             err = float(np.max(knot_interval_errors(traj, problem)[:, :3]))
             estimates.append(sol.n_segments * 1.1 * (err / settings.tol.dynamics_tol) ** 0.25)
-    if not estimates:
-        return settings.n_fine
-    return int(np.clip(np.ceil(min(estimates) / 10) * 10, settings.n_coarse, settings.n_max))
+    return _next_rung(settings, min(estimates) if estimates else settings.mesh_ladder[0])
 
 
-def _refine(problem, coarse, origin, settings, attempts, progress, n_start):
+def _polish(problem, sol, origin, settings, attempts):
+    """Re-solve a coarse candidate with the final transcription on the same coarse mesh."""
     tr = get_transcription(settings.final)
+    traj = Trajectory.from_solution(sol, problem.params)
+    out = tr.solve(problem, settings.n_coarse, resampled(traj, tr, settings.n_coarse, problem.T),
+                   max_iter=settings.max_iter, backoff=settings.backoff)
+    _record(attempts, "polish", origin, out)
+    return out if out.success else None
+
+
+def _refine_step(problem, guess_traj, N, origin, settings, attempts, progress):
+    """One Hermite-Simpson (or `settings.final`) solve on N segments, verified."""
+    tr = get_transcription(settings.final)
+    guess = resampled(guess_traj, tr, N, problem.T)
+    sol = tr.solve(problem, N, guess, max_iter=settings.refine_max_iter,
+                   backoff=settings.backoff, warm=True)
+    if not sol.success:  # the warm start stalled: start the barrier afresh from the same guess
+        _record(attempts, "refine", origin, sol, False, "warm start stalled; retrying cold")
+        sol = tr.solve(problem, N, guess, max_iter=2 * settings.refine_max_iter,
+                       backoff=settings.backoff)
+    if not sol.success:
+        _record(attempts, "refine", origin, sol, False, "solver failed")
+        progress(f"{problem.label}: refine {origin} N={N}: {sol.status}")
+        return None
+    traj = Trajectory.from_solution(sol, problem.params)
+    sampled = traj.sample(settings.sample_rate, problem.params)
+    ver = verify(traj, problem, settings.tol, sampled)
+    _record(attempts, "refine", origin, sol, ver.passed, "; ".join(ver.reasons))
+    progress(f"{problem.label}: refine {origin} -> {tr.name} N={N}: J={sol.energy:.2f}, "
+             f"dynamics error {ver.dynamics_error_angles:.1e} rad, window "
+             f"{_fmt(ver.window_error)} rad: "
+             f"{'verified' if ver.passed else 'not yet (' + '; '.join(ver.reasons) + ')'}")
+    return sol, traj, sampled, ver, origin
+
+
+def _refine(problem, step, settings, attempts, progress):
+    """Grow N along the mesh ladder until the step verifies; None if it cannot."""
     tol = settings.tol
-    traj = Trajectory.from_solution(coarse, problem.params)
-    N = n_start
     while True:
-        guess = resampled(traj, tr, N, problem.T)
-        sol = tr.solve(problem, N, guess, max_iter=settings.max_iter)
-        if not sol.success:
-            _record(attempts, "refine", origin, sol, False, "solver failed")
-            progress(f"{problem.label}: refine {origin} N={N}: {sol.status}")
-            return None
-        traj = Trajectory.from_solution(sol, problem.params)
-        sampled = traj.sample(settings.sample_rate, problem.params)
-        ver = verify(traj, problem, tol, sampled)
-        _record(attempts, "refine", origin, sol, ver.passed, "; ".join(ver.reasons))
-        progress(f"{problem.label}: refine {origin} -> {tr.name} N={N}: J={sol.energy:.2f}, "
-                 f"dynamics error {ver.dynamics_error_angles:.1e} rad, window "
-                 f"{ver.window_error:.1e} rad: "
-                 f"{'verified' if ver.passed else 'not yet (' + '; '.join(ver.reasons) + ')'}")
+        sol, traj, _, ver, origin = step
         if ver.passed:
-            return sol, traj, sampled, ver, origin
-        only_accuracy = all(r.startswith(("dynamics error", "sampled file", "limit on"))
+            return step
+        accuracy_only = all(r.startswith(("dynamics error", "sampled file", "limit on"))
                             for r in ver.reasons)
-        if not only_accuracy or N >= settings.n_max:
+        N = sol.n_segments
+        if not accuracy_only or N >= settings.mesh_ladder[-1]:
             return None
         ratio = max(ver.dynamics_error_angles / tol.dynamics_tol,
                     (ver.window_error or 0.0) / tol.window_tol, 1.0)
-        N = int(min(settings.n_max, np.ceil(N * max(1.25, 1.1 * ratio**0.25) / 10) * 10))
+        wanted = min(N * 1.1 * ratio**0.25, N * settings.max_mesh_growth)
+        step = _refine_step(problem, traj, _next_rung(settings, wanted, above=N),
+                            origin, settings, attempts, progress)
+        if step is None:
+            return None
+
+
+def _fmt(v: float | None) -> str:
+    return "not checked" if v is None else f"{v:.1e}"
+
+
+def _next_rung(settings, wanted: float, above: int = 0) -> int:
+    """The smallest mesh of the ladder >= wanted and > above (the ladder's top at most).
+    A fixed ladder lets every transition reuse the same compiled NLPs."""
+    for n in settings.mesh_ladder:
+        if n >= wanted and n > above:
+            return n
+    return settings.mesh_ladder[-1]
 
 
 def _failure_message(problem: TransitionProblem, attempts: list[Attempt], what: str) -> str:

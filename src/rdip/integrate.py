@@ -79,3 +79,34 @@ def simulate_linear_input(
         x = step(x, u[k], (u[k] + u[k + 1]) / 2, u[k + 1], t[k + 1] - t[k], p)
         out[k + 1] = np.asarray(x).ravel()
     return out
+
+
+@functools.cache
+def _window(steps: int, substeps: int) -> ca.Function:
+    """`steps` consecutive linear-input intervals from one start: (x0, u (steps+1), dt) -> x."""
+    step = _interval_step(substeps)
+    x0 = ca.SX.sym("x0", NX)
+    u = ca.SX.sym("u", steps + 1)
+    dt = ca.SX.sym("dt", steps)
+    p = ca.SX.sym("p", symbolic().p.shape[0])
+    x = x0
+    for j in range(steps):
+        x = step(x, u[j], (u[j] + u[j + 1]) / 2, u[j + 1], dt[j], p)
+    return ca.Function(f"window_{steps}_{substeps}", [x0, u, dt, p], [x])
+
+
+@functools.cache
+def _mapped_window(steps: int, substeps: int, n: int) -> ca.Function:
+    return _window(steps, substeps).map(n, "serial")
+
+
+def propagate_windows(x0: np.ndarray, u: np.ndarray, dt: np.ndarray,
+                      params: Params | None = None, substeps: int = 4) -> np.ndarray:
+    """End states of M windows of `steps` linear-input intervals each. x0: (M, 7);
+    u: (M, steps + 1) [rad/s^2]; dt: (M, steps) [s]. Returns (M, 7)."""
+    x0 = np.atleast_2d(np.asarray(x0, dtype=float))
+    M, steps = dt.shape
+    p = (params or Params()).vector()
+    fn = _mapped_window(steps, substeps, M)
+    return np.asarray(fn(x0.T, np.asarray(u, float).T, np.asarray(dt, float).T,
+                         np.repeat(p[:, None], M, axis=1))).T

@@ -100,11 +100,14 @@ class Transcription:
         T_guess: float | None = None,
         max_iter: int = 3000,
         backoff: float = 1e-4,
+        warm: bool = False,
     ) -> CollocationSolution:
         """Solve from `guess` (P, 8) on this transcription's points. Never raises on solver
         failure: `success` and `status` say what happened. Path limits are imposed tightened by
         the fraction `backoff`, so that the interpolant between the constrained points stays
-        inside the true limits (checked by `rdip.verify`)."""
+        inside the true limits (checked by `rdip.verify`). `warm`: the guess is already close
+        to a solution (refinement), so the barrier starts small and the guess is kept nearly
+        as given instead of being pushed into the interior."""
         limited = problem.limited_states()
         nlp = self.nlp(n_segments, limited)
         P = self.n_points(n_segments)
@@ -114,7 +117,7 @@ class Transcription:
         lbg, ubg = self._constraint_bounds(problem, n_segments, limited, backoff)
         z0 = np.concatenate([guess.reshape(-1), [T_guess or problem.T]])
         p = np.concatenate([problem.params.vector(), [problem.time_weight, problem.energy_weight]])
-        solver = nlp.solver(max_iter)
+        solver = nlp.solver(max_iter, warm)
         t0 = time.perf_counter()
         sol = solver(x0=z0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, p=p)
         elapsed = time.perf_counter() - t0
@@ -243,8 +246,8 @@ class _NLP:
     energy_fn: ca.Function
     _solvers: dict
 
-    def solver(self, max_iter: int) -> ca.Function:
-        if max_iter not in self._solvers:
+    def solver(self, max_iter: int, warm: bool = False) -> ca.Function:
+        if (max_iter, warm) not in self._solvers:
             opts = {
                 "ipopt.print_level": 0,
                 "print_time": False,
@@ -257,8 +260,14 @@ class _NLP:
                 "ipopt.linear_solver": "mumps",
                 "expand": True,
             }
-            self._solvers[max_iter] = ca.nlpsol("collocation", "ipopt", self.problem, opts)
-        return self._solvers[max_iter]
+            if warm:
+                opts.update({"ipopt.mu_init": 1e-5, "ipopt.warm_start_init_point": "yes",
+                             "ipopt.warm_start_bound_push": 1e-9,
+                             "ipopt.warm_start_mult_bound_push": 1e-9,
+                             "ipopt.bound_push": 1e-9, "ipopt.bound_frac": 1e-9})
+            self._solvers[(max_iter, warm)] = ca.nlpsol(
+                "collocation", "ipopt", self.problem, opts)
+        return self._solvers[(max_iter, warm)]
 
 
 @functools.cache

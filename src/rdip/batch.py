@@ -1,0 +1,129 @@
+"""Solve many transitions: cache, parallel workers, atomic output folder."""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+from rdip.catalogue import Transition
+from rdip.feedforward import SolverSettings, solve_transition
+from rdip.ocp import TransitionProblem
+from rdip.params import Params
+from rdip.trajfile import (
+    StoredTrajectory,
+    build_sidecar,
+    cache_key,
+    cache_lookup,
+    cache_store,
+    csv_name,
+    read_trajectory,
+    write_trajectory,
+)
+
+
+@dataclass(frozen=True)
+class BatchItem:
+    """One transition's outcome. `from_cache`: no solve was needed."""
+
+    stored: StoredTrajectory
+    from_cache: bool
+    wall_time: float
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _solve_one(args) -> tuple[int, dict, object]:
+    tr, params, settings, key, verbose = args
+    result = solve_transition(TransitionProblem(tr, params), settings,
+                              progress=_log if verbose else (lambda _m: None))
+    return tr.number, build_sidecar(result, settings.as_dict(), key), result.sampled
+
+
+def solve_transitions(transitions: list[Transition], params: Params, settings: SolverSettings,
+                      cache_dir: Path | None, workers: int = 1, verbose: bool = False,
+                      progress=_log) -> list[BatchItem]:
+    """Solve (or take from the cache) every transition. Raises the first SolveError; what was
+    solved before it stays in the cache. Returns the items in the given order."""
+    t0 = time.perf_counter()
+    items: dict[int, BatchItem] = {}
+    todo = []
+    for tr in transitions:
+        key = cache_key(params, tr, settings.as_dict())
+        hit = cache_lookup(cache_dir, key, params, tr)
+        if hit is not None:
+            items[tr.number] = BatchItem(hit, True, 0.0)
+            progress(f"transition {tr.label}: from cache (key {key})")
+        else:
+            todo.append((tr, params, settings, key, verbose))
+    with tempfile.TemporaryDirectory(prefix="rdip-solve-") as scratch:
+        scratch = Path(scratch)
+        for number, sidecar, sampled, elapsed in _run(todo, workers, progress):
+            write_trajectory(scratch, number, sampled, sidecar)
+            cache_store(cache_dir, sidecar["cache_key"], scratch, number)
+            items[number] = BatchItem(read_trajectory(scratch / csv_name(number)), False, elapsed)
+    progress(f"{len(transitions)} transitions ready in {time.perf_counter() - t0:.1f} s "
+             f"({sum(1 for i in items.values() if i.from_cache)} from cache)")
+    return [items[tr.number] for tr in transitions]
+
+
+def write_items(directory: Path, items: list[BatchItem]) -> None:
+    """Write each item's CSV and sidecar into `directory` (normally a staging folder)."""
+    for item in items:
+        write_trajectory(directory, item.stored.number, item.stored.sampled, item.stored.meta)
+
+
+def _run(todo, workers: int, progress):
+    """Yield (number, sidecar, sampled, seconds) as solves finish."""
+    if not todo:
+        return
+    if workers <= 1 or len(todo) == 1:
+        for args in todo:
+            t = time.perf_counter()
+            number, sidecar, sampled = _solve_one(args)
+            dt = time.perf_counter() - t
+            progress(_done_line(sidecar, dt))
+            yield number, sidecar, sampled, dt
+        return
+    # Most expensive first keeps both cores busy to the end (longer T, more work).
+    order = sorted(todo, key=lambda a: -a[0].T)
+    ctx = _mp_context()
+    t_start = time.perf_counter()
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        futures = {pool.submit(_solve_one, a): a for a in order}
+        from concurrent.futures import as_completed
+
+        try:
+            for fut in as_completed(futures):
+                number, sidecar, sampled = fut.result()
+                dt = time.perf_counter() - t_start
+                progress(_done_line(sidecar, sidecar["pipeline_wall_time_s"]))
+                yield number, sidecar, sampled, dt
+        except BaseException:
+            for fut in futures:
+                fut.cancel()
+            raise
+
+
+def _done_line(sidecar: dict, seconds: float) -> str:
+    v = sidecar["verification"]
+    return (f"transition {sidecar['transition']['number']:>2}: solved and verified, "
+            f"J = {sidecar['cost']:.2f}, {sidecar['transcription']} N = {sidecar['n_segments']}, "
+            f"dynamics error {v['dynamics_error_angles_rad']:.1e} rad ({seconds:.1f} s)")
+
+
+def _mp_context():
+    import multiprocessing as mp
+
+    # fork is fastest (no re-import) where available; CasADi holds no threads at this point.
+    return mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+
+
+def default_workers() -> int:
+    return max(1, min(os.cpu_count() or 1, 4))

@@ -1,0 +1,193 @@
+"""Trajectory files, the interchange format, and the solve cache.
+
+`DIR/transition_KK.csv`: header exactly `t,theta,alpha,beta,theta_dot,alpha_dot,beta_dot,int_theta,u`,
+SI units, one row per sample of a uniform grid (default 1 kHz) from t = 0 to t = T, numbers
+written with 17 significant digits (exact double round trip).
+
+`DIR/transition_KK.json`: the sidecar with provenance: parameter hash and values, the transition,
+transcription, N, solver and version, iterations, solve time, cost, verification figures, the
+pipeline's attempts and why it kept this solution, and the collocation knots (so the
+transcription-consistent interpolant can be rebuilt). Loading checks the CSV header and the
+provenance against what the caller expects and refuses a mismatch with a clear message.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi
+import numpy as np
+
+from rdip import __version__
+from rdip.catalogue import Transition
+from rdip.errors import RdipError
+from rdip.fileio import atomic_write_text
+from rdip.params import Params
+from rdip.trajectory import Trajectory
+
+HEADER = "t,theta,alpha,beta,theta_dot,alpha_dot,beta_dot,int_theta,u"
+FORMAT = "rdip-trajectory"
+FORMAT_VERSION = 1
+
+
+class TrajectoryFileError(RdipError):
+    """A trajectory file or sidecar is missing, malformed or from other parameters."""
+
+
+@dataclass(frozen=True)
+class StoredTrajectory:
+    """A solved transition as written to / read from disk. `knots`: the collocation solution
+    with its own interpolant; `sampled`: the CSV's uniform samples; `meta`: the sidecar."""
+
+    number: int
+    knots: Trajectory
+    sampled: Trajectory
+    meta: dict
+
+    @property
+    def cost(self) -> float:
+        return float(self.meta["cost"])
+
+
+def csv_name(number: int) -> str:
+    return f"transition_{number:02d}.csv"
+
+
+def sidecar_name(number: int) -> str:
+    return f"transition_{number:02d}.json"
+
+
+def transition_record(tr: Transition) -> dict:
+    return tr.as_dict()
+
+
+def cache_key(params: Params, tr: Transition, settings: dict) -> str:
+    """Content key of a solve: same parameters, transition and settings -> same trajectory."""
+    payload = json.dumps({"params": params.content_hash(), "transition": transition_record(tr),
+                          "settings": settings, "format": FORMAT_VERSION, "rdip": __version__},
+                         sort_keys=True)
+    return hashlib.sha256(payload.encode()).hexdigest()[:20]
+
+
+def build_sidecar(result, settings: dict, key: str) -> dict:
+    """Sidecar dict of a `FeedforwardResult`."""
+    sol = result.solution
+    knots = result.trajectory
+    p = result.problem.params
+    return {
+        "format": FORMAT, "format_version": FORMAT_VERSION, "rdip_version": __version__,
+        "columns": HEADER.split(","),
+        "units": ["s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s", "rad s", "rad/s^2"],
+        "params": {"hash": p.content_hash(), "values": p.as_dict()},
+        "transition": transition_record(result.problem.transition),
+        "transcription": sol.transcription, "n_segments": sol.n_segments,
+        "solver": {"name": "ipopt", "via": f"casadi {casadi.__version__}",
+                   "status": sol.status, "iterations": sol.iterations,
+                   "solve_time_s": sol.solve_time},
+        "pipeline_wall_time_s": result.wall_time,
+        "cost": sol.energy, "cost_definition": "integral of u^2 dt [rad^2/s^3]",
+        "sample_rate_hz": settings["sample_rate"],
+        "verification": result.verification.as_dict(),
+        "kept": result.kept,
+        "attempts": [a.as_dict() for a in result.attempts],
+        "settings": settings, "cache_key": key,
+        "knots": {"kind": knots.kind, "t": knots.t.tolist(), "x": knots.x.tolist(),
+                  "u": knots.u.tolist(),
+                  "u_mid": None if knots.u_mid is None else knots.u_mid.tolist()},
+    }
+
+
+def write_trajectory(directory: Path, number: int, sampled: Trajectory, sidecar: dict) -> None:
+    """Write the CSV and its sidecar atomically."""
+    directory = Path(directory)
+    buf = io.StringIO()
+    np.savetxt(buf, np.column_stack([sampled.t, sampled.x, sampled.u]), fmt="%.17g",
+               delimiter=",", header=HEADER, comments="")
+    atomic_write_text(directory / csv_name(number), buf.getvalue())
+    atomic_write_text(directory / sidecar_name(number), json.dumps(sidecar, indent=1) + "\n")
+
+
+def read_trajectory(csv_path: Path, params: Params | None = None,
+                    transition: Transition | None = None) -> StoredTrajectory:
+    """Load a trajectory CSV and its sidecar. With `params` / `transition` given, refuse a file
+    solved for other parameters or another transition."""
+    csv_path = Path(csv_path)
+    side = csv_path.with_suffix(".json")
+    try:
+        with open(csv_path) as fh:
+            header = fh.readline().strip()
+            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    except FileNotFoundError:
+        raise TrajectoryFileError(f"{csv_path}: no such trajectory file") from None
+    except ValueError as e:
+        raise TrajectoryFileError(f"{csv_path}: not a numeric CSV ({e})") from None
+    if header != HEADER:
+        raise TrajectoryFileError(f"{csv_path}: header must be exactly '{HEADER}', got '{header}'")
+    if data.shape[1] != 9 or data.shape[0] < 2:
+        raise TrajectoryFileError(f"{csv_path}: expected at least 2 rows of 9 columns")
+    if not np.all(np.isfinite(data)):
+        raise TrajectoryFileError(f"{csv_path}: contains NaN or inf")
+    if data[0, 0] != 0.0 or not np.all(np.diff(data[:, 0]) > 0):
+        raise TrajectoryFileError(f"{csv_path}: column t must start at 0 and increase")
+    try:
+        meta = json.loads(side.read_text())
+    except FileNotFoundError:
+        raise TrajectoryFileError(f"{csv_path}: its sidecar {side.name} is missing") from None
+    except json.JSONDecodeError as e:
+        raise TrajectoryFileError(f"{side}: not valid JSON ({e})") from None
+    if meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
+        raise TrajectoryFileError(f"{side}: not an {FORMAT} v{FORMAT_VERSION} sidecar")
+    if params is not None and meta["params"]["hash"] != params.content_hash():
+        raise TrajectoryFileError(
+            f"{csv_path}: solved for parameters {meta['params']['hash']}, but the active "
+            f"parameters are {params.content_hash()}; solve again for these parameters")
+    if transition is not None and meta["transition"] != transition_record(transition):
+        raise TrajectoryFileError(
+            f"{csv_path}: solved for another transition spec than transition "
+            f"{transition.number} of the active catalogue; solve again")
+    if abs(data[-1, 0] - meta["transition"]["T"]) > 1e-9:
+        raise TrajectoryFileError(f"{csv_path}: last row t = {data[-1, 0]} but T = "
+                                  f"{meta['transition']['T']}")
+    p = Params.from_mapping(meta["params"]["values"], source=str(side))
+    kn = meta["knots"]
+    knots = Trajectory.from_knots(kn["kind"], kn["t"], kn["x"], kn["u"], p, kn["u_mid"])
+    sampled = Trajectory.from_knots("sampled", data[:, 0], data[:, 1:8], data[:, 8], p)
+    return StoredTrajectory(int(meta["transition"]["number"]), knots, sampled, meta)
+
+
+def default_cache_dir() -> Path:
+    env = os.environ.get("RDIP_CACHE")
+    if env:
+        return Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "rdip" / "trajectories"
+
+
+def cache_lookup(cache_dir: Path | None, key: str, params: Params,
+                 tr: Transition) -> StoredTrajectory | None:
+    """The cached solve for `key`, or None (a damaged entry is ignored)."""
+    if cache_dir is None:
+        return None
+    path = Path(cache_dir) / key / csv_name(tr.number)
+    if not path.exists():
+        return None
+    try:
+        return read_trajectory(path, params, tr)
+    except (TrajectoryFileError, KeyError, ValueError):
+        return None
+
+
+def cache_store(cache_dir: Path | None, key: str, source_dir: Path, number: int) -> None:
+    if cache_dir is None:
+        return
+    target = Path(cache_dir) / key
+    target.mkdir(parents=True, exist_ok=True)
+    for name in (sidecar_name(number), csv_name(number)):  # CSV last: it marks completeness
+        tmp = target / f".{name}.tmp"
+        shutil.copyfile(Path(source_dir) / name, tmp)
+        os.replace(tmp, target / name)
