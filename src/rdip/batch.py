@@ -41,14 +41,21 @@ def _log(msg: str) -> None:
 
 def _solve_one(args) -> tuple[int, dict, object]:
     tr, params, settings, key, verbose = args
-    result = solve_transition(TransitionProblem(tr, params), settings,
-                              progress=_log if verbose else (lambda _m: None))
+    result = solve_transition(
+        TransitionProblem(tr, params), settings, progress=_log if verbose else (lambda _m: None)
+    )
     return tr.number, build_sidecar(result, settings.as_dict(), key), result.sampled
 
 
-def solve_transitions(transitions: list[Transition], params: Params, settings: SolverSettings,
-                      cache_dir: Path | None, workers: int = 1, verbose: bool = False,
-                      progress=_log) -> list[BatchItem]:
+def solve_transitions(
+    transitions: list[Transition],
+    params: Params,
+    settings: SolverSettings,
+    cache_dir: Path | None,
+    workers: int = 1,
+    verbose: bool = False,
+    progress=_log,
+) -> list[BatchItem]:
     """Solve (or take from the cache) every transition. Raises the first SolveError; what was
     solved before it stays in the cache. Returns the items in the given order."""
     t0 = time.perf_counter()
@@ -68,8 +75,10 @@ def solve_transitions(transitions: list[Transition], params: Params, settings: S
             write_trajectory(scratch, number, sampled, sidecar)
             cache_store(cache_dir, sidecar["cache_key"], scratch, number)
             items[number] = BatchItem(read_trajectory(scratch / csv_name(number)), False, elapsed)
-    progress(f"{len(transitions)} transitions ready in {time.perf_counter() - t0:.1f} s "
-             f"({sum(1 for i in items.values() if i.from_cache)} from cache)")
+    progress(
+        f"{len(transitions)} transitions ready in {time.perf_counter() - t0:.1f} s "
+        f"({sum(1 for i in items.values() if i.from_cache)} from cache)"
+    )
     return [items[tr.number] for tr in transitions]
 
 
@@ -113,9 +122,11 @@ def _run(todo, workers: int, progress):
 
 def _done_line(sidecar: dict, seconds: float) -> str:
     v = sidecar["verification"]
-    return (f"transition {sidecar['transition']['number']:>2}: solved and verified, "
-            f"J = {sidecar['cost']:.2f}, {sidecar['transcription']} N = {sidecar['n_segments']}, "
-            f"dynamics error {v['dynamics_error_angles_rad']:.1e} rad ({seconds:.1f} s)")
+    return (
+        f"transition {sidecar['transition']['number']:>2}: solved and verified, "
+        f"J = {sidecar['cost']:.2f}, {sidecar['transcription']} N = {sidecar['n_segments']}, "
+        f"dynamics error {v['dynamics_error_angles_rad']:.1e} rad ({seconds:.1f} s)"
+    )
 
 
 def _mp_context():

@@ -185,6 +185,7 @@ def cmd_transitions(args) -> int:
 
 # ---- rdip solve ---------------------------------------------------------------------------------
 
+
 def _settings_from_args(args):
     from rdip.feedforward import SolverSettings
     from rdip.verify import Tolerances
@@ -193,11 +194,18 @@ def _settings_from_args(args):
         raise RdipError(f"--sample-rate must be > 0 Hz, got {args.sample_rate}")
     if args.tol <= 0:
         raise RdipError(f"--tol must be > 0 rad, got {args.tol}")
-    explore = tuple(args.transcription) if args.transcription else ("trapezoidal", "hermite-simpson")
+    explore = (
+        tuple(args.transcription) if args.transcription else ("trapezoidal", "hermite-simpson")
+    )
     final = args.transcription[-1] if args.transcription else "hermite-simpson"
-    return SolverSettings(explore=explore, final=final, starts=args.starts, seed=args.seed,
-                          sample_rate=args.sample_rate,
-                          tol=Tolerances(dynamics_tol=args.tol))
+    return SolverSettings(
+        explore=explore,
+        final=final,
+        starts=args.starts,
+        seed=args.seed,
+        sample_rate=args.sample_rate,
+        tol=Tolerances(dynamics_tol=args.tol),
+    )
 
 
 def _select(cat, args):
@@ -219,8 +227,11 @@ def cmd_solve(args) -> int:
     settings = _settings_from_args(args)
     cache = None if args.no_cache else Path(args.cache or default_cache_dir())
     workers = args.workers or default_workers()
-    print(f"solving {len(transitions)} transition(s) for parameters {params.content_hash()} "
-          f"({workers} worker(s), cache {cache or 'off'})", file=sys.stderr)
+    print(
+        f"solving {len(transitions)} transition(s) for parameters {params.content_hash()} "
+        f"({workers} worker(s), cache {cache or 'off'})",
+        file=sys.stderr,
+    )
     items = solve_transitions(transitions, params, settings, cache, workers, args.verbose)
     table = solve_table(items)
     print(table)
@@ -233,8 +244,10 @@ def cmd_solve(args) -> int:
             fig_state = next((s for s in stored if s.number == 11), stored[0])
             save_figure(figure_states(fig_state), stage / "figure8_states.png")
             save_figure(figure_inputs(stored), stage / "figure9_inputs.png")
-        print(f"wrote {len(items)} trajectory files (+ sidecars), solve_summary.txt, "
-              f"figure8_states.png (transition {fig_state.number}) and figure9_inputs.png to {out}")
+        print(
+            f"wrote {len(items)} trajectory files (+ sidecars), solve_summary.txt, "
+            f"figure8_states.png (transition {fig_state.number}) and figure9_inputs.png to {out}"
+        )
     return 0
 
 
@@ -247,17 +260,40 @@ def solve_table(items) -> str:
         v = m["verification"]
         use = v["limit_use_percent"]
         iters = sum(a["iterations"] for a in m["attempts"])
-        rows.append((
-            m["transition"]["number"], f"{m['transition']['start']} -> {m['transition']['end']}",
-            f"{m['cost']:.2f}", iters,
-            "cached" if it.from_cache else f"{m['pipeline_wall_time_s']:.2f}",
-            m["n_segments"], f"{v['dynamics_error_angles_rad']:.1e}",
-            f"{v['window_error_rad']:.1e}", f"{use['theta']:.1f}", f"{use['theta_dot']:.1f}",
-            f"{use['u']:.1f}", "verified" if v["passed"] else "FAILED",
-        ))
-    return format_table(("#", "transition", "J [rad^2/s^3]", "iter", "time [s]", "N",
-                         "dyn err [rad]", "10ms err [rad]", "theta %", "thdot %", "u %",
-                         "status"), rows, left=(0, 1, 11))
+        rows.append(
+            (
+                m["transition"]["number"],
+                f"{m['transition']['start']} -> {m['transition']['end']}",
+                f"{m['cost']:.2f}",
+                iters,
+                "cached" if it.from_cache else f"{m['pipeline_wall_time_s']:.2f}",
+                m["n_segments"],
+                f"{v['dynamics_error_angles_rad']:.1e}",
+                f"{v['window_error_rad']:.1e}",
+                f"{use['theta']:.1f}",
+                f"{use['theta_dot']:.1f}",
+                f"{use['u']:.1f}",
+                "verified" if v["passed"] else "FAILED",
+            )
+        )
+    return format_table(
+        (
+            "#",
+            "transition",
+            "J [rad^2/s^3]",
+            "iter",
+            "time [s]",
+            "N",
+            "dyn err [rad]",
+            "10ms err [rad]",
+            "theta %",
+            "thdot %",
+            "u %",
+            "status",
+        ),
+        rows,
+        left=(0, 1, 11),
+    )
 
 
 # ---- entry point --------------------------------------------------------------------------------
@@ -300,29 +336,47 @@ def build_parser() -> argparse.ArgumentParser:
     _add_catalogue(p)
     p.set_defaults(func=cmd_transitions)
 
-    p = sub.add_parser("solve", help="optimal feedforward trajectories by direct collocation",
-                       description="Solve the minimum-energy transitions (SPEC.md section 5), "
-                                   "verify every solution independently, refine the mesh until "
-                                   "the dynamics error is below --tol, and write "
-                                   "transition_KK.csv + .json sidecars, solve_summary.txt and "
-                                   "figures 8 and 9 to --out. Solutions are cached by provenance.")
+    p = sub.add_parser(
+        "solve",
+        help="optimal feedforward trajectories by direct collocation",
+        description="Solve the minimum-energy transitions (SPEC.md section 5), "
+        "verify every solution independently, refine the mesh until "
+        "the dynamics error is below --tol, and write "
+        "transition_KK.csv + .json sidecars, solve_summary.txt and "
+        "figures 8 and 9 to --out. Solutions are cached by provenance.",
+    )
     _add_params(p)
     _add_catalogue(p)
     p.add_argument("--all", action="store_true", help="every transition of the catalogue")
     p.add_argument("--transition", type=int, metavar="K", help="only transition K")
     p.add_argument("--out", metavar="DIR", help="output folder (written completely or not at all)")
-    p.add_argument("--sample-rate", type=float, default=1000.0, metavar="HZ",
-                   help="uniform sample rate of the CSV files (default 1000 Hz, the control rate)")
-    p.add_argument("--tol", type=float, default=5e-5, metavar="RAD",
-                   help="largest angle error over one knot interval (default 5e-5 rad)")
-    p.add_argument("--transcription", action="append",
-                   choices=("trapezoidal", "hermite-simpson"),
-                   help="restrict to these transcriptions (the last one is refined); default: "
-                        "explore with both, refine with hermite-simpson")
+    p.add_argument(
+        "--sample-rate",
+        type=float,
+        default=1000.0,
+        metavar="HZ",
+        help="uniform sample rate of the CSV files (default 1000 Hz, the control rate)",
+    )
+    p.add_argument(
+        "--tol",
+        type=float,
+        default=5e-5,
+        metavar="RAD",
+        help="largest angle error over one knot interval (default 5e-5 rad)",
+    )
+    p.add_argument(
+        "--transcription",
+        action="append",
+        choices=("trapezoidal", "hermite-simpson"),
+        help="restrict to these transcriptions (the last one is refined); default: "
+        "explore with both, refine with hermite-simpson",
+    )
     p.add_argument("--starts", type=int, default=5, help="seeded extra starts per transition")
     p.add_argument("--seed", type=int, default=0, help="seed of the extra starts")
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: cores)")
-    p.add_argument("--cache", metavar="DIR", help="cache folder (default ~/.cache/rdip or $RDIP_CACHE)")
+    p.add_argument(
+        "--cache", metavar="DIR", help="cache folder (default ~/.cache/rdip or $RDIP_CACHE)"
+    )
     p.add_argument("--no-cache", action="store_true", help="always solve")
     p.add_argument("--verbose", action="store_true", help="log every solver step")
     p.set_defaults(func=cmd_solve)

@@ -105,8 +105,11 @@ def _quiet(_msg: str) -> None:
     pass
 
 
-def solve_transition(problem: TransitionProblem, settings: SolverSettings | None = None,
-                     progress: ProgressFn = _quiet) -> FeedforwardResult:
+def solve_transition(
+    problem: TransitionProblem,
+    settings: SolverSettings | None = None,
+    progress: ProgressFn = _quiet,
+) -> FeedforwardResult:
     """Run the pipeline for one transition. Raises SolveError when nothing verifies."""
     settings = settings or SolverSettings()
     t_start = time.perf_counter()
@@ -127,8 +130,10 @@ def solve_transition(problem: TransitionProblem, settings: SolverSettings | None
     best = None
     for sol, origin in polished:  # cheapest first; the next takes over if one fails
         coarse = Trajectory.from_solution(sol, problem.params)
-        n_first = min(_first_fine_mesh(problem, [(sol, origin)], settings),
-                      _next_rung(settings, settings.max_mesh_growth * sol.n_segments))
+        n_first = min(
+            _first_fine_mesh(problem, [(sol, origin)], settings),
+            _next_rung(settings, settings.max_mesh_growth * sol.n_segments),
+        )
         step = _refine_step(problem, coarse, n_first, origin, settings, attempts, progress)
         if step is None:
             continue
@@ -137,21 +142,47 @@ def solve_transition(problem: TransitionProblem, settings: SolverSettings | None
         if best is not None:
             break
     if best is None:
-        raise SolveError(_failure_message(problem, attempts, "no refined solution passed verification"))
-    others = ", ".join(f"{o}: J = {c.energy:.2f} on N = {c.n_segments}"
-                       for c, o in polished if o != best[4])
-    why = (f"kept {best[4]} refined to {best[0].transcription} N = {best[0].n_segments}: "
-           f"lowest-cost verified solution, J = {best[0].energy:.2f}")
+        raise SolveError(
+            _failure_message(problem, attempts, "no refined solution passed verification")
+        )
+    others = ", ".join(
+        f"{o}: J = {c.energy:.2f} on N = {c.n_segments}" for c, o in polished if o != best[4]
+    )
+    why = (
+        f"kept {best[4]} refined to {best[0].transcription} N = {best[0].n_segments}: "
+        f"lowest-cost verified solution, J = {best[0].energy:.2f}"
+    )
     if others:
         why += f" (other motions on the coarse mesh: {others})"
     progress(f"{problem.label}: {why}")
-    return FeedforwardResult(problem, best[1], best[2], best[0], best[3], tuple(attempts), why,
-                             time.perf_counter() - t_start)
+    return FeedforwardResult(
+        problem,
+        best[1],
+        best[2],
+        best[0],
+        best[3],
+        tuple(attempts),
+        why,
+        time.perf_counter() - t_start,
+    )
 
 
 def _record(attempts, stage, guess, sol, verified=None, note=""):
-    attempts.append(Attempt(stage, guess, sol.transcription, sol.n_segments, sol.status,
-                            sol.energy, sol.iterations, sol.solve_time, sol.active, verified, note))
+    attempts.append(
+        Attempt(
+            stage,
+            guess,
+            sol.transcription,
+            sol.n_segments,
+            sol.status,
+            sol.energy,
+            sol.iterations,
+            sol.solve_time,
+            sol.active,
+            verified,
+            note,
+        )
+    )
 
 
 def _explore(problem, settings, attempts, progress) -> list[tuple[CollocationSolution, str]]:
@@ -160,10 +191,18 @@ def _explore(problem, settings, attempts, progress) -> list[tuple[CollocationSol
     found = []
     for name in settings.explore:
         tr = get_transcription(name)
-        sol = tr.solve(problem, N, straight_line(problem, tr, N), max_iter=settings.max_iter, backoff=settings.backoff)
+        sol = tr.solve(
+            problem,
+            N,
+            straight_line(problem, tr, N),
+            max_iter=settings.max_iter,
+            backoff=settings.backoff,
+        )
         _record(attempts, "explore", "straight line", sol)
-        progress(f"{problem.label}: {name} N={N} straight line: {sol.status} "
-                 f"J={sol.energy:.2f} ({sol.iterations} it, {sol.solve_time:.2f} s)")
+        progress(
+            f"{problem.label}: {name} N={N} straight line: {sol.status} "
+            f"J={sol.energy:.2f} ({sol.iterations} it, {sol.solve_time:.2f} s)"
+        )
         if sol.success:
             found.append((sol, f"{name} straight line"))
         else:
@@ -176,8 +215,10 @@ def _explore(problem, settings, attempts, progress) -> list[tuple[CollocationSol
             _record(attempts, "explore", f"seed {i}", sol)
             if sol.success:
                 found.append((sol, f"{name} seeded start {i}"))
-        progress(f"{problem.label}: {name} N={N}: {settings.starts} seeded starts, "
-                 f"{sum(1 for s, o in found if o.startswith(name))} converged so far")
+        progress(
+            f"{problem.label}: {name} N={N}: {settings.starts} seeded starts, "
+            f"{sum(1 for s, o in found if o.startswith(name))} converged so far"
+        )
     return found
 
 
@@ -187,7 +228,13 @@ def _continuation(problem, tr, N, settings, attempts, progress):
         ("limit continuation x1.5", problem.with_limits(problem.limits.scaled(1.5))),
         ("T continuation x1.3", problem.with_duration(problem.T * 1.3)),
     ):
-        sol = tr.solve(easier, N, straight_line(easier, tr, N), max_iter=settings.max_iter, backoff=settings.backoff)
+        sol = tr.solve(
+            easier,
+            N,
+            straight_line(easier, tr, N),
+            max_iter=settings.max_iter,
+            backoff=settings.backoff,
+        )
         _record(attempts, "rescue", label + " (easier problem)", sol)
         if not sol.success:
             continue
@@ -235,8 +282,13 @@ def _polish(problem, sol, origin, settings, attempts):
     """Re-solve a coarse candidate with the final transcription on the same coarse mesh."""
     tr = get_transcription(settings.final)
     traj = Trajectory.from_solution(sol, problem.params)
-    out = tr.solve(problem, settings.n_coarse, resampled(traj, tr, settings.n_coarse, problem.T),
-                   max_iter=settings.max_iter, backoff=settings.backoff)
+    out = tr.solve(
+        problem,
+        settings.n_coarse,
+        resampled(traj, tr, settings.n_coarse, problem.T),
+        max_iter=settings.max_iter,
+        backoff=settings.backoff,
+    )
     _record(attempts, "polish", origin, out)
     return out if out.success else None
 
@@ -245,12 +297,14 @@ def _refine_step(problem, guess_traj, N, origin, settings, attempts, progress):
     """One Hermite-Simpson (or `settings.final`) solve on N segments, verified."""
     tr = get_transcription(settings.final)
     guess = resampled(guess_traj, tr, N, problem.T)
-    sol = tr.solve(problem, N, guess, max_iter=settings.refine_max_iter,
-                   backoff=settings.backoff, warm=True)
+    sol = tr.solve(
+        problem, N, guess, max_iter=settings.refine_max_iter, backoff=settings.backoff, warm=True
+    )
     if not sol.success:  # the warm start stalled: start the barrier afresh from the same guess
         _record(attempts, "refine", origin, sol, False, "warm start stalled; retrying cold")
-        sol = tr.solve(problem, N, guess, max_iter=2 * settings.refine_max_iter,
-                       backoff=settings.backoff)
+        sol = tr.solve(
+            problem, N, guess, max_iter=2 * settings.refine_max_iter, backoff=settings.backoff
+        )
     if not sol.success:
         _record(attempts, "refine", origin, sol, False, "solver failed")
         progress(f"{problem.label}: refine {origin} N={N}: {sol.status}")
@@ -259,10 +313,12 @@ def _refine_step(problem, guess_traj, N, origin, settings, attempts, progress):
     sampled = traj.sample(settings.sample_rate, problem.params)
     ver = verify(traj, problem, settings.tol, sampled)
     _record(attempts, "refine", origin, sol, ver.passed, "; ".join(ver.reasons))
-    progress(f"{problem.label}: refine {origin} -> {tr.name} N={N}: J={sol.energy:.2f}, "
-             f"dynamics error {ver.dynamics_error_angles:.1e} rad, window "
-             f"{_fmt(ver.window_error)} rad: "
-             f"{'verified' if ver.passed else 'not yet (' + '; '.join(ver.reasons) + ')'}")
+    progress(
+        f"{problem.label}: refine {origin} -> {tr.name} N={N}: J={sol.energy:.2f}, "
+        f"dynamics error {ver.dynamics_error_angles:.1e} rad, window "
+        f"{_fmt(ver.window_error)} rad: "
+        f"{'verified' if ver.passed else 'not yet (' + '; '.join(ver.reasons) + ')'}"
+    )
     return sol, traj, sampled, ver, origin
 
 
@@ -273,16 +329,27 @@ def _refine(problem, step, settings, attempts, progress):
         sol, traj, _, ver, origin = step
         if ver.passed:
             return step
-        accuracy_only = all(r.startswith(("dynamics error", "sampled file", "limit on"))
-                            for r in ver.reasons)
+        accuracy_only = all(
+            r.startswith(("dynamics error", "sampled file", "limit on")) for r in ver.reasons
+        )
         N = sol.n_segments
         if not accuracy_only or N >= settings.mesh_ladder[-1]:
             return None
-        ratio = max(ver.dynamics_error_angles / tol.dynamics_tol,
-                    (ver.window_error or 0.0) / tol.window_tol, 1.0)
+        ratio = max(
+            ver.dynamics_error_angles / tol.dynamics_tol,
+            (ver.window_error or 0.0) / tol.window_tol,
+            1.0,
+        )
         wanted = min(N * 1.1 * ratio**0.25, N * settings.max_mesh_growth)
-        step = _refine_step(problem, traj, _next_rung(settings, wanted, above=N),
-                            origin, settings, attempts, progress)
+        step = _refine_step(
+            problem,
+            traj,
+            _next_rung(settings, wanted, above=N),
+            origin,
+            settings,
+            attempts,
+            progress,
+        )
         if step is None:
             return None
 

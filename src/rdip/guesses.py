@@ -26,8 +26,13 @@ def straight_line(problem: TransitionProblem, tr: Transcription, n_segments: int
     return guess
 
 
-def seeded(problem: TransitionProblem, tr: Transcription, n_segments: int,
-           rng: np.random.Generator, n_modes: int = 3) -> np.ndarray:
+def seeded(
+    problem: TransitionProblem,
+    tr: Transcription,
+    n_segments: int,
+    rng: np.random.Generator,
+    n_modes: int = 3,
+) -> np.ndarray:
     """A random smooth guess within about 80 % of the theta and theta_dot limits."""
     P = tr.n_points(n_segments)
     T = problem.T
@@ -43,7 +48,8 @@ def seeded(problem: TransitionProblem, tr: Transcription, n_segments: int,
         base = (1 - s) * problem.x0[i] + s * problem.xT[i]
         angles[:, i] = base + np.sin(np.outer(s, j) * np.pi) @ coef
         rates[:, i] = (problem.xT[i] - problem.x0[i]) / T + (
-            np.cos(np.outer(s, j) * np.pi) @ (coef * j * np.pi / T))
+            np.cos(np.outer(s, j) * np.pi) @ (coef * j * np.pi / T)
+        )
         if i == 0:
             accel = -(np.sin(np.outer(s, j) * np.pi) @ (coef * (j * np.pi / T) ** 2))
     # Keep the arm rate inside its limit: scale theta's bumps down if needed.
@@ -56,7 +62,9 @@ def seeded(problem: TransitionProblem, tr: Transcription, n_segments: int,
     guess = np.zeros((P, NW))
     guess[:, 0:3] = angles
     guess[:, 3:6] = rates
-    guess[:, 6] = np.concatenate([[0.0], np.cumsum(np.diff(s) * T * (angles[1:, 0] + angles[:-1, 0]) / 2)])
+    guess[:, 6] = np.concatenate(
+        [[0.0], np.cumsum(np.diff(s) * T * (angles[1:, 0] + angles[:-1, 0]) / 2)]
+    )
     guess[:, NX] = np.clip(accel, -lim.u_max, lim.u_max)
     guess[0, :NX], guess[-1, :NX] = problem.x0, problem.xT
     return guess

@@ -100,13 +100,15 @@ def _mapped_window(steps: int, substeps: int, n: int) -> ca.Function:
     return _window(steps, substeps).map(n, "serial")
 
 
-def propagate_windows(x0: np.ndarray, u: np.ndarray, dt: np.ndarray,
-                      params: Params | None = None, substeps: int = 4) -> np.ndarray:
+def propagate_windows(
+    x0: np.ndarray, u: np.ndarray, dt: np.ndarray, params: Params | None = None, substeps: int = 4
+) -> np.ndarray:
     """End states of M windows of `steps` linear-input intervals each. x0: (M, 7);
     u: (M, steps + 1) [rad/s^2]; dt: (M, steps) [s]. Returns (M, 7)."""
     x0 = np.atleast_2d(np.asarray(x0, dtype=float))
     M, steps = dt.shape
     p = (params or Params()).vector()
     fn = _mapped_window(steps, substeps, M)
-    return np.asarray(fn(x0.T, np.asarray(u, float).T, np.asarray(dt, float).T,
-                         np.repeat(p[:, None], M, axis=1))).T
+    return np.asarray(
+        fn(x0.T, np.asarray(u, float).T, np.asarray(dt, float).T, np.repeat(p[:, None], M, axis=1))
+    ).T

@@ -12,6 +12,7 @@ w_T = 1 and a small w_E.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,6 +33,19 @@ class TransitionProblem:
     energy_weight: float = 1.0
     time_weight: float = 0.0
     limits_override: Limits | None = None
+    dynamics: object | None = (
+        None  # a CasADi Function (x (7), u (1), p (19)) -> xdot; None: the rig
+    )
+
+    @property
+    def f(self):
+        """The dynamics the transcriptions use: the rig's model unless `dynamics` is given
+        (tests pose problems with known answers this way)."""
+        if self.dynamics is not None:
+            return self.dynamics
+        from rdip.model import symbolic
+
+        return symbolic().f
 
     @property
     def limits(self) -> Limits:
@@ -55,37 +69,15 @@ class TransitionProblem:
 
     def minimum_time(self, energy_weight: float = 1e-4) -> TransitionProblem:
         """The same transition with T free, minimising T + energy_weight * integral u^2."""
-        return TransitionProblem(
-            self.transition,
-            self.params,
-            True,
-            self.T_bounds,
-            energy_weight,
-            1.0,
-            self.limits_override,
+        return dataclasses.replace(
+            self, free_time=True, energy_weight=energy_weight, time_weight=1.0
         )
 
     def with_limits(self, limits: Limits) -> TransitionProblem:
-        return TransitionProblem(
-            self.transition,
-            self.params,
-            self.free_time,
-            self.T_bounds,
-            self.energy_weight,
-            self.time_weight,
-            limits,
-        )
+        return dataclasses.replace(self, limits_override=limits)
 
     def with_duration(self, T: float) -> TransitionProblem:
-        return TransitionProblem(
-            self.transition.with_(T=float(T)),
-            self.params,
-            self.free_time,
-            self.T_bounds,
-            self.energy_weight,
-            self.time_weight,
-            self.limits_override,
-        )
+        return dataclasses.replace(self, transition=self.transition.with_(T=float(T)))
 
     def state_bounds(self, backoff: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Path bounds on x, shapes (7,), +-inf where unbounded; `backoff` tightens every

@@ -69,9 +69,16 @@ def transition_record(tr: Transition) -> dict:
 
 def cache_key(params: Params, tr: Transition, settings: dict) -> str:
     """Content key of a solve: same parameters, transition and settings -> same trajectory."""
-    payload = json.dumps({"params": params.content_hash(), "transition": transition_record(tr),
-                          "settings": settings, "format": FORMAT_VERSION, "rdip": __version__},
-                         sort_keys=True)
+    payload = json.dumps(
+        {
+            "params": params.content_hash(),
+            "transition": transition_record(tr),
+            "settings": settings,
+            "format": FORMAT_VERSION,
+            "rdip": __version__,
+        },
+        sort_keys=True,
+    )
     return hashlib.sha256(payload.encode()).hexdigest()[:20]
 
 
@@ -81,25 +88,38 @@ def build_sidecar(result, settings: dict, key: str) -> dict:
     knots = result.trajectory
     p = result.problem.params
     return {
-        "format": FORMAT, "format_version": FORMAT_VERSION, "rdip_version": __version__,
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "rdip_version": __version__,
         "columns": HEADER.split(","),
         "units": ["s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s", "rad s", "rad/s^2"],
         "params": {"hash": p.content_hash(), "values": p.as_dict()},
         "transition": transition_record(result.problem.transition),
-        "transcription": sol.transcription, "n_segments": sol.n_segments,
-        "solver": {"name": "ipopt", "via": f"casadi {casadi.__version__}",
-                   "status": sol.status, "iterations": sol.iterations,
-                   "solve_time_s": sol.solve_time},
+        "transcription": sol.transcription,
+        "n_segments": sol.n_segments,
+        "solver": {
+            "name": "ipopt",
+            "via": f"casadi {casadi.__version__}",
+            "status": sol.status,
+            "iterations": sol.iterations,
+            "solve_time_s": sol.solve_time,
+        },
         "pipeline_wall_time_s": result.wall_time,
-        "cost": sol.energy, "cost_definition": "integral of u^2 dt [rad^2/s^3]",
+        "cost": sol.energy,
+        "cost_definition": "integral of u^2 dt [rad^2/s^3]",
         "sample_rate_hz": settings["sample_rate"],
         "verification": result.verification.as_dict(),
         "kept": result.kept,
         "attempts": [a.as_dict() for a in result.attempts],
-        "settings": settings, "cache_key": key,
-        "knots": {"kind": knots.kind, "t": knots.t.tolist(), "x": knots.x.tolist(),
-                  "u": knots.u.tolist(),
-                  "u_mid": None if knots.u_mid is None else knots.u_mid.tolist()},
+        "settings": settings,
+        "cache_key": key,
+        "knots": {
+            "kind": knots.kind,
+            "t": knots.t.tolist(),
+            "x": knots.x.tolist(),
+            "u": knots.u.tolist(),
+            "u_mid": None if knots.u_mid is None else knots.u_mid.tolist(),
+        },
     }
 
 
@@ -107,14 +127,21 @@ def write_trajectory(directory: Path, number: int, sampled: Trajectory, sidecar:
     """Write the CSV and its sidecar atomically."""
     directory = Path(directory)
     buf = io.StringIO()
-    np.savetxt(buf, np.column_stack([sampled.t, sampled.x, sampled.u]), fmt="%.17g",
-               delimiter=",", header=HEADER, comments="")
+    np.savetxt(
+        buf,
+        np.column_stack([sampled.t, sampled.x, sampled.u]),
+        fmt="%.17g",
+        delimiter=",",
+        header=HEADER,
+        comments="",
+    )
     atomic_write_text(directory / csv_name(number), buf.getvalue())
     atomic_write_text(directory / sidecar_name(number), json.dumps(sidecar, indent=1) + "\n")
 
 
-def read_trajectory(csv_path: Path, params: Params | None = None,
-                    transition: Transition | None = None) -> StoredTrajectory:
+def read_trajectory(
+    csv_path: Path, params: Params | None = None, transition: Transition | None = None
+) -> StoredTrajectory:
     """Load a trajectory CSV and its sidecar. With `params` / `transition` given, refuse a file
     solved for other parameters or another transition."""
     csv_path = Path(csv_path)
@@ -146,14 +173,17 @@ def read_trajectory(csv_path: Path, params: Params | None = None,
     if params is not None and meta["params"]["hash"] != params.content_hash():
         raise TrajectoryFileError(
             f"{csv_path}: solved for parameters {meta['params']['hash']}, but the active "
-            f"parameters are {params.content_hash()}; solve again for these parameters")
+            f"parameters are {params.content_hash()}; solve again for these parameters"
+        )
     if transition is not None and meta["transition"] != transition_record(transition):
         raise TrajectoryFileError(
             f"{csv_path}: solved for another transition spec than transition "
-            f"{transition.number} of the active catalogue; solve again")
+            f"{transition.number} of the active catalogue; solve again"
+        )
     if abs(data[-1, 0] - meta["transition"]["T"]) > 1e-9:
-        raise TrajectoryFileError(f"{csv_path}: last row t = {data[-1, 0]} but T = "
-                                  f"{meta['transition']['T']}")
+        raise TrajectoryFileError(
+            f"{csv_path}: last row t = {data[-1, 0]} but T = {meta['transition']['T']}"
+        )
     p = Params.from_mapping(meta["params"]["values"], source=str(side))
     kn = meta["knots"]
     knots = Trajectory.from_knots(kn["kind"], kn["t"], kn["x"], kn["u"], p, kn["u_mid"])
@@ -168,8 +198,9 @@ def default_cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "rdip" / "trajectories"
 
 
-def cache_lookup(cache_dir: Path | None, key: str, params: Params,
-                 tr: Transition) -> StoredTrajectory | None:
+def cache_lookup(
+    cache_dir: Path | None, key: str, params: Params, tr: Transition
+) -> StoredTrajectory | None:
     """The cached solve for `key`, or None (a damaged entry is ignored)."""
     if cache_dir is None:
         return None

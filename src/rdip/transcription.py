@@ -89,8 +89,8 @@ class Transcription:
         raise NotImplementedError  # pragma: no cover - abstract
 
     # -- NLP ------------------------------------------------------------------------------------
-    def nlp(self, n_segments: int, limited: tuple[int, ...]) -> _NLP:
-        return _build_nlp(self, n_segments, limited)
+    def nlp(self, n_segments: int, limited: tuple[int, ...], f=None) -> _NLP:
+        return _build_nlp(self, n_segments, limited, f if f is not None else symbolic().f)
 
     def solve(
         self,
@@ -109,7 +109,7 @@ class Transcription:
         to a solution (refinement), so the barrier starts small and the guess is kept nearly
         as given instead of being pushed into the interior."""
         limited = problem.limited_states()
-        nlp = self.nlp(n_segments, limited)
+        nlp = _build_nlp(self, n_segments, limited, problem.f)
         P = self.n_points(n_segments)
         if guess.shape != (P, NW):
             raise ValueError(f"guess: expected shape ({P}, {NW}), got {guess.shape}")
@@ -261,23 +261,28 @@ class _NLP:
                 "expand": True,
             }
             if warm:
-                opts.update({"ipopt.mu_init": 1e-5, "ipopt.warm_start_init_point": "yes",
-                             "ipopt.warm_start_bound_push": 1e-9,
-                             "ipopt.warm_start_mult_bound_push": 1e-9,
-                             "ipopt.bound_push": 1e-9, "ipopt.bound_frac": 1e-9})
-            self._solvers[(max_iter, warm)] = ca.nlpsol(
-                "collocation", "ipopt", self.problem, opts)
+                opts.update(
+                    {
+                        "ipopt.mu_init": 1e-5,
+                        "ipopt.warm_start_init_point": "yes",
+                        "ipopt.warm_start_bound_push": 1e-9,
+                        "ipopt.warm_start_mult_bound_push": 1e-9,
+                        "ipopt.bound_push": 1e-9,
+                        "ipopt.bound_frac": 1e-9,
+                    }
+                )
+            self._solvers[(max_iter, warm)] = ca.nlpsol("collocation", "ipopt", self.problem, opts)
         return self._solvers[(max_iter, warm)]
 
 
 @functools.cache
-def _build_nlp(tr: Transcription, n_segments: int, limited: tuple[int, ...]) -> _NLP:
+def _build_nlp(tr: Transcription, n_segments: int, limited: tuple[int, ...], f) -> _NLP:
     P = tr.n_points(n_segments)
     z = ca.MX.sym("z", P * NW + 1)
     p = ca.MX.sym("p", symbolic().p.shape[0] + 2)
     W = ca.reshape(z[:-1], NW, P)
     X, U, T = W[:NX, :], W[NX, :], z[-1]
-    F = symbolic().f.map(P, "serial")(X, U, ca.repmat(p[:-2], 1, P))
+    F = f.map(P, "serial")(X, U, ca.repmat(p[:-2], 1, P))
     h = T / n_segments
     g = tr._segment_constraints(X, U, F, h, limited)
     # Interleave the per-segment rows so the constraint Jacobian is block-banded.

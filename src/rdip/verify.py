@@ -54,7 +54,9 @@ class Verification:
 
     def as_dict(self) -> dict:
         return {
-            "passed": self.passed, "reasons": list(self.reasons), "bc_error": self.bc_error,
+            "passed": self.passed,
+            "reasons": list(self.reasons),
+            "bc_error": self.bc_error,
             "limit_use_percent": self.limit_use,
             "dynamics_error_angles_rad": self.dynamics_error_angles,
             "dynamics_error_states": self.dynamics_error_states,
@@ -118,8 +120,12 @@ def window_error(traj: Trajectory, problem: TransitionProblem, window: float) ->
     return float(np.max(np.abs(x[:, 1:3] - traj.x[steps:, 1:3])))
 
 
-def verify(traj: Trajectory, problem: TransitionProblem, tol: Tolerances | None = None,
-           sampled: Trajectory | None = None) -> Verification:
+def verify(
+    traj: Trajectory,
+    problem: TransitionProblem,
+    tol: Tolerances | None = None,
+    sampled: Trajectory | None = None,
+) -> Verification:
     """Run every check on `traj` (and the window check on `sampled`, when given)."""
     tol = tol or Tolerances()
     reasons = []
@@ -133,19 +139,27 @@ def verify(traj: Trajectory, problem: TransitionProblem, tol: Tolerances | None 
     err = knot_interval_errors(traj, problem)
     err_angles = float(np.max(err[:, :3]))
     if not err_angles <= tol.dynamics_tol:
-        reasons.append(f"dynamics error {err_angles:.2e} rad over a knot interval "
-                       f"(> {tol.dynamics_tol:.0e})")
+        reasons.append(
+            f"dynamics error {err_angles:.2e} rad over a knot interval (> {tol.dynamics_tol:.0e})"
+        )
     coll = float(np.max(collocation_errors(traj, problem)))
     win = None
     # The window check is the costliest; a trajectory already failing needs no more evidence.
     if sampled is not None and not reasons:
         win = window_error(sampled, problem, tol.window)
         if not win <= tol.window_tol:
-            reasons.append(f"sampled file misses alpha/beta by {win:.2e} rad over "
-                           f"{tol.window * 1e3:.0f} ms windows (> {tol.window_tol:.0e})")
+            reasons.append(
+                f"sampled file misses alpha/beta by {win:.2e} rad over "
+                f"{tol.window * 1e3:.0f} ms windows (> {tol.window_tol:.0e})"
+            )
     return Verification(
-        passed=not reasons, reasons=tuple(reasons), bc_error=bc, limit_use=use,
-        dynamics_error_angles=err_angles, dynamics_error_states=float(np.max(err)),
-        dynamics_error_per_interval=np.max(err[:, :3], axis=1), collocation_error=coll,
+        passed=not reasons,
+        reasons=tuple(reasons),
+        bc_error=bc,
+        limit_use=use,
+        dynamics_error_angles=err_angles,
+        dynamics_error_states=float(np.max(err)),
+        dynamics_error_per_interval=np.max(err[:, :3], axis=1),
+        collocation_error=coll,
         window_error=win,
     )

@@ -7,8 +7,14 @@ from matplotlib.figure import Figure
 
 from rdip.trajfile import StoredTrajectory
 
-_STATE_LABELS = (r"$\theta$ [rad]", r"$\alpha$ [rad]", r"$\beta$ [rad]",
-                 r"$\dot\theta$ [rad/s]", r"$\dot\alpha$ [rad/s]", r"$\dot\beta$ [rad/s]")
+_STATE_LABELS = (
+    r"$\theta$ [rad]",
+    r"$\alpha$ [rad]",
+    r"$\beta$ [rad]",
+    r"$\dot\theta$ [rad/s]",
+    r"$\dot\alpha$ [rad/s]",
+    r"$\dot\beta$ [rad/s]",
+)
 
 
 def figure_states(stored: StoredTrajectory):
@@ -19,8 +25,14 @@ def figure_states(stored: StoredTrajectory):
     s = stored.sampled
     fig = Figure(figsize=(10, 9), layout="constrained")
     axes = fig.subplots(4, 2, sharex=True)
-    panels = [(0, lim["theta_max"]), (1, None), (2, None), (3, lim["theta_dot_max"]),
-              (4, lim.get("alpha_dot_max")), (5, lim.get("beta_dot_max"))]
+    panels = [
+        (0, lim["theta_max"]),
+        (1, None),
+        (2, None),
+        (3, lim["theta_dot_max"]),
+        (4, lim.get("alpha_dot_max")),
+        (5, lim.get("beta_dot_max")),
+    ]
     for ax, (i, bound) in zip(axes.ravel()[:6], panels, strict=True):
         ax.plot(s.t, s.x[:, i], lw=1.4)
         ax.plot(stored.knots.t, stored.knots.x[:, i], ".", ms=2, color="0.4", label="knots")
@@ -41,9 +53,11 @@ def figure_states(stored: StoredTrajectory):
     ax.grid(alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
-    fig.suptitle(f"Transition {tr['number']}: {tr['start']} -> {tr['end']}, "
-                 f"T = {tr['T']:g} s, J = {stored.cost:.1f} "
-                 f"({stored.meta['transcription']}, N = {stored.meta['n_segments']})")
+    fig.suptitle(
+        f"Transition {tr['number']}: {tr['start']} -> {tr['end']}, "
+        f"T = {tr['T']:g} s, J = {stored.cost:.1f} "
+        f"({stored.meta['transcription']}, N = {stored.meta['n_segments']})"
+    )
     return fig
 
 
@@ -60,8 +74,9 @@ def figure_inputs(stored: list[StoredTrajectory]):
         ax.plot(st.sampled.t, st.sampled.u, lw=1.2, color="tab:green")
         for b in (-u_max, u_max):
             ax.axhline(b, ls="--", lw=0.8, color="tab:red")
-        ax.set_title(f"{tr['number']}: {tr['start']} -> {tr['end']}  (J = {st.cost:.0f})",
-                     fontsize=9)
+        ax.set_title(
+            f"{tr['number']}: {tr['start']} -> {tr['end']}  (J = {st.cost:.0f})", fontsize=9
+        )
         ax.set_ylim(-1.15 * u_max, 1.15 * u_max)
         ax.grid(alpha=0.3)
     for ax in axes.ravel()[n:]:
