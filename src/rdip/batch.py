@@ -40,10 +40,11 @@ def _log(msg: str) -> None:
 
 
 def _solve_one(args) -> tuple[int, dict, object]:
-    tr, params, settings, key, verbose = args
-    result = solve_transition(
-        TransitionProblem(tr, params), settings, progress=_log if verbose else (lambda _m: None)
-    )
+    tr, params, settings, key, verbose, min_time = args
+    problem = TransitionProblem(tr, params)
+    if min_time:
+        problem = problem.minimum_time()
+    result = solve_transition(problem, settings, progress=_log if verbose else (lambda _m: None))
     return tr.number, build_sidecar(result, settings.as_dict(), key), result.sampled
 
 
@@ -55,6 +56,7 @@ def solve_transitions(
     workers: int = 1,
     verbose: bool = False,
     progress=_log,
+    min_time: bool = False,
 ) -> list[BatchItem]:
     """Solve (or take from the cache) every transition. Raises the first SolveError; what was
     solved before it stays in the cache. Returns the items in the given order."""
@@ -62,13 +64,13 @@ def solve_transitions(
     items: dict[int, BatchItem] = {}
     todo = []
     for tr in transitions:
-        key = cache_key(params, tr, settings.as_dict())
+        key = cache_key(params, tr, {**settings.as_dict(), "min_time": min_time})
         hit = cache_lookup(cache_dir, key, params, tr)
         if hit is not None:
             items[tr.number] = BatchItem(hit, True, 0.0)
             progress(f"transition {tr.label}: from cache (key {key})")
         else:
-            todo.append((tr, params, settings, key, verbose))
+            todo.append((tr, params, settings, key, verbose, min_time))
     with tempfile.TemporaryDirectory(prefix="rdip-solve-") as scratch:
         scratch = Path(scratch)
         for number, sidecar, sampled, elapsed in _run(todo, workers, progress):

@@ -232,7 +232,9 @@ def cmd_solve(args) -> int:
         f"({workers} worker(s), cache {cache or 'off'})",
         file=sys.stderr,
     )
-    items = solve_transitions(transitions, params, settings, cache, workers, args.verbose)
+    items = solve_transitions(
+        transitions, params, settings, cache, workers, args.verbose, min_time=args.min_time
+    )
     table = solve_table(items)
     print(table)
     if args.out:
@@ -264,6 +266,8 @@ def solve_table(items) -> str:
             (
                 m["transition"]["number"],
                 f"{m['transition']['start']} -> {m['transition']['end']}",
+                f"{m['transition']['T']:.3f}",
+                f"{m['transition']['T'] / m.get('catalogue_T', m['transition']['T']):.2f}",
                 f"{m['cost']:.2f}",
                 iters,
                 "cached" if it.from_cache else f"{m['pipeline_wall_time_s']:.2f}",
@@ -280,6 +284,8 @@ def solve_table(items) -> str:
         (
             "#",
             "transition",
+            "T [s]",
+            "T/T_cat",
             "J [rad^2/s^3]",
             "iter",
             "time [s]",
@@ -292,7 +298,7 @@ def solve_table(items) -> str:
             "status",
         ),
         rows,
-        left=(0, 1, 11),
+        left=(0, 1, 13),
     )
 
 
@@ -378,6 +384,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--cache", metavar="DIR", help="cache folder (default ~/.cache/rdip or $RDIP_CACHE)"
     )
     p.add_argument("--no-cache", action="store_true", help="always solve")
+    p.add_argument(
+        "--min-time",
+        action="store_true",
+        help="free T: minimise T + 1e-4 * integral u^2 under the same limits; the "
+        "table compares the shortest T with the catalogue's",
+    )
     p.add_argument("--verbose", action="store_true", help="log every solver step")
     p.set_defaults(func=cmd_solve)
     return parser

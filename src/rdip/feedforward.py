@@ -13,6 +13,7 @@ For one transition:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -109,12 +110,18 @@ def solve_transition(
     problem: TransitionProblem,
     settings: SolverSettings | None = None,
     progress: ProgressFn = _quiet,
+    guesses: tuple[tuple[str, Trajectory], ...] = (),
 ) -> FeedforwardResult:
-    """Run the pipeline for one transition. Raises SolveError when nothing verifies."""
+    """Run the pipeline for one transition. `guesses`: extra (label, trajectory) starting
+    points, e.g. a neighbouring or time-reversed solution (time is stretched to this T).
+    Raises SolveError when nothing verifies."""
     settings = settings or SolverSettings()
+    if problem.free_time and settings.backoff < 2e-3:
+        # Minimum-time inputs are bang-bang: the quadratic u overshoots more at the switches.
+        settings = dataclasses.replace(settings, backoff=2e-3)
     t_start = time.perf_counter()
     attempts: list[Attempt] = []
-    candidates = _explore(problem, settings, attempts, progress)
+    candidates = _explore(problem, settings, attempts, progress, guesses)
     if not candidates:
         raise SolveError(_failure_message(problem, attempts, "no coarse solve converged"))
     # Polish: every distinct motion is re-solved with the final transcription on the coarse
@@ -185,10 +192,21 @@ def _record(attempts, stage, guess, sol, verified=None, note=""):
     )
 
 
-def _explore(problem, settings, attempts, progress) -> list[tuple[CollocationSolution, str]]:
+def _explore(problem, settings, attempts, progress, guesses=()):
+    """Coarse solves from every start; returns the converged (solution, origin) pairs."""
     rng = np.random.default_rng([settings.seed, problem.transition.number])
     N = settings.n_coarse
     found = []
+    final = get_transcription(settings.final)
+    for label, traj in guesses:
+        guess, T_guess = _start_from(problem, traj, final, N)
+        sol = final.solve(problem, N, guess, T_guess, settings.max_iter, settings.backoff)
+        _record(attempts, "explore", label, sol)
+        progress(
+            f"{problem.label}: {final.name} N={N} from {label}: {sol.status} J={sol.energy:.2f}"
+        )
+        if sol.success:
+            found.append((sol, label))
     for name in settings.explore:
         tr = get_transcription(name)
         sol = tr.solve(
@@ -239,8 +257,8 @@ def _continuation(problem, tr, N, settings, attempts, progress):
         if not sol.success:
             continue
         traj = Trajectory.from_solution(sol, problem.params)
-        guess = resampled(traj, tr, N, problem.T)
-        sol = tr.solve(problem, N, guess, max_iter=settings.max_iter, backoff=settings.backoff)
+        guess, T_guess = _start_from(problem, traj, tr, N)
+        sol = tr.solve(problem, N, guess, T_guess, settings.max_iter, settings.backoff)
         _record(attempts, "rescue", label, sol)
         progress(f"{problem.label}: {tr.name} rescue by {label}: {sol.status}")
         if sol.success:
@@ -252,10 +270,11 @@ def _distinct(candidates, k, problem, separation: float = 0.2):
     """The k lowest-cost candidates that are different motions: their angle histories differ
     somewhere by more than `separation` [rad] (coarse costs of different transcriptions of the
     same motion differ, so costs alone cannot tell)."""
-    tq = np.linspace(0.0, problem.T, 101)
+    s = np.linspace(0.0, 1.0, 101)  # normalised time: free-time candidates differ in T
     chosen, shapes = [], []
-    for sol, origin in sorted(candidates, key=lambda c: c[0].energy):
-        shape = Trajectory.from_solution(sol, problem.params).state(tq)[:, :3]
+    for sol, origin in sorted(candidates, key=lambda c: c[0].cost):
+        traj = Trajectory.from_solution(sol, problem.params)
+        shape = traj.state(s * traj.T)[:, :3]
         if all(np.max(np.abs(shape - other)) > separation for other in shapes):
             chosen.append((sol, origin))
             shapes.append(shape)
@@ -278,17 +297,19 @@ def _first_fine_mesh(problem, candidates, settings) -> int:
     return _next_rung(settings, min(estimates) if estimates else settings.mesh_ladder[0])
 
 
+def _start_from(problem, traj, tr, N):
+    """A guess on tr's points from `traj`: stretched to the problem's T, or, for free time,
+    at the trajectory's own duration (which then is the T guess)."""
+    T = traj.T if problem.free_time else problem.T
+    return resampled(traj, tr, N, T), T
+
+
 def _polish(problem, sol, origin, settings, attempts):
     """Re-solve a coarse candidate with the final transcription on the same coarse mesh."""
     tr = get_transcription(settings.final)
     traj = Trajectory.from_solution(sol, problem.params)
-    out = tr.solve(
-        problem,
-        settings.n_coarse,
-        resampled(traj, tr, settings.n_coarse, problem.T),
-        max_iter=settings.max_iter,
-        backoff=settings.backoff,
-    )
+    guess, T_guess = _start_from(problem, traj, tr, settings.n_coarse)
+    out = tr.solve(problem, settings.n_coarse, guess, T_guess, settings.max_iter, settings.backoff)
     _record(attempts, "polish", origin, out)
     return out if out.success else None
 
@@ -296,15 +317,13 @@ def _polish(problem, sol, origin, settings, attempts):
 def _refine_step(problem, guess_traj, N, origin, settings, attempts, progress):
     """One Hermite-Simpson (or `settings.final`) solve on N segments, verified."""
     tr = get_transcription(settings.final)
-    guess = resampled(guess_traj, tr, N, problem.T)
+    guess, T_guess = _start_from(problem, guess_traj, tr, N)
     sol = tr.solve(
-        problem, N, guess, max_iter=settings.refine_max_iter, backoff=settings.backoff, warm=True
+        problem, N, guess, T_guess, settings.refine_max_iter, settings.backoff, warm=True
     )
     if not sol.success:  # the warm start stalled: start the barrier afresh from the same guess
         _record(attempts, "refine", origin, sol, False, "warm start stalled; retrying cold")
-        sol = tr.solve(
-            problem, N, guess, max_iter=2 * settings.refine_max_iter, backoff=settings.backoff
-        )
+        sol = tr.solve(problem, N, guess, T_guess, 2 * settings.refine_max_iter, settings.backoff)
     if not sol.success:
         _record(attempts, "refine", origin, sol, False, "solver failed")
         progress(f"{problem.label}: refine {origin} N={N}: {sol.status}")

@@ -117,6 +117,17 @@ class Trajectory:
             + (3 * s2**2 - 2 * s2) * f1
         )
 
+    def time_reversed(self, params: Params) -> Trajectory:
+        """The motion run backwards: x(T - t) with rates and int_theta negated, u kept. With no
+        friction it solves the reverse transition (the dynamics are time-reversible). The
+        interpolant kind is kept; the Hermite-Simpson midpoint inputs reverse with it."""
+        t = self.T - self.t[::-1]
+        x = self.x[::-1].copy()
+        x[:, 3:7] *= -1
+        x[:, 6] -= x[0, 6]  # int_theta restarts at 0: integral over the reversed path
+        u_mid = None if self.u_mid is None else self.u_mid[::-1].copy()
+        return Trajectory.from_knots(self.kind, t, x, self.u[::-1].copy(), params, u_mid)
+
     def sample(self, rate: float, params: Params) -> Trajectory:
         """The trajectory on a uniform grid of `rate` [Hz] from 0 to T (both included; the last
         step is shortened if T is not a multiple of 1/rate)."""

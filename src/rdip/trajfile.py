@@ -94,7 +94,9 @@ def build_sidecar(result, settings: dict, key: str) -> dict:
         "columns": HEADER.split(","),
         "units": ["s", "rad", "rad", "rad", "rad/s", "rad/s", "rad/s", "rad s", "rad/s^2"],
         "params": {"hash": p.content_hash(), "values": p.as_dict()},
-        "transition": transition_record(result.problem.transition),
+        "transition": transition_record(result.problem.transition.with_(T=sol.T)),
+        "mode": "minimum-time" if result.problem.free_time else "fixed-time",
+        "catalogue_T": result.problem.transition.T,
         "transcription": sol.transcription,
         "n_segments": sol.n_segments,
         "solver": {
