@@ -302,6 +302,57 @@ def solve_table(items) -> str:
     )
 
 
+# ---- rdip mesh-study ----------------------------------------------------------------------------
+
+
+def cmd_mesh_study(args) -> int:
+    from rdip.catalogue import load_catalogue
+    from rdip.guesses import straight_line
+    from rdip.ocp import TransitionProblem
+    from rdip.trajectory import Trajectory
+    from rdip.transcription import get_transcription
+    from rdip.verify import collocation_errors, knot_interval_errors, window_error
+
+    params = _load_params(args.params)
+    tr = load_catalogue(args.catalogue).get(args.transition)
+    problem = TransitionProblem(tr, params)
+    try:
+        sizes = [int(v) for v in args.N.split(",")]
+    except ValueError:
+        raise RdipError(f"--N must be a comma-separated list of integers, got {args.N!r}") from None
+    if any(n < 2 for n in sizes):
+        raise RdipError("--N values must be >= 2")
+    rows = []
+    for name in args.transcription or ("trapezoidal", "hermite-simpson"):
+        tc = get_transcription(name)
+        for n in sizes:
+            sol = tc.solve(problem, n, straight_line(problem, tc, n))
+            traj = Trajectory.from_solution(sol, params)
+            if sol.success:
+                dyn = float(knot_interval_errors(traj, problem)[:, :3].max())
+                coll = float(collocation_errors(traj, problem).max())
+                win = window_error(traj.sample(1000.0, params), problem, 0.010)
+                figs = f"{sol.energy:.3f} | {dyn:.2e} | {coll:.2e} | {win:.2e}"
+            else:
+                figs = "- | - | - | -"
+            rows.append(
+                f"| {name} | {n} | {sol.status} | {sol.iterations} | "
+                f"{sol.solve_time:.2f} | {figs} |"
+            )
+            print(rows[-1], file=sys.stderr)
+    print(
+        f"Transition {tr.label}, T = {tr.T:g} s, straight-line guess, IPOPT; parameters "
+        f"{params.content_hash()}.\n"
+    )
+    print(
+        "| transcription | N | status | iterations | solve time [s] | J | max knot-interval "
+        "angle error [rad] | max collocation error | max 10 ms window error [rad] |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    print("\n".join(rows))
+    return 0
+
+
 # ---- entry point --------------------------------------------------------------------------------
 
 
@@ -392,6 +443,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--verbose", action="store_true", help="log every solver step")
     p.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser(
+        "mesh-study",
+        help="cost and error of one transition versus N",
+        description="Solve one transition from the straight-line guess on several "
+        "meshes and print a Markdown table of cost, dynamics error, "
+        "collocation error and 10 ms window error (docs/feedforward.md).",
+    )
+    _add_params(p)
+    _add_catalogue(p)
+    p.add_argument("--transition", type=int, default=11, metavar="K")
+    p.add_argument("--N", default="25,50,100,200,400", help="comma-separated segment counts")
+    p.add_argument("--transcription", action="append", choices=("trapezoidal", "hermite-simpson"))
+    p.set_defaults(func=cmd_mesh_study)
     return parser
 
 

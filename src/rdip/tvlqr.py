@@ -1,0 +1,127 @@
+"""Time-varying LQ tracking along a feedforward trajectory (SPEC.md section 6).
+
+Sign convention everywhere: u = u*(t) - K(t) (x - x*(t)).
+
+Continuous: the differential Riccati equation
+    -P' = A'P + PA - P B R^-1 B' P + Q,   P(T) = H,   K(t) = R^-1 B(t)' P(t),
+integrated backwards (SciPy DOP853, rtol 1e-8) with A(t), B(t) the model's Jacobians on the
+trajectory's transcription-consistent interpolant; K sampled at 1 kHz.
+
+Discrete (what the 1 kHz controller runs): on the grid t_k = k dt, the exact ZOH discretisation
+(A_d,k, B_d,k) of the Jacobians at the interval midpoint, and the recursion
+    P_k = Q dt + A_d' P_k+1 A_d - A_d' P_k+1 B_d (R dt + B_d' P_k+1 B_d)^-1 B_d' P_k+1 A_d,
+    K_k = (R dt + B_d' P_k+1 B_d)^-1 B_d' P_k+1 A_d,   P_M = H_d.
+Default H: the hold LQR's Riccati matrix at the target equilibrium (continuous P_c for the DRE,
+discrete P_d for the recursion), so the hand-over to the hold is smooth.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm
+
+from rdip.model import NX, linearize
+from rdip.params import Params
+from rdip.trajectory import Trajectory
+
+Q_TRACK = np.diag([1.0, 300.0, 500.0, 1.0, 1.0, 1.0, 1.0])
+R_TRACK = np.array([[1.0]])
+
+
+def zoh_batch(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH of stacked systems: A (M, n, n), B (M, n, m) -> A_d, B_d of the same shapes."""
+    M, n, m = B.shape
+    blk = np.zeros((M, n + m, n + m))
+    blk[:, :n, :n], blk[:, :n, n:] = A, B
+    E = expm(blk * dt)
+    return E[:, :n, :n], E[:, :n, n:]
+
+
+@dataclass(frozen=True)
+class TrackingDesign:
+    """Gains along one transition on the grid t_k = k dt, k = 0..M (M = T / dt).
+
+    K_d: (M, 7) discrete gains for the interval [t_k, t_k+1); Ad: (M, 7, 7); Bd: (M, 7);
+    P_d_max_eig: (M+1,) largest eigenvalue of the discrete P_k. K_c: (M+1, 7) continuous gains at
+    t_k (None when not computed); P_c_max_eig likewise."""
+
+    dt: float
+    t: np.ndarray
+    K_d: np.ndarray
+    Ad: np.ndarray
+    Bd: np.ndarray
+    P_d_max_eig: np.ndarray
+    K_c: np.ndarray | None
+    P_c_max_eig: np.ndarray | None
+
+    def spikes(self) -> dict:
+        """Where the gains peak: max |K| and max eig P over t, with their times [s]."""
+        kd = np.abs(self.K_d).max(axis=1)
+        out = {"max_abs_K_d": float(kd.max()), "t_max_abs_K_d": float(self.t[int(kd.argmax())]),
+               "max_eig_P_d": float(self.P_d_max_eig.max()),
+               "t_max_eig_P_d": float(self.t[int(self.P_d_max_eig.argmax())])}
+        if self.K_c is not None:
+            kc = np.abs(self.K_c).max(axis=1)
+            out.update({"max_abs_K_c": float(kc.max()), "t_max_abs_K_c": float(self.t[int(kc.argmax())]),
+                        "max_eig_P_c": float(self.P_c_max_eig.max())})
+        return out
+
+
+def discrete_tracking(traj: Trajectory, params: Params, H_d: np.ndarray, dt: float = 1e-3,
+                      Q: np.ndarray = Q_TRACK, R: np.ndarray = R_TRACK):
+    """The discrete recursion; returns (t (M+1,), K (M, 7), Ad, Bd, max eig P (M+1,))."""
+    M = int(round(traj.T / dt))
+    t = np.minimum(np.arange(M + 1) * dt, traj.T)
+    mid = (np.arange(M) + 0.5) * dt
+    A, B = linearize(traj.state(mid), traj.input(mid), params)
+    Ad, Bd = zoh_batch(A, B, dt)
+    Qd, Rd = Q * dt, R * dt
+    P = H_d.copy()
+    K = np.empty((M, NX))
+    eig = np.empty(M + 1)
+    eig[M] = np.linalg.eigvalsh(P)[-1]
+    for k in range(M - 1, -1, -1):
+        a, b = Ad[k], Bd[k]
+        PB = P @ b
+        S = Rd + b.T @ PB
+        Kk = np.linalg.solve(S, PB.T @ a)
+        P = Qd + a.T @ P @ a - a.T @ PB @ Kk
+        P = 0.5 * (P + P.T)
+        K[k] = Kk[0]
+        eig[k] = np.linalg.eigvalsh(P)[-1]
+    return t, K, Ad, Bd[:, :, 0], eig
+
+
+def continuous_tracking(traj: Trajectory, params: Params, H: np.ndarray, t_out: np.ndarray,
+                        Q: np.ndarray = Q_TRACK, R: np.ndarray = R_TRACK, rtol: float = 1e-8):
+    """Integrate the DRE backwards; returns (K (len(t_out), 7), max eig P (len(t_out),))."""
+    Rinv = np.linalg.inv(R)
+
+    def rhs(t, p):
+        P = p.reshape(NX, NX)
+        A, B = linearize(traj.state([t])[0], traj.input([t])[0], params)
+        dP = -(A.T @ P + P @ A - P @ B @ Rinv @ B.T @ P + Q)
+        return dP.ravel()
+
+    sol = solve_ivp(rhs, (traj.T, 0.0), H.ravel(), method="DOP853", rtol=rtol, atol=1e-8,
+                    t_eval=t_out[::-1], dense_output=False)
+    if not sol.success:
+        raise RuntimeError(f"differential Riccati integration failed: {sol.message}")
+    Ps = sol.y.T[::-1].reshape(-1, NX, NX)
+    _, B = linearize(traj.state(t_out), traj.input(t_out), params)
+    K = np.einsum("ij,kjl,kln->kn", Rinv, np.transpose(B, (0, 2, 1)), Ps)
+    eig = np.linalg.eigvalsh(0.5 * (Ps + np.transpose(Ps, (0, 2, 1))))[:, -1]
+    return K, eig
+
+
+def design_tracking(traj: Trajectory, params: Params, H_c: np.ndarray, H_d: np.ndarray,
+                    dt: float = 1e-3, continuous: bool = True) -> TrackingDesign:
+    """Both designs along `traj` (the knot interpolant). `continuous=False` skips the DRE."""
+    t, K_d, Ad, Bd, eig_d = discrete_tracking(traj, params, H_d, dt)
+    K_c = eig_c = None
+    if continuous:
+        K_c, eig_c = continuous_tracking(traj, params, H_c, t)
+    return TrackingDesign(dt, t, K_d, Ad, Bd, eig_d, K_c, eig_c)
