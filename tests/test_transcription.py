@@ -54,7 +54,11 @@ def double_integrator() -> ca.Function:
     u = ca.SX.sym("u")
     p = ca.SX.sym("p", NP)  # unused, but part of the signature the transcriptions call
     return ca.Function(
-        "double_integrator", [x, u, p], [ca.vertcat(x[3], 0, 0, u, 0, 0, x[0])], ["x", "u", "p"], ["xdot"]
+        "double_integrator",
+        [x, u, p],
+        [ca.vertcat(x[3], 0, 0, u, 0, 0, x[0])],
+        ["x", "u", "p"],
+        ["xdot"],
     )
 
 
@@ -326,12 +330,16 @@ def test_the_decision_vector_layout_is_the_documented_one(double_integrator, tr)
 
 @pytest.mark.xfail(
     strict=True,
-    reason="src bug: the NLP makes the fixed boundary variables parameters (IPOPT's default "
-    "fixed_variable_treatment), so a state with zero dynamics and both ends fixed leaves N "
-    "defect rows on N-1 free values: linearly dependent equality constraints, and IPOPT stops "
-    "at iteration 1 (Restoration_Failed / Infeasible_Problem_Detected) on a feasible convex QP",
+    reason="src bug: Transcription.solve leaves IPOPT's fixed_variable_treatment at "
+    "make_parameter, so the fixed boundary values drop out of the NLP; a state with zero "
+    "dynamics and both ends fixed then has N defect rows on N-1 free values (one linearly "
+    "dependent row per such state), and IPOPT stops at iteration 1 (Restoration_Failed; "
+    "Infeasible_Problem_Detected at HS N=3) on this feasible convex QP. "
+    "ipopt.fixed_variable_treatment=relax_bounds solves it",
 )
-@pytest.mark.parametrize(("tr", "N"), [(HermiteSimpson(), 5), (Trapezoidal(), 12)], ids=["hs5", "trap12"])
+@pytest.mark.parametrize(
+    ("tr", "N"), [(HermiteSimpson(), 5), (Trapezoidal(), 12)], ids=["hs5", "trap12"]
+)
 def test_degenerate_problem_solves_on_every_mesh(double_integrator, tr, N):
     """The double integrator's frozen pendulum states (alpha' = beta' = alpha_dot' = beta_dot' =
     0, fixed to 0 at both ends) make the defect Jacobian rank-deficient. The problem is feasible

@@ -202,7 +202,7 @@ def _settings_from_args(args):
         explore=explore,
         final=final,
         starts=args.starts,
-        seed=args.seed,
+        seed=getattr(args, "seed_solver", args.seed),
         sample_rate=args.sample_rate,
         tol=Tolerances(dynamics_tol=args.tol),
     )
@@ -300,6 +300,54 @@ def solve_table(items) -> str:
         rows,
         left=(0, 1, 13),
     )
+
+
+# ---- rdip run ------------------------------------------------------------------------------------
+
+
+def cmd_run(args) -> int:
+    from rdip.batch import default_workers
+    from rdip.catalogue import load_catalogue
+    from rdip.plant import get_profile
+    from rdip.runner import run_tour, summary_text, write_run
+    from rdip.trajfile import default_cache_dir
+
+    params = _load_params(args.params)
+    cat = load_catalogue(args.catalogue)
+    try:
+        profile = get_profile(args.profile)
+    except ValueError as e:
+        raise RdipError(str(e)) from None
+    settings = _settings_from_args(args)
+    cache = None if args.no_cache else Path(args.cache or default_cache_dir())
+    workers = args.workers or default_workers()
+
+    def say(msg):
+        print(msg, file=sys.stderr, flush=True)
+
+    say(
+        f"rdip run: {len(cat)} transitions, profile '{profile.name}', seed {args.seed}, "
+        f"parameters {params.content_hash()}"
+    )
+    res = run_tour(
+        params,
+        cat,
+        profile,
+        args.seed,
+        settings,
+        cache,
+        workers,
+        continuous_gains=not args.no_continuous_gains,
+        progress=say,
+    )
+    out = Path(args.out)
+    write_run(out, res)
+    print(summary_text(res))
+    print(
+        f"wrote the run record to {out} (experiment.csv, summary.json, figure11_tour.png, "
+        f"figure10_gains.png, trajectories, gains, parameters)"
+    )
+    return 0 if res.success else 1
 
 
 # ---- rdip mesh-study ----------------------------------------------------------------------------
@@ -443,6 +491,34 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--verbose", action="store_true", help="log every solver step")
     p.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser(
+        "run",
+        help="the full 12-transition experiment on the simulated rig",
+        description="Solve (or take from the cache) the 12 trajectories, design "
+        "the hold LQR and TVLQR gains, fly the 65 s tour at 1 kHz on "
+        "the simulated rig and write the complete run record to --out "
+        "(experiment.csv, summary.json, figures 10 and 11, trajectories, "
+        "gains, parameters). Exit code 1 if a transition fails.",
+    )
+    _add_params(p)
+    _add_catalogue(p)
+    p.add_argument("--out", metavar="DIR", required=True, help="run folder (complete or absent)")
+    p.add_argument("--profile", default="rig", help="plant profile: rig (default) or ideal")
+    p.add_argument("--seed", type=int, default=1, help="seed of the plant's parameter mismatch")
+    p.add_argument(
+        "--no-continuous-gains",
+        action="store_true",
+        help="skip the continuous Riccati integration (used only for comparison)",
+    )
+    p.add_argument("--sample-rate", type=float, default=1000.0, help=argparse.SUPPRESS)
+    p.add_argument("--tol", type=float, default=5e-5, help=argparse.SUPPRESS)
+    p.add_argument("--transcription", action="append", help=argparse.SUPPRESS)
+    p.add_argument("--starts", type=int, default=5, help="seeded extra starts per transition")
+    p.add_argument("--workers", type=int, default=0, help="parallel processes (default: cores)")
+    p.add_argument("--cache", metavar="DIR", help="trajectory cache (default ~/.cache/rdip)")
+    p.add_argument("--no-cache", action="store_true", help="always solve")
+    p.set_defaults(func=cmd_run, seed_solver=0)
 
     p = sub.add_parser(
         "mesh-study",

@@ -27,8 +27,13 @@ from rdip.schedule import NE, Schedule
 class TransitionController:
     """Runs the schedule: hold, transition, hold, ... (SPEC.md section 7)."""
 
-    def __init__(self, schedule: Schedule, delay_steps: int = 1, theta_margin: float = 0.3,
-                 neighbourhood: float = 1.0):
+    def __init__(
+        self,
+        schedule: Schedule,
+        delay_steps: int = 1,
+        theta_margin: float = 0.3,
+        neighbourhood: float = 1.0,
+    ):
         if delay_steps not in (0, 1):
             raise ValueError(f"delay_steps: expected 0 or 1, got {delay_steps}")
         self.schedule = schedule
@@ -72,13 +77,17 @@ class TransitionController:
         self.x_ref = x_ref
         self.x_est = x_ref + full
         if abs(y[0]) > ph.theta_max + self.theta_margin:
-            return self._fault(f"{ph.label}: |theta| = {abs(y[0]):.3f} rad exceeds the limit "
-                               f"{ph.theta_max:g} rad + margin {self.theta_margin:g} rad")
+            return self._fault(
+                f"{ph.label}: |theta| = {abs(y[0]):.3f} rad exceeds the limit "
+                f"{ph.theta_max:g} rad + margin {self.theta_margin:g} rad"
+            )
         far = np.abs(dy[1:3])
         if far.max() > self.neighbourhood:
             which = "pendulum 1 (alpha)" if far[0] >= far[1] else "pendulum 2 (beta)"
-            return self._fault(f"{ph.label}: {which} is {far.max():.2f} rad from its reference "
-                               f"(> {self.neighbourhood:g} rad)")
+            return self._fault(
+                f"{ph.label}: {which} is {far.max():.2f} rad from its reference "
+                f"(> {self.neighbourhood:g} rad)"
+            )
         if self.delay_steps == 0:
             u = float(np.clip(u_ref - K @ full, -ph.u_max, ph.u_max))
             nxt = Ad @ full + Bd * (u - u_ref)
@@ -87,7 +96,7 @@ class TransitionController:
             phn, jn = self.schedule.at(k + 1)
             if phn is not ph:
                 nxt[NE] = 0.0  # the next phase restarts the integral
-            xn_ref, un_ref = phn.ref(jn)
+            _, un_ref = phn.ref(jn)
             Kn = phn.gains(jn)[0]
             u = float(np.clip(un_ref - Kn @ nxt, -phn.u_max, phn.u_max))
             self._u_next = u

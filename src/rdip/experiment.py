@@ -39,8 +39,13 @@ class ExperimentLog:
     fault_reason: str | None
 
 
-def run_experiment(schedule: Schedule, plant: SimulatedRig, controller: TransitionController,
-                   profile: PlantProfile, progress=None) -> ExperimentLog:
+def run_experiment(
+    schedule: Schedule,
+    plant: SimulatedRig,
+    controller: TransitionController,
+    profile: PlantProfile,
+    progress=None,
+) -> ExperimentLog:
     """Run every step of the schedule. `progress(k, n)` is called about every simulated second."""
     n = schedule.n_steps
     t = np.arange(n) * schedule.dt
@@ -92,16 +97,20 @@ def transition_metrics(log: ExperimentLog, schedule: Schedule, cycle: float = 5.
         end_err = wrap_angle(log.x_true[last, 1:3] - target)
         faulted = first_fault is not None and first_fault < cycle_end
         ok = bool(np.all(np.abs(end_err) < SUCCESS_TOL)) and not faulted
-        out.append({
-            "number": ph.transition, "start_s": a * dt, "duration_s": ph.n * dt,
-            "success": ok,
-            "max_abs_alpha_error_rad": float(np.abs(err[a:b, 0]).max()),
-            "max_abs_beta_error_rad": float(np.abs(err[a:b, 1]).max()),
-            "end_of_cycle_alpha_error_rad": float(abs(end_err[-1, 0])),
-            "end_of_cycle_beta_error_rad": float(abs(end_err[-1, 1])),
-            "last_second_max_error_rad": float(np.abs(end_err).max()),
-            "peak_abs_theta_rad": float(np.abs(log.x_true[a:cycle_end, 0]).max()),
-            "peak_abs_u": float(np.abs(log.u[a:cycle_end]).max()),
-            "faulted": faulted,
-        })
+        out.append(
+            {
+                "number": ph.transition,
+                "start_s": a * dt,
+                "duration_s": ph.n * dt,
+                "success": ok,
+                "max_abs_alpha_error_rad": float(np.abs(err[a:b, 0]).max()),
+                "max_abs_beta_error_rad": float(np.abs(err[a:b, 1]).max()),
+                "end_of_cycle_alpha_error_rad": float(abs(end_err[-1, 0])),
+                "end_of_cycle_beta_error_rad": float(abs(end_err[-1, 1])),
+                "last_second_max_error_rad": float(np.abs(end_err).max()),
+                "peak_abs_theta_rad": float(np.abs(log.x_true[a:cycle_end, 0]).max()),
+                "peak_abs_u": float(np.abs(log.u[a:cycle_end]).max()),
+                "faulted": faulted,
+            }
+        )
     return out

@@ -51,8 +51,13 @@ class HoldDesign:
     dt: float
 
 
-def design_hold(ep: Equilibrium, params: Params | None = None, Q: np.ndarray = Q_HOLD,
-                R: np.ndarray = R_HOLD, dt: float = DT) -> HoldDesign:
+def design_hold(
+    ep: Equilibrium,
+    params: Params | None = None,
+    Q: np.ndarray = Q_HOLD,
+    R: np.ndarray = R_HOLD,
+    dt: float = DT,
+) -> HoldDesign:
     """Continuous and discrete infinite-horizon LQR on the 7-state linearisation at `ep`."""
     A, B = linearize(ep.state[:NX], 0.0, params)
     P_c = solve_continuous_are(A, B, Q, R)
@@ -61,8 +66,18 @@ def design_hold(ep: Equilibrium, params: Params | None = None, Q: np.ndarray = Q
     Qd, Rd = Q * dt, R * dt
     P_d = solve_discrete_are(Ad, Bd, Qd, Rd)
     K_d = np.linalg.solve(Rd + Bd.T @ P_d @ Bd, Bd.T @ P_d @ Ad)
-    return HoldDesign(ep, A, B, K_c, P_c, K_d, P_d, np.linalg.eigvals(A - B @ K_c),
-                      np.linalg.eigvals(Ad - Bd @ K_d), dt)
+    return HoldDesign(
+        ep,
+        A,
+        B,
+        K_c,
+        P_c,
+        K_d,
+        P_d,
+        np.linalg.eigvals(A - B @ K_c),
+        np.linalg.eigvals(Ad - Bd @ K_d),
+        dt,
+    )
 
 
 def loop_margins(design: HoldDesign, n_freq: int = 6000) -> dict:
@@ -78,5 +93,9 @@ def loop_margins(design: HoldDesign, n_freq: int = 6000) -> dict:
     crossings = np.flatnonzero(np.diff(np.sign(mag - 1)))
     pms = [(180 - abs(np.degrees(np.angle(L[i]))), w[i]) for i in crossings]
     pm, wc = min(pms) if pms else (float("inf"), float("nan"))
-    return {"min_return_difference": float(np.abs(1 + L).min()), "phase_margin_deg": float(pm),
-            "crossover_rad_s": float(wc), "delay_margin_s": float(np.radians(pm) / wc)}
+    return {
+        "min_return_difference": float(np.abs(1 + L).min()),
+        "phase_margin_deg": float(pm),
+        "crossover_rad_s": float(wc),
+        "delay_margin_s": float(np.radians(pm) / wc),
+    }

@@ -48,8 +48,9 @@ class PlantProfile:
 
 PROFILES = {
     "ideal": PlantProfile("ideal"),
-    "rig": PlantProfile("rig", quantise=True, delay_steps=1, lag=0.003, accel_limit=120.0,
-                        mismatch=0.03),
+    "rig": PlantProfile(
+        "rig", quantise=True, delay_steps=1, lag=0.003, accel_limit=120.0, mismatch=0.03
+    ),
 }
 
 
@@ -57,7 +58,9 @@ def get_profile(name: str) -> PlantProfile:
     try:
         return PROFILES[name]
     except KeyError:
-        raise ValueError(f"unknown profile {name!r} (expected one of {', '.join(PROFILES)})") from None
+        raise ValueError(
+            f"unknown profile {name!r} (expected one of {', '.join(PROFILES)})"
+        ) from None
 
 
 def perturbed_params(params: Params, fraction: float, rng: np.random.Generator) -> Params:
@@ -68,8 +71,10 @@ def perturbed_params(params: Params, fraction: float, rng: np.random.Generator) 
     from rdip.errors import ParamsError
 
     for _ in range(1000):
-        values = {n: v * (1 + rng.uniform(-fraction, fraction)) if n != "g" else v
-                  for n, v in params.as_dict().items()}
+        values = {
+            n: v * (1 + rng.uniform(-fraction, fraction)) if n != "g" else v
+            for n, v in params.as_dict().items()
+        }
         try:
             return Params(**values)
         except ParamsError:
@@ -105,8 +110,9 @@ def _step_function(substeps: int, with_lag: bool) -> ca.Function:
 class SimulatedRig:
     """The plant. `state` (7,) true state; `u_actual` what the arm really accelerates at."""
 
-    def __init__(self, params: Params, profile: PlantProfile, x0: np.ndarray,
-                 rng: np.random.Generator):
+    def __init__(
+        self, params: Params, profile: PlantProfile, x0: np.ndarray, rng: np.random.Generator
+    ):
         self.params = params
         self.profile = profile
         self.rng = rng
@@ -143,5 +149,3 @@ class SimulatedRig:
 def with_profile_params(params: Params, profile: PlantProfile, rng: np.random.Generator) -> Params:
     """The plant's own parameters under the profile's mismatch."""
     return perturbed_params(params, profile.mismatch, rng)
-
-

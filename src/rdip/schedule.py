@@ -25,7 +25,6 @@ from scipy.linalg import solve_discrete_are
 from rdip.catalogue import Catalogue, Transition
 from rdip.equilibria import Equilibrium
 from rdip.lqr import DT, design_hold, zoh
-from rdip.model import NX
 from rdip.params import Params
 from rdip.plant import ENCODER_CPR
 from rdip.trajectory import Trajectory
@@ -103,12 +102,26 @@ class Schedule:
         return ph, k - ph.start
 
 
-def _hold_phase(ep: Equilibrium, x_ref: np.ndarray, start: int, n: int, hold, V, W, u_max,
-                theta_max) -> Phase:
+def _hold_phase(
+    ep: Equilibrium, x_ref: np.ndarray, start: int, n: int, hold, V, W, u_max, theta_max
+) -> Phase:
     Ad, Bd = zoh(hold.A, hold.B, DT)
     L = steady_kalman(Ad[:NE, :NE], W, V)
-    return Phase("hold", start, n, ep, None, x_ref[None, :], np.zeros(1), hold.K_d,
-                 Ad[None], Bd[:, 0][None], L[None], u_max, theta_max)
+    return Phase(
+        "hold",
+        start,
+        n,
+        ep,
+        None,
+        x_ref[None, :],
+        np.zeros(1),
+        hold.K_d,
+        Ad[None],
+        Bd[:, 0][None],
+        L[None],
+        u_max,
+        theta_max,
+    )
 
 
 def steady_kalman(Ad: np.ndarray, W: np.ndarray, V: np.ndarray) -> np.ndarray:
@@ -131,11 +144,20 @@ def tracking_kalman(Ad: np.ndarray, W: np.ndarray, V: np.ndarray, S0: np.ndarray
     return L
 
 
-def build_schedule(catalogue: Catalogue, trajectories: dict[int, Trajectory], params: Params,
-                   quantised: bool = True, noise_std: float = 0.0, first_start: float = 5.0,
-                   cycle: float = 5.0, dt: float = DT) -> Schedule:
+def build_schedule(
+    catalogue: Catalogue,
+    trajectories: dict[int, Trajectory],
+    params: Params,
+    quantised: bool = True,
+    noise_std: float = 0.0,
+    first_start: float = 5.0,
+    cycle: float = 5.0,
+    dt: float = DT,
+    designs: dict | None = None,
+) -> Schedule:
     """Phases for the whole tour; `trajectories[number]` is each transition's knot trajectory
-    (its transcription-consistent interpolant feeds the gain design)."""
+    (its transcription-consistent interpolant feeds the gain design). `designs`: precomputed
+    `TrackingDesign`s by transition number (else the discrete recursion runs here)."""
     V, W = measurement_noise(quantised, noise_std), process_noise()
     holds = {}
 
@@ -153,21 +175,42 @@ def build_schedule(catalogue: Catalogue, trajectories: dict[int, Trajectory], pa
     u_max = trs[0].limits.u_max
     for i, tr in enumerate(trs):
         k_start = int(round((first_start + cycle * i) / dt))
-        phases.append(_hold_phase(ep, x_hold, k, k_start - k, hold_of(ep), V, W, u_max,
-                                  tr.limits.theta_max))
+        phases.append(
+            _hold_phase(ep, x_hold, k, k_start - k, hold_of(ep), V, W, u_max, tr.limits.theta_max)
+        )
         traj = trajectories[tr.number]
         hd = hold_of(tr.end)
-        t, K, Ad, Bd, _ = discrete_tracking(traj, params, hd.P_d, dt)
+        if designs is not None and tr.number in designs:
+            d = designs[tr.number]
+            t, K, Ad, Bd = d.t, d.K_d, d.Ad, d.Bd
+        else:
+            t, K, Ad, Bd, _ = discrete_tracking(traj, params, hd.P_d, dt)
         n = K.shape[0]
         Ad_h, _ = zoh(hold_of(tr.start).A, hold_of(tr.start).B, dt)
         S0 = _steady_prior(Ad_h[:NE, :NE], W, V)
         L = tracking_kalman(Ad[:, :NE, :NE], W, V, S0)
-        phases.append(Phase("transition", k_start, n, tr.end, tr.number, traj.state(t),
-                            traj.input(t), K, Ad, Bd, L, tr.limits.u_max, tr.limits.theta_max))
+        phases.append(
+            Phase(
+                "transition",
+                k_start,
+                n,
+                tr.end,
+                tr.number,
+                traj.state(t),
+                traj.input(t),
+                K,
+                Ad,
+                Bd,
+                L,
+                tr.limits.u_max,
+                tr.limits.theta_max,
+            )
+        )
         k = k_start + n
         ep, x_hold, u_max = tr.end, tr.xT.copy(), tr.limits.u_max
-    phases.append(_hold_phase(ep, x_hold, k, n_total - k, hold_of(ep), V, W, u_max,
-                              trs[-1].limits.theta_max))
+    phases.append(
+        _hold_phase(ep, x_hold, k, n_total - k, hold_of(ep), V, W, u_max, trs[-1].limits.theta_max)
+    )
     index = np.empty(n_total, dtype=np.int32)
     for i, ph in enumerate(phases):
         index[ph.start : ph.start + ph.n] = i

@@ -1,0 +1,217 @@
+"""The feedforward pipeline: a clear error when a transition is infeasible (library and CLI), time
+reversibility without friction, and what a result on a real transition guarantees."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rdip.catalogue import load_catalogue
+from rdip.cli import main
+from rdip.feedforward import SolveError, SolverSettings, solve_transition
+from rdip.ocp import TransitionProblem
+from rdip.params import Params
+from rdip.trajectory import Trajectory
+from rdip.verify import Tolerances, limit_use, verify
+
+FAST = SolverSettings(starts=1)
+
+
+@pytest.fixture(scope="module")
+def catalogue():
+    return load_catalogue()
+
+
+def simpson_energy(traj) -> float:
+    """integral u^2 dt of a Hermite-Simpson trajectory by its own (Simpson) quadrature."""
+    h = np.diff(traj.t)
+    return float(np.sum(h / 6 * (traj.u[:-1] ** 2 + 4 * traj.u_mid**2 + traj.u[1:] ** 2)))
+
+
+# ---- (a) infeasible: a clear error ---------------------------------------------------------------
+
+
+def test_an_infeasible_transition_raises_a_clear_solve_error(catalogue):
+    """Transition 11 in 0.3 s: swinging both pendulums up takes far more than |u| <= 50 allows."""
+    problem = TransitionProblem(catalogue.get(11).with_(T=0.3))
+    with pytest.raises(SolveError) as info:
+        solve_transition(problem, FAST)
+    msg = str(info.value)
+    assert "\n" not in msg
+    assert msg.startswith("transition 11: EP0 -> EP3 (T = 0.3 s")
+    for limit in ("|theta| <= 1.5 rad", "|theta_dot| <= 7 rad/s", "|u| <= 50 rad/s^2"):
+        assert limit in msg
+    active = re.search(r"active limits: (.*?)\. Try", msg)
+    assert active, msg
+    assert re.search(r"\bu \(in \d+ of \d+ solves\)", active.group(1)), msg
+    assert "IPOPT:" in msg
+    assert "Try a longer T" in msg and "wider limits" in msg
+
+
+def write_catalogue(path: Path, T: float) -> Path:
+    path.write_text(
+        "schema = 1\n"
+        'name = "too fast"\n\n'
+        "[[transition]]\n"
+        "number = 11\n"
+        'start = "EP0"\n'
+        'end = "EP3"\n'
+        f"T = {T}\n"
+        "theta_max = 1.5\n"
+        "theta_dot_max = 7.0\n"
+        "u_max = 50.0\n"
+    )
+    return path
+
+
+def test_the_cli_reports_an_infeasible_transition_and_writes_nothing(tmp_path, capsys):
+    cat = write_catalogue(tmp_path / "fast.toml", 0.3)
+    out = tmp_path / "out"
+    rc = main(
+        [
+            "solve",
+            "--catalogue",
+            str(cat),
+            "--transition",
+            "11",
+            "--out",
+            str(out),
+            "--no-cache",
+            "--workers",
+            "1",
+        ]
+    )
+    stdout, stderr = capsys.readouterr()
+    assert rc == 2
+    assert "Traceback" not in stderr
+    errors = [ln for ln in stderr.splitlines() if ln.startswith("rdip: error:")]
+    assert len(errors) == 1, stderr
+    assert stderr.rstrip("\n").splitlines()[-1] == errors[0]
+    line = errors[0]
+    assert line.startswith("rdip: error: transition 11: EP0 -> EP3 (T = 0.3 s")
+    assert "active limits: u" in line and "Try a longer T" in line
+    assert stdout == ""
+    assert not out.exists()
+    # no staging folder left behind either
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fast.toml"]
+
+
+# ---- (b) time reversibility ---------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def frictionless():
+    return Params().replace(c1=0.0, c2=0.0)
+
+
+@pytest.fixture(scope="module")
+def forward(catalogue, frictionless):
+    """Transition 11 (EP0 -> EP3, T = 2.5 s) without friction."""
+    result = solve_transition(TransitionProblem(catalogue.get(11), frictionless), FAST)
+    assert result.verification.passed
+    return result
+
+
+def test_reversal_twice_is_the_identity(forward, frictionless):
+    traj = forward.trajectory
+    back = traj.time_reversed(frictionless).time_reversed(frictionless)
+    np.testing.assert_allclose(back.t, traj.t, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(back.x, traj.x, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(back.u, traj.u)
+    np.testing.assert_array_equal(back.u_mid, traj.u_mid)
+
+
+def test_the_reversed_solution_solves_the_reverse_transition(catalogue, forward, frictionless):
+    tr11, tr12 = catalogue.get(11), catalogue.get(12)
+    assert (tr12.start, tr12.end, tr12.T) == (tr11.end, tr11.start, tr11.T)
+    # Transition 12 allows |theta_dot| <= 8 rad/s, 11 only 7: 11's limits are inside 12's.
+    assert tr12.limits.theta_dot_max >= tr11.limits.theta_dot_max
+    problem12 = TransitionProblem(tr12, frictionless)
+    rev = forward.trajectory.time_reversed(frictionless)
+    np.testing.assert_allclose(rev.state(rev.t[:1])[0], tr12.x0, atol=1e-12)
+    v = verify(rev, problem12, Tolerances(), rev.sample(1000.0, frictionless))
+    assert v.passed, v.reasons
+    assert v.window_error is not None
+    # The same cost: u is the same function of time run backwards.
+    assert simpson_energy(rev) == pytest.approx(forward.cost, rel=1e-12)
+    assert simpson_energy(forward.trajectory) == pytest.approx(forward.cost, rel=1e-12)
+    # The check can tell: the same knots reversed without negating the rates and int_theta
+    # meet every boundary condition (the rates are zero there) but not the dynamics.
+    naive = Trajectory.from_knots(
+        "hermite-simpson",
+        rev.t,
+        forward.trajectory.x[::-1],
+        rev.u,
+        frictionless,
+        rev.u_mid,
+    )
+    v_naive = verify(naive, problem12)
+    assert v_naive.bc_error <= 1e-12
+    assert not v_naive.passed
+    assert any(r.startswith("dynamics error") for r in v_naive.reasons)
+
+
+def test_solving_the_reverse_transition_costs_no_more(catalogue, forward, frictionless):
+    problem12 = TransitionProblem(catalogue.get(12), frictionless)
+    rev = forward.trajectory.time_reversed(frictionless)
+    result = solve_transition(problem12, FAST, guesses=(("reversed 11", rev),))
+    assert result.verification.passed, result.verification.reasons
+    assert result.cost <= forward.cost * (1 + 1e-5)
+    # The reversed guess was tried and converged on the coarse mesh.
+    from_guess = [a for a in result.attempts if a.guess == "reversed 11"]
+    assert from_guess and from_guess[0].status == "Solve_Succeeded"
+    # The two optima are the same motion: costs agree closely (measured 8e-7 relative).
+    assert result.cost == pytest.approx(forward.cost, rel=1e-4)
+
+
+# ---- (c) a real transition ----------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def result7(catalogue):
+    return solve_transition(TransitionProblem(catalogue.get(7)), FAST)
+
+
+def test_a_pipeline_result_is_verified_and_within_its_limits(result7):
+    r = result7
+    problem = r.problem
+    for traj in (r.trajectory, r.sampled):
+        assert np.max(np.abs(traj.x[0] - problem.x0)) <= 1e-8
+        assert np.max(np.abs(traj.x[-1] - problem.xT)) <= 1e-8
+        assert traj.t[0] == 0.0 and traj.t[-1] == pytest.approx(problem.T, abs=1e-12)
+    v = r.verification
+    assert v.passed and v.reasons == ()
+    assert set(v.limit_use) >= {"theta", "theta_dot", "u"}
+    assert all(use <= 100.0 for use in v.limit_use.values()), v.limit_use
+    # The figures are reproducible from the trajectory alone.
+    again = verify(r.trajectory, problem, Tolerances(), r.sampled)
+    assert again.passed
+    assert again.limit_use == limit_use(r.trajectory, problem) == v.limit_use
+    assert again.window_error == v.window_error <= 1e-4
+    # The sampled file stays within the limits too (on its own, denser grid).
+    lim = problem.limits
+    assert np.max(np.abs(r.sampled.x[:, 0])) <= lim.theta_max
+    assert np.max(np.abs(r.sampled.x[:, 3])) <= lim.theta_dot_max
+    assert np.max(np.abs(r.sampled.u)) <= lim.u_max
+    assert r.solution.success and r.solution.transcription == "hermite-simpson"
+    assert r.cost == r.solution.energy > 0
+
+
+def test_kept_explains_the_choice(result7):
+    r = result7
+    m = re.match(
+        r"kept (?P<origin>.+?) refined to (?P<tr>[\w-]+) N = (?P<N>\d+): "
+        r"lowest-cost verified solution, J = (?P<J>[\d.]+)",
+        r.kept,
+    )
+    assert m, r.kept
+    assert m["tr"] == r.solution.transcription
+    assert int(m["N"]) == r.solution.n_segments
+    assert m["J"] == f"{r.cost:.2f}"
+    refined = [a for a in r.attempts if a.stage == "refine" and a.verified]
+    assert refined, r.attempts
+    assert any(a.guess == m["origin"] for a in refined)
+    assert min(a.cost for a in refined) == pytest.approx(r.cost, rel=1e-12)
