@@ -118,7 +118,7 @@ def continuous_tracking(
     Q: np.ndarray = Q_TRACK,
     R: np.ndarray = R_TRACK,
     method: str = "rk4",
-    substeps: int = 8,
+    substeps: int = 4,
     rtol: float = 1e-10,
 ):
     """Integrate the DRE backwards from P(T) = H; returns (K (len(t_out), 7), max eig P).
