@@ -65,11 +65,13 @@ def _derive() -> SimpleNamespace:
     l1, l2, L1, R1, r1, r2 = (prm[k] for k in ("l1", "l2", "L1", "R1", "r1", "r2"))
     com_arm = (
         sp.Matrix([r1, l1 * sp.sin(a_t), l1 * sp.cos(a_t)]),
-        sp.Matrix([
-            R1 + r2,
-            L1 * sp.sin(a_t) + l2 * sp.sin(a_t + b_t),
-            L1 * sp.cos(a_t) + l2 * sp.cos(a_t + b_t),
-        ]),
+        sp.Matrix(
+            [
+                R1 + r2,
+                L1 * sp.sin(a_t) + l2 * sp.sin(a_t + b_t),
+                L1 * sp.cos(a_t) + l2 * sp.cos(a_t + b_t),
+            ]
+        ),
     )
     body_angle = (a_t, a_t + b_t)
     T = sp.Integer(0)
@@ -94,11 +96,13 @@ def _derive() -> SimpleNamespace:
         phi, phid = to_symbols(body_angle[k]), to_symbols(body_angle[k].diff(t))
         omega_brief = _rx(-phi).T * sp.Matrix([-phid, 0, thd])
         omega_checks.append((W + W.T, omega - omega_brief))
-        inertia = sp.Matrix([
-            [prm["Ixx" + s], 0, prm["Ixz" + s]],
-            [0, prm["Iyy" + s], 0],
-            [prm["Ixz" + s], 0, prm["Izz" + s]],
-        ])
+        inertia = sp.Matrix(
+            [
+                [prm["Ixx" + s], 0, prm["Ixz" + s]],
+                [0, prm["Iyy" + s], 0],
+                [prm["Ixz" + s], 0, prm["Izz" + s]],
+            ]
+        )
         T += sp.Rational(1, 2) * m * (v_arm.T * v_arm)[0]
         T += sp.Rational(1, 2) * (omega.T * inertia * omega)[0]
         V += prm["g"] * m * to_symbols(p_world[2])
@@ -131,8 +135,22 @@ def _derive() -> SimpleNamespace:
     args = [a, b, thd, ad, bd, u, *P]
     lam = lambda exprs: sp.lambdify(args, list(exprs), modules="numpy", cse=True)  # noqa: E731
     return SimpleNamespace(
-        P=P, prm=prm, a=a, b=b, thd=thd, ad=ad, bd=bd, u=u,
-        T=T, V=V, T0=T0, T1=T1, T2=T2, M=M, n=n, d=d,
+        P=P,
+        prm=prm,
+        a=a,
+        b=b,
+        thd=thd,
+        ad=ad,
+        bd=bd,
+        u=u,
+        T=T,
+        V=V,
+        T0=T0,
+        T1=T1,
+        T2=T2,
+        M=M,
+        n=n,
+        d=d,
         omega_checks=omega_checks,
         f_acc=lam(acc),
         f_mnd=lam([*M, *n, *d]),
@@ -252,17 +270,28 @@ def _spec_terms(der, printed_d2: bool = False):
     }
     a, b, thd, ad, bd = der.a, der.b, der.thd, der.ad, der.bd
     S, C = sp.sin, sp.cos
-    M = sp.Matrix([
-        [h["h3"] + h["h6"] + 2 * h["h4"] * C(b), h["h6"] + h["h4"] * C(b)],
-        [h["h6"] + h["h4"] * C(b), h["h6"]],
-    ])
+    M = sp.Matrix(
+        [
+            [h["h3"] + h["h6"] + 2 * h["h4"] * C(b), h["h6"] + h["h4"] * C(b)],
+            [h["h6"] + h["h4"] * C(b), h["h6"]],
+        ]
+    )
     n = sp.Matrix([h["h1"] * C(a) + h["h2"] * C(a + b), h["h2"] * C(a + b)])
-    d1 = (-h["h4"] * S(b) * (2 * ad * bd + bd**2) - h["h5"] * S(a) - h["h7"] * S(a + b)
-          + h["c1"] * ad
-          - thd**2 * (h["h8"] / 2 * S(2 * a) + h["h4"] * S(2 * a + b) + h["h9"] / 2 * S(2 * a + 2 * b)))
+    d1 = (
+        -h["h4"] * S(b) * (2 * ad * bd + bd**2)
+        - h["h5"] * S(a)
+        - h["h7"] * S(a + b)
+        + h["c1"] * ad
+        - thd**2
+        * (h["h8"] / 2 * S(2 * a) + h["h4"] * S(2 * a + b) + h["h9"] / 2 * S(2 * a + 2 * b))
+    )
     inner = S(2 * a + 2 * b) if printed_d2 else S(2 * a + b)
-    d2 = (h["h4"] * S(b) * ad**2 - h["h7"] * S(a + b) + h["c2"] * bd
-          - thd**2 * (h["h9"] / 2 * S(2 * a + 2 * b) + h["h4"] / 2 * (inner - S(b))))
+    d2 = (
+        h["h4"] * S(b) * ad**2
+        - h["h7"] * S(a + b)
+        + h["c2"] * bd
+        - thd**2 * (h["h9"] / 2 * S(2 * a + 2 * b) + h["h4"] / 2 * (inner - S(b)))
+    )
     return M, n, sp.Matrix([d1, d2])
 
 
@@ -279,7 +308,7 @@ def test_spec_formulas_equal_derivation_exactly(der):
     # The discrepancy is exactly the theta_dot^2 h4/2 (sin(2a+2b) - sin(2a+b)) swap.
     h4 = der.prm["M2"] * der.prm["L1"] * der.prm["l2"]
     a, b = der.a, der.b
-    swap = -der.thd**2 * h4 / 2 * (sp.sin(2 * a + 2 * b) - sp.sin(2 * a + b))
+    swap = -(der.thd**2) * h4 / 2 * (sp.sin(2 * a + 2 * b) - sp.sin(2 * a + b))
     assert _zero_trig(d_printed[1] - der.d[1] - swap)
 
 
@@ -320,8 +349,10 @@ def test_mass_matrix_form_matches_derivation(der):
             got[:, i] = [*M.ravel(), *n, *d]  # M row-major, like SymPy's Matrix iteration
         scale = np.maximum(np.abs(ref).max(axis=1, keepdims=True), 1e-300)
         worst = np.maximum(worst, (np.abs(got - ref) / scale).max(axis=1))
-    print("term-by-term max rel. error (m11 m12 m21 m22 n1 n2 d1 d2):",
-          " ".join(f"{w:.1e}" for w in worst))
+    print(
+        "term-by-term max rel. error (m11 m12 m21 m22 n1 n2 d1 d2):",
+        " ".join(f"{w:.1e}" for w in worst),
+    )
     assert np.all(worst < TOL)
 
 
@@ -338,8 +369,10 @@ def test_printed_d2_does_not_match_derivation(der):
     misprint = np.array([_misprinted_acc(x[i], u[i], params) for i in range(n)]).T
     rel_ok = _rel(corrected - ref, ref, ACC_FLOOR)
     rel_bad = _rel(misprint - ref, ref, ACC_FLOOR)
-    print(f"misprinted d2, |thd| in [2,10]: rel. error median {np.median(rel_bad):.3e}, "
-          f"max {rel_bad.max():.3e}, min {rel_bad.min():.3e}; corrected max {rel_ok.max():.1e}")
+    print(
+        f"misprinted d2, |thd| in [2,10]: rel. error median {np.median(rel_bad):.3e}, "
+        f"max {rel_bad.max():.3e}, min {rel_bad.min():.3e}; corrected max {rel_ok.max():.1e}"
+    )
     assert rel_ok.max() < TOL
     assert np.median(rel_bad) > 1e-3
     assert np.mean(rel_bad > 1e-3) > 0.9

@@ -81,8 +81,10 @@ def test_energy_conserved_without_friction(frictionless):
     # The motion really is a large one: pendulum 1 swings through a wide range.
     assert np.ptp(sol.y[1]) > 1.0
     drift = np.max(np.abs(E - E[0])) / _scale(p)
-    print(f"frictionless energy drift over {T_END:g} s: {drift:.2e} of h5 + h7 "
-          f"(E0 = {E[0]:.4f} J, scale {_scale(p):.4f} J)")
+    print(
+        f"frictionless energy drift over {T_END:g} s: {drift:.2e} of h5 + h7 "
+        f"(E0 = {E[0]:.4f} J, scale {_scale(p):.4f} J)"
+    )
     assert drift < 1e-8
     np.testing.assert_allclose(rdip.jacobi_integral(sol.y.T, p), E, rtol=0, atol=1e-14)
 
@@ -101,8 +103,10 @@ def test_energy_never_increases_with_friction(friction_factor):
     steps = np.diff(E) / scale
     loss = (E[0] - E[-1]) / scale
     balance = np.max(np.abs(E + D - E[0])) / scale
-    print(f"friction x{friction_factor:g}: largest step {steps.max():.2e}, total loss {loss:.3e}, "
-          f"power-balance error {balance:.2e} (all relative to h5 + h7)")
+    print(
+        f"friction x{friction_factor:g}: largest step {steps.max():.2e}, total loss {loss:.3e}, "
+        f"power-balance error {balance:.2e} (all relative to h5 + h7)"
+    )
     assert steps.max() <= 1e-12
     assert balance < 1e-8
     assert loss > 1e-3  # Table 1's friction alone already dissipates ~1 % of the scale in 10 s
@@ -130,8 +134,10 @@ def test_jacobi_integral_conserved_with_turning_arm(frictionless):
     bad = _simulate(_rhs_misprinted(p), x0)
     J_bad = rdip.jacobi_integral(bad.y.T, p)
     j_bad = np.max(np.abs(J_bad - J_bad[0])) / scale
-    print(f"turning arm ({THD_TURN:g} rad/s): Jacobi drift {j_drift:.2e}, energy variation "
-          f"{e_var:.3e}, misprinted-d2 Jacobi drift {j_bad:.3e} (all relative to h5 + h7)")
+    print(
+        f"turning arm ({THD_TURN:g} rad/s): Jacobi drift {j_drift:.2e}, energy variation "
+        f"{e_var:.3e}, misprinted-d2 Jacobi drift {j_bad:.3e} (all relative to h5 + h7)"
+    )
     assert j_drift < 1e-8
     assert e_var > 1e-2
     assert e_var > 1e4 * j_drift
