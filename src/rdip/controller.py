@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from rdip.equilibria import wrap_angle
 from rdip.model import NX
 from rdip.schedule import NE, Schedule
 
@@ -44,6 +43,7 @@ class TransitionController:
 
     def reset(self) -> None:
         self._dx_pred = np.zeros(NE)
+        self._full = np.zeros(NX)
         self._dx7 = 0.0
         self._u_next = 0.0
         self._phase = None
@@ -68,12 +68,16 @@ class TransitionController:
         if ph is not self._phase:
             self._phase = ph
             self._dx7 = 0.0
-        self.mode, self.phase_label = ph.kind, ph.label
+            self.mode, self.phase_label = ph.kind, ph.label
         K, Ad, Bd, L = ph.gains(j)
-        dy = np.asarray(y, dtype=float) - x_ref[:3]
-        dy[1:3] = wrap_angle(dy[1:3])
-        dx = self._dx_pred + L @ (dy - self._dx_pred[:3])
-        full = np.append(dx, self._dx7)
+        pred = self._dx_pred
+        d0 = y[0] - x_ref[0]
+        d1 = (y[1] - x_ref[1] + _PI) % _TWO_PI - _PI
+        d2 = (y[2] - x_ref[2] + _PI) % _TWO_PI - _PI
+        innov = np.array((d0 - pred[0], d1 - pred[1], d2 - pred[2]))
+        full = self._full
+        full[:NE] = pred + L @ innov
+        full[NE] = self._dx7
         self.x_ref = x_ref
         self.x_est = x_ref + full
         if abs(y[0]) > ph.theta_max + self.theta_margin:
@@ -81,25 +85,36 @@ class TransitionController:
                 f"{ph.label}: |theta| = {abs(y[0]):.3f} rad exceeds the limit "
                 f"{ph.theta_max:g} rad + margin {self.theta_margin:g} rad"
             )
-        far = np.abs(dy[1:3])
-        if far.max() > self.neighbourhood:
-            which = "pendulum 1 (alpha)" if far[0] >= far[1] else "pendulum 2 (beta)"
+        if abs(d1) > self.neighbourhood or abs(d2) > self.neighbourhood:
+            which, far = (
+                ("pendulum 1 (alpha)", abs(d1))
+                if abs(d1) >= abs(d2)
+                else ("pendulum 2 (beta)", abs(d2))
+            )
             return self._fault(
-                f"{ph.label}: {which} is {far.max():.2f} rad from its reference "
+                f"{ph.label}: {which} is {far:.2f} rad from its reference "
                 f"(> {self.neighbourhood:g} rad)"
             )
         if self.delay_steps == 0:
-            u = float(np.clip(u_ref - K @ full, -ph.u_max, ph.u_max))
+            u = _clip(u_ref - float(K @ full), ph.u_max)
             nxt = Ad @ full + Bd * (u - u_ref)
         else:
             nxt = Ad @ full + Bd * (self._u_next - u_ref)  # what is applied over [k, k+1)
             phn, jn = self.schedule.at(k + 1)
             if phn is not ph:
                 nxt[NE] = 0.0  # the next phase restarts the integral
-            _, un_ref = phn.ref(jn)
-            Kn = phn.gains(jn)[0]
-            u = float(np.clip(un_ref - Kn @ nxt, -phn.u_max, phn.u_max))
+            un_ref = phn.u_ref[min(jn, phn.u_ref.shape[0] - 1)]
+            Kn = phn.K[jn if phn.K.shape[0] > 1 else 0]
+            u = _clip(un_ref - float(Kn @ nxt), phn.u_max)
             self._u_next = u
         self._dx_pred = nxt[:NE]
         self._dx7 = nxt[NE]
         return u
+
+
+_PI = np.pi
+_TWO_PI = 2 * np.pi
+
+
+def _clip(u: float, limit: float) -> float:
+    return -limit if u < -limit else (limit if u > limit else u)

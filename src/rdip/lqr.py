@@ -3,7 +3,7 @@
 The 7-state linearisation includes the integral of theta, so the hold removes steady arm offsets.
 Weights (docs/feedback.md justifies them by closed-loop poles and margins):
 
-    Q_hold = diag(10, 300, 500, 1, 1, 1, 10),  R_hold = 1
+    Q_hold = diag(10, 300, 500, 1, 10, 40, 10),  R_hold = 1
 
 The discrete design uses the exact ZOH discretisation (A_d, B_d) = expm([[A, B], [0, 0]] dt) and
 the sampled cost Q dt, R dt, so that its Riccati matrix converges to the continuous one as dt -> 0.
@@ -20,7 +20,7 @@ from rdip.equilibria import Equilibrium
 from rdip.model import NX, linearize
 from rdip.params import Params
 
-Q_HOLD = np.diag([10.0, 300.0, 500.0, 1.0, 1.0, 1.0, 10.0])
+Q_HOLD = np.diag([10.0, 300.0, 500.0, 1.0, 10.0, 40.0, 10.0])
 R_HOLD = np.array([[1.0]])
 DT = 1e-3  # s, the control period
 

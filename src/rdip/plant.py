@@ -107,6 +107,18 @@ def _step_function(substeps: int, with_lag: bool) -> ca.Function:
     return ca.Function("plant_step", [xa, uc, p, tau], [z])
 
 
+@functools.cache
+def _fast_step(substeps: int, with_lag: bool):
+    """The plant step as native code (rdip.compiled), or the interpreted Function."""
+    from rdip.compiled import native
+
+    fn = _step_function(substeps, with_lag)
+    fast = native(fn)
+    if fast is not None:
+        return fast
+    return lambda *args: np.asarray(fn(*args)).ravel()
+
+
 class SimulatedRig:
     """The plant. `state` (7,) true state; `u_actual` what the arm really accelerates at."""
 
@@ -117,7 +129,7 @@ class SimulatedRig:
         self.profile = profile
         self.rng = rng
         self._p = params.vector()
-        self._fn = _step_function(profile.substeps, profile.lag > 0)
+        self._fn = _fast_step(profile.substeps, profile.lag > 0)
         self._z = np.append(np.asarray(x0, dtype=float), 0.0)
         self._q = np.array([2 * np.pi / c for c in ENCODER_CPR])
 
@@ -141,7 +153,7 @@ class SimulatedRig:
     def step(self, u_cmd: float) -> None:
         """Hold u_cmd for one sample (after the actuator's saturation and lag)."""
         u = float(np.clip(u_cmd, -self.profile.accel_limit, self.profile.accel_limit))
-        self._z = np.asarray(self._fn(self._z, u, self._p, max(self.profile.lag, 1e-9))).ravel()
+        self._z = self._fn(self._z, u, self._p, max(self.profile.lag, 1e-9))
         if self.profile.lag <= 0:
             self._z[NX] = u
 

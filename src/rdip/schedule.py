@@ -97,9 +97,17 @@ class Schedule:
 
     def at(self, k: int) -> tuple[Phase, int]:
         """(phase, local step) of global step k (clamped to the last step)."""
-        k = min(max(k, 0), self.n_steps - 1)
-        ph = self.phases[int(self._index[k])]
+        if k >= self.n_steps:
+            k = self.n_steps - 1
+        elif k < 0:
+            k = 0
+        ph = self._phase_list[self._index_list[k]]
         return ph, k - ph.start
+
+    def __post_init__(self) -> None:
+        # Plain lists: indexing them from the 1 kHz loop is cheaper than NumPy scalars.
+        object.__setattr__(self, "_index_list", self._index.tolist())
+        object.__setattr__(self, "_phase_list", list(self.phases))
 
 
 def _hold_phase(
