@@ -350,6 +350,103 @@ def cmd_run(args) -> int:
     return 0 if res.success else 1
 
 
+# ---- rdip montecarlo -----------------------------------------------------------------------------
+
+
+def cmd_montecarlo(args) -> int:
+    import json
+
+    from rdip.batch import solve_transitions
+    from rdip.catalogue import load_catalogue
+    from rdip.fileio import atomic_write_text, staged_directory
+    from rdip.montecarlo import default_workers, run_montecarlo, success_rates
+    from rdip.plant import get_profile
+    from rdip.plots.experiment import figure_montecarlo
+    from rdip.plots.feedforward import save_figure
+    from rdip.schedule import build_schedule
+    from rdip.textable import format_table
+    from rdip.trajfile import default_cache_dir
+
+    if args.trials < 1:
+        raise RdipError(f"--trials must be >= 1, got {args.trials}")
+    if any(not 0 <= p < 100 for p in args.perturb):
+        raise RdipError("--perturb values must be percentages in [0, 100)")
+    params = _load_params(args.params)
+    cat = load_catalogue(args.catalogue)
+    profile = get_profile("rig")
+    settings = _settings_from_args(args)
+    cache = None if args.no_cache else Path(args.cache or default_cache_dir())
+    workers = args.workers or default_workers()
+
+    def say(msg):
+        print(msg, file=sys.stderr, flush=True)
+
+    items = solve_transitions(list(cat), params, settings, cache, workers, progress=say)
+    trajs = {it.stored.number: it.stored.knots for it in items}
+    schedule = build_schedule(cat, trajs, params, quantised=True)
+    levels = sorted(set(args.perturb))
+    say(
+        f"Monte Carlo: {args.trials} tours x {len(levels)} level(s) (+-{levels} %), rig "
+        f"sensors and delay, seed {args.seed}, {workers} worker(s)"
+    )
+    results = run_montecarlo(
+        schedule,
+        params,
+        profile,
+        cat.transitions[0].x0,
+        levels,
+        args.trials,
+        args.seed,
+        workers,
+        progress=say,
+    )
+    rates = success_rates(results, levels)
+    numbers = [t.number for t in cat]
+    rows = [
+        [f"+-{p:g} %"]
+        + [f"{100 * r:.1f}" for r in rates[i]]
+        + [f"{100 * np.mean([r.success.all() for r in results if r.level == p]):.1f}"]
+        for i, p in enumerate(levels)
+    ]
+    table = format_table(["perturbation"] + [str(n) for n in numbers] + ["whole tour"], rows)
+    below = [p for i, p in enumerate(levels) if rates[i].min() < 0.95]
+    verdict = (
+        f"first level where a transition drops below 95 %: +-{below[0]:g} %"
+        if below
+        else "no transition dropped below 95 % at the levels tried"
+    )
+    print(f"success rate [%] per transition, {args.trials} tours per level")
+    print(table)
+    print(verdict)
+    if args.out:
+        with staged_directory(Path(args.out)) as stage:
+            atomic_write_text(stage / "montecarlo.txt", table + "\n" + verdict + "\n")
+            doc = {
+                "trials": args.trials,
+                "levels_percent": levels,
+                "seed": args.seed,
+                "transitions": numbers,
+                "success_rate": rates.tolist(),
+                "first_level_below_95_percent": below[0] if below else None,
+                "params_hash": params.content_hash(),
+                "profile": profile.as_dict(),
+            }
+            atomic_write_text(stage / "montecarlo.json", json.dumps(doc, indent=1) + "\n")
+            lines = ["level,trial,fault," + ",".join(f"ok_{n}" for n in numbers)]
+            for r in results:
+                lines.append(
+                    f"{r.level:g},{r.trial},{json.dumps(r.fault or '')},"
+                    + ",".join(str(int(v)) for v in r.success)
+                )
+            atomic_write_text(stage / "trials.csv", "\n".join(lines) + "\n")
+            save_figure(figure_montecarlo(levels, rates), stage / "figure_montecarlo.png")
+        print(
+            f"wrote montecarlo.txt, montecarlo.json, trials.csv, figure_montecarlo.png to "
+            f"{args.out}"
+        )
+    return 0
+
+
 # ---- rdip mesh-study ----------------------------------------------------------------------------
 
 
@@ -519,6 +616,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cache", metavar="DIR", help="trajectory cache (default ~/.cache/rdip)")
     p.add_argument("--no-cache", action="store_true", help="always solve")
     p.set_defaults(func=cmd_run, seed_solver=0)
+
+    p = sub.add_parser(
+        "montecarlo",
+        help="robustness: seeded tours with perturbed parameters",
+        description="Run N seeded 65 s tours per perturbation level with every "
+        "physical parameter of the simulated rig drawn uniformly "
+        "within +-P %, rig sensors and delay on; print and write the "
+        "success rate per transition (table, JSON, per-trial CSV, "
+        "heat map).",
+    )
+    _add_params(p)
+    _add_catalogue(p)
+    p.add_argument("--trials", type=int, default=100, help="tours per level (default 100)")
+    p.add_argument(
+        "--perturb",
+        type=float,
+        nargs="+",
+        default=[5.0],
+        metavar="P",
+        help="perturbation level(s) in percent (default 5)",
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", metavar="DIR", help="output folder")
+    p.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
+    p.add_argument("--cache", metavar="DIR", help="trajectory cache (default ~/.cache/rdip)")
+    p.add_argument("--no-cache", action="store_true")
+    p.add_argument("--sample-rate", type=float, default=1000.0, help=argparse.SUPPRESS)
+    p.add_argument("--tol", type=float, default=5e-5, help=argparse.SUPPRESS)
+    p.add_argument("--transcription", action="append", help=argparse.SUPPRESS)
+    p.add_argument("--starts", type=int, default=5, help=argparse.SUPPRESS)
+    p.set_defaults(func=cmd_montecarlo, seed_solver=0)
 
     p = sub.add_parser(
         "mesh-study",

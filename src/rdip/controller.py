@@ -30,7 +30,7 @@ class TransitionController:
         self,
         schedule: Schedule,
         delay_steps: int = 1,
-        theta_margin: float = 0.3,
+        theta_margin: float = 0.5,
         neighbourhood: float = 1.0,
     ):
         if delay_steps not in (0, 1):
