@@ -1,0 +1,415 @@
+"""The 1 kHz controller (rdip.controller) on the simulated rig (rdip.plant): holding every EP,
+TVLQR tracking against the bare feedforward, angle wrapping after the 2 pi transition, the safety
+stop, determinism, and the cost of one `step`."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import pytest
+
+from rdip.catalogue import Catalogue, load_catalogue
+from rdip.controller import TransitionController
+from rdip.equilibria import wrap_angle
+from rdip.experiment import MODES, ExperimentLog, run_experiment, transition_metrics
+from rdip.feedforward import SolverSettings, solve_transition
+from rdip.ocp import TransitionProblem
+from rdip.params import Params
+from rdip.plant import PROFILES, SimulatedRig, get_profile, perturbed_params
+from rdip.schedule import Schedule, build_schedule
+from rdip.trajectory import Trajectory
+
+PARAMS = Params()
+CAT = load_catalogue()
+DT = 1e-3
+HOLD, TRANSITION, FAULT = (MODES.index(m) for m in ("hold", "transition", "fault"))
+# A transition starting at each EP: its schedule's first phase holds that EP.
+STARTING_AT = {0: 1, 1: 2, 2: 3, 3: 4}
+
+
+# ---- helpers ----------------------------------------------------------------------------------
+
+
+def placeholder(tr) -> Trajectory:
+    """A trajectory sitting at the transition's start: enough to build a schedule whose first
+    (hold) phase is all that is simulated."""
+    t = np.linspace(0.0, tr.T, 11)
+    return Trajectory.from_knots(
+        "hermite-simpson", t, np.tile(tr.x0, (11, 1)), np.zeros(11), PARAMS, u_mid=np.zeros(10)
+    )
+
+
+def one_transition_schedule(tr, traj, profile, first_start, cycle=5.0) -> Schedule:
+    return build_schedule(
+        Catalogue("one", (tr,), "test"),
+        {tr.number: traj},
+        PARAMS,
+        quantised=profile.quantise,
+        noise_std=profile.noise_std,
+        first_start=first_start,
+        cycle=cycle,
+    )
+
+
+def truncated(schedule: Schedule, n_steps: int) -> Schedule:
+    """The first n_steps of a schedule (run_experiment runs every step of it)."""
+    return dataclasses.replace(schedule, n_steps=n_steps, _index=schedule._index[:n_steps])
+
+
+def fly(schedule, profile, x0, seed=0, **controller_kw) -> tuple[ExperimentLog, Params]:
+    rng = np.random.default_rng(seed)
+    plant_params = perturbed_params(PARAMS, profile.mismatch, rng)
+    plant = SimulatedRig(plant_params, profile, x0, rng)
+    ctl = TransitionController(schedule, delay_steps=profile.delay_steps, **controller_kw)
+    return run_experiment(schedule, plant, ctl, profile), plant_params
+
+
+def hold_schedule(ep_index, profile, seconds):
+    tr = CAT.get(STARTING_AT[ep_index])
+    assert tr.start.index == ep_index
+    s = one_transition_schedule(tr, placeholder(tr), profile, first_start=seconds)
+    n = round(seconds / DT)
+    assert s.phases[0].kind == "hold" and s.phases[0].n == n
+    return tr, truncated(s, n)
+
+
+def first_fault(log) -> int | None:
+    k = np.flatnonzero(log.mode == FAULT)
+    return int(k[0]) if k.size else None
+
+
+# ---- trajectories (solved once) ---------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def trajectories():
+    settings = SolverSettings(starts=1)
+    return {
+        k: solve_transition(TransitionProblem(CAT.get(k), PARAMS), settings).trajectory
+        for k in (3, 11)
+    }
+
+
+# ---- holding the equilibria -------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("profile", ["ideal", "rig"])
+@pytest.mark.parametrize("ep_index", [0, 1, 2, 3], ids=lambda i: f"EP{i}")
+def test_hold_recovers_every_equilibrium_from_an_offset(ep_index, profile):
+    prof = PROFILES[profile]
+    tr, s = hold_schedule(ep_index, prof, seconds=8.0)
+    x0 = tr.x0.copy()
+    x0[1] += 0.05
+    x0[2] += 0.05
+    log, _ = fly(s, prof, x0, seed=3)
+    assert log.fault_reason is None
+    assert np.all(log.mode == HOLD)
+    np.testing.assert_array_equal(log.x_ref, np.tile(tr.x0, (s.n_steps, 1)))
+    err = wrap_angle(log.x_true[:, :3] - tr.x0[:3])
+    after = log.t >= 4.0
+    # Pendulums: within 0.01 rad from t = 4 s on (measured worst 0.006, EP1 rig).
+    assert np.abs(err[after, 1:3]).max() < 0.01
+    # The arm is pulled back (integral action) more slowly: within 0.03 rad over the last
+    # half second (measured worst 0.012, EP3 rig), from excursions of up to 0.6 rad.
+    last = log.t >= 7.5
+    assert np.abs(err[last, 0]).max() < 0.03
+    # The offset really had to be fought: it is 0.05 rad at the start.
+    assert np.abs(err[0, 1:3]).min() == pytest.approx(0.05, abs=1e-12)
+    # Rates settle too, and the command is small at the end.
+    assert np.abs(log.x_true[last, 3:6]).max() < 0.05
+    u_end = np.abs(log.u[last]).max()
+    if profile == "ideal":
+        assert u_end < 0.05  # measured < 2e-3
+    else:
+        assert u_end < 0.5 * s.phases[0].u_max  # quantisation chatter; measured < 19 rad/s^2
+    # The estimate follows the truth (ideal: exact angles; rig: quantised, filtered).
+    est_err = np.abs(log.x_est[after, :6] - log.x_true[after, :6]).max(axis=0)
+    assert est_err[:3].max() < 0.005
+    assert est_err[3:].max() < 0.2
+
+
+@pytest.mark.parametrize("turns", [(0, 1, 0), (0, -1, 0), (0, 0, 1), (0, 2, -1)])
+def test_hold_upright_with_the_pendulums_whole_turns_away_does_not_turn_back(turns):
+    """EP3's reference has alpha = beta = 0; a plant at alpha = +-2 pi (or beta) is the same
+    posture: the wrapped law holds it there instead of unwinding a full turn."""
+    prof = PROFILES["ideal"]
+    tr, s = hold_schedule(3, prof, seconds=4.0)
+    x0 = tr.x0 + np.append(2 * np.pi * np.array(turns, float), np.zeros(4))
+    x0[1] += 0.02
+    log, _ = fly(s, prof, x0)
+    assert log.fault_reason is None
+    target = x0[1:3] - np.array([0.02, 0.0])
+    assert np.abs(log.x_true[:, 1:3] - target).max() < 0.2  # never leaves the turn it is in
+    assert np.abs(log.x_true[-500:, 1:3] - target).max() < 0.01
+    assert np.abs(log.u[-500:]).max() < 0.5
+
+
+# ---- tracking versus the bare feedforward -----------------------------------------------------
+
+
+def open_loop(traj, profile, x0, seed):
+    """u*(t_k) held over each sample (with the profile's delay), no feedback."""
+    rng = np.random.default_rng(seed)
+    plant = SimulatedRig(perturbed_params(PARAMS, profile.mismatch, rng), profile, x0, rng)
+    M = round(traj.T / DT)
+    u_ff = traj.input(np.arange(M) * DT)
+    pending = 0.0
+    for k in range(M):
+        u = u_ff[k]
+        if profile.delay_steps:
+            u, pending = pending, u
+        plant.step(u)
+    return plant.state
+
+
+@pytest.mark.parametrize(
+    ("profile", "offset", "seed"),
+    [("ideal", (0.03, 0.03), 0), ("ideal", (-0.03, 0.03), 0), ("rig", (0.03, -0.03), 2)],
+)
+def test_tvlqr_tracks_the_swing_up_where_the_feedforward_alone_fails(
+    trajectories, profile, offset, seed
+):
+    prof = PROFILES[profile]
+    tr, traj = CAT.get(11), trajectories[11]
+    s = one_transition_schedule(tr, traj, prof, first_start=0.0, cycle=4.5)
+    assert s.phases[1].kind == "transition" and s.phases[1].start == 0
+    x0 = tr.x0.copy()
+    x0[1:3] += offset
+    log, _ = fly(s, prof, x0, seed=seed)
+    M = round(traj.T / DT)
+    assert log.fault_reason is None
+    assert np.all(log.mode[:M] == TRANSITION) and np.all(log.mode[M:] == HOLD)
+    assert np.all(log.transition[:M] == 11)
+    err_T = np.abs(wrap_angle(log.x_true[M, 1:3] - tr.xT[1:3]))
+    assert err_T.max() < 0.02  # measured <= 0.006
+    m = transition_metrics(log, s, cycle=4.5)
+    assert len(m) == 1 and m[0]["number"] == 11 and m[0]["success"]
+    assert m[0]["last_second_max_error_rad"] < 0.01
+    assert m[0]["peak_abs_theta_rad"] <= tr.limits.theta_max + 0.1
+    # Along the way the tracking error never grows beyond its initial size much.
+    assert max(m[0]["max_abs_alpha_error_rad"], m[0]["max_abs_beta_error_rad"]) < 0.1
+    # The same start without feedback ends far from the upright target.
+    x_ol = open_loop(traj, prof, x0, seed)
+    err_ol = np.abs(wrap_angle(x_ol[1:3] - tr.xT[1:3]))
+    assert err_ol.max() > 0.3  # measured 0.36 .. 2.1 rad
+
+
+# ---- angle wrapping after transition 3 (alpha ends at +2 pi) ----------------------------------
+
+
+@pytest.fixture(scope="module")
+def after_transition_3(trajectories):
+    prof = PROFILES["rig"]
+    tr, traj = CAT.get(3), trajectories[3]
+    assert tr.xT[1] == pytest.approx(2 * np.pi)
+    s = one_transition_schedule(tr, traj, prof, first_start=0.5, cycle=5.0)
+    log, _ = fly(s, prof, tr.x0, seed=5)
+    return tr, s, log
+
+
+def test_hold_after_transition_3_stays_at_alpha_two_pi(after_transition_3):
+    tr, s, log = after_transition_3
+    hold = s.phases[2]
+    assert hold.kind == "hold" and hold.equilibrium.index == 3
+    assert hold.x_ref[0, 1] == pytest.approx(2 * np.pi)
+    assert log.fault_reason is None
+    k = slice(hold.start, hold.start + hold.n)
+    alpha, beta = log.x_true[k, 1], log.x_true[k, 2]
+    assert np.abs(alpha - 2 * np.pi).max() < 0.1  # no spurious turn back to 0
+    assert np.abs(beta).max() < 0.1
+    assert np.abs(alpha[-500:] - 2 * np.pi).max() < 0.01
+    assert np.abs(log.u[k]).max() <= hold.u_max
+    # The command settles (the rig's quantisation leaves some chatter).
+    assert np.abs(log.u[k][-500:]).mean() < 5.0
+    m = transition_metrics(log, s)
+    assert m[0]["success"]
+
+
+def test_controller_output_is_invariant_to_whole_turns_of_the_measured_pendulums(
+    after_transition_3,
+):
+    """Replay the measured angles of the run with +-2 pi added to alpha and beta: the wrapped
+    law gives the same commands (up to rounding) through transition 3 and the hold after it."""
+    tr, s, log = after_transition_3
+    ctl_a = TransitionController(s, delay_steps=1)
+    ctl_b = TransitionController(s, delay_steps=1)
+    shift = np.array([0.0, -2 * np.pi, 2 * np.pi])
+    u_a = np.array([ctl_a.step(k, y) for k, y in enumerate(log.y)])
+    u_b = np.array([ctl_b.step(k, y + shift) for k, y in enumerate(log.y)])
+    np.testing.assert_array_equal(u_a, log.u)  # replay reproduces the run
+    np.testing.assert_allclose(u_b, u_a, rtol=0, atol=1e-6)
+    assert ctl_b.mode != "fault"
+
+
+# ---- the safety stop --------------------------------------------------------------------------
+
+
+def assert_stopped_from(log, k_fault, plant_lag):
+    assert first_fault(log) == k_fault
+    assert np.all(log.mode[k_fault:] == FAULT)
+    assert not np.any(log.mode[:k_fault] == FAULT)
+    np.testing.assert_array_equal(log.u[k_fault:], 0.0)
+    if not plant_lag:
+        np.testing.assert_array_equal(log.u_actual[k_fault + 1 :], 0.0)
+
+
+@pytest.mark.parametrize("profile", ["ideal", "rig"])
+def test_theta_beyond_its_limit_plus_margin_stops_the_controller(profile):
+    prof = PROFILES[profile]
+    tr, s = hold_schedule(0, prof, seconds=1.0)
+    lim = s.phases[0].theta_max + 0.3  # default theta_margin
+    x0 = tr.x0.copy()
+    x0[0] = lim + 0.05
+    log, _ = fly(s, prof, x0)
+    assert_stopped_from(log, 0, plant_lag=prof.lag > 0)
+    assert "theta" in log.fault_reason and "hold EP0" in log.fault_reason
+    # ... but inside limit + margin it is not a fault (the margin is honoured).
+    x0[0] = lim - 0.05
+    log, _ = fly(s, prof, x0)
+    assert log.fault_reason is None
+    assert np.abs(log.x_true[:, 0]).max() < lim
+
+
+def test_a_fast_arm_runs_into_the_theta_stop_when_it_crosses_the_limit():
+    """A huge arm-rate disturbance (25 rad/s against |u| <= 50 rad/s^2): the stop comes at the
+    first sample whose measured |theta| exceeds the limit + margin, not before, not after."""
+    prof = PROFILES["ideal"]
+    tr, s = hold_schedule(0, prof, seconds=1.0)  # EP0 hold: the pendulums hang, stay near
+    lim = s.phases[0].theta_max + 0.3
+    x0 = tr.x0.copy()
+    x0[3] = 25.0
+    log, _ = fly(s, prof, x0)
+    over = np.abs(log.y[:, 0]) > lim
+    assert over.any()
+    k_fault = int(np.flatnonzero(over)[0])
+    assert k_fault > 10
+    pend = np.abs(wrap_angle(log.y[:k_fault, 1:3] - tr.x0[1:3])).max()
+    assert pend < 1.0  # the other rule did not fire first
+    assert_stopped_from(log, k_fault, plant_lag=False)
+    assert "theta" in log.fault_reason
+    # After the stop the arm coasts: theta_ddot = u = 0, theta_dot constant.
+    rates = log.x_true[k_fault + 1 :, 3]
+    np.testing.assert_allclose(rates, rates[0], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize(("index", "name"), [(1, "pendulum 1 (alpha)"), (2, "pendulum 2 (beta)")])
+def test_a_pendulum_far_from_its_reference_stops_the_controller(index, name):
+    prof = PROFILES["ideal"]
+    tr, s = hold_schedule(3, prof, seconds=1.0)
+    x0 = tr.x0.copy()
+    x0[index] += 1.05  # default neighbourhood 1 rad
+    log, _ = fly(s, prof, x0)
+    assert_stopped_from(log, 0, plant_lag=False)
+    assert name in log.fault_reason and "from its reference" in log.fault_reason
+
+
+@pytest.mark.parametrize("profile", ["ideal", "rig"])
+def test_a_pendulum_knocked_over_stops_the_controller_when_it_leaves_the_neighbourhood(profile):
+    """Upright hold hit by a huge disturbance (alpha_dot = 12 rad/s): the top link falls; the
+    fault comes at the first sample where a wrapped pendulum error exceeds 1 rad."""
+    prof = PROFILES[profile]
+    tr, s = hold_schedule(3, prof, seconds=2.0)
+    x0 = tr.x0.copy()
+    x0[4] = 12.0
+    log, _ = fly(s, prof, x0, seed=1)
+    lim = s.phases[0].theta_max + 0.3
+    far = np.abs(wrap_angle(log.y[:, 1:3] - tr.x0[1:3])).max(axis=1) > 1.0
+    assert far.any()
+    k_fault = int(np.flatnonzero(far)[0])
+    assert k_fault > 10
+    assert np.abs(log.y[: k_fault + 1, 0]).max() <= lim  # the theta rule did not fire
+    assert_stopped_from(log, k_fault, plant_lag=prof.lag > 0)
+    assert "pendulum" in log.fault_reason
+    # The stop stays: the pendulums swing on freely, far from upright, u = 0.
+    assert np.abs(wrap_angle(log.x_true[-1, 1:3])).max() > 1.0
+
+
+def test_a_faulted_controller_returns_zero_until_reset():
+    tr, s = hold_schedule(0, PROFILES["ideal"], seconds=1.0)
+    ctl = TransitionController(s, delay_steps=1)
+    y_bad = tr.x0[:3] + np.array([5.0, 0.0, 0.0])
+    assert ctl.step(0, y_bad) == 0.0 and ctl.mode == "fault"
+    reason = ctl.fault_reason
+    y_good = tr.x0[:3] + np.array([0.0, 0.05, 0.0])
+    assert all(ctl.step(k, y_good) == 0.0 for k in range(1, 50))
+    assert ctl.mode == "fault" and ctl.fault_reason == reason
+    ctl.reset()
+    assert ctl.mode == "hold" and ctl.fault_reason is None
+    assert ctl.step(0, y_good) != 0.0  # back in business: it reacts to the offset
+
+
+def test_controller_rejects_an_unsupported_delay():
+    _, s = hold_schedule(0, PROFILES["ideal"], seconds=0.1)
+    with pytest.raises(ValueError, match="delay_steps"):
+        TransitionController(s, delay_steps=2)
+
+
+# ---- determinism ------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def short_swing_up(trajectories):
+    prof = PROFILES["rig"]
+    tr = CAT.get(11)
+    s = one_transition_schedule(tr, trajectories[11], prof, first_start=0.3, cycle=5.0)
+    return truncated(s, 2000), tr, prof
+
+
+def test_same_seed_gives_bit_identical_logs(short_swing_up):
+    s, tr, prof = short_swing_up
+    x0 = tr.x0 + np.array([0, 0.02, -0.02, 0, 0, 0, 0])
+    (a, pa), (b, pb) = fly(s, prof, x0, seed=7), fly(s, prof, x0, seed=7)
+    assert pa == pb
+    for f in dataclasses.fields(ExperimentLog):
+        va, vb = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(va, np.ndarray):
+            assert va.dtype == vb.dtype and va.tobytes() == vb.tobytes(), f.name
+        else:
+            assert va == vb, f.name
+    assert np.any(a.mode == TRANSITION)  # the run covered part of the transition
+
+
+def test_different_seed_gives_a_different_plant(short_swing_up):
+    s, tr, prof = short_swing_up
+    (a, pa), (b, pb) = fly(s, prof, tr.x0, seed=7), fly(s, prof, tr.x0, seed=8)
+    assert pa != pb
+    da, db, nominal = pa.as_dict(), pb.as_dict(), PARAMS.as_dict()
+    changed = [n for n in nominal if da[n] != db[n]]
+    assert len(changed) >= len(nominal) - 1  # everything but g is redrawn
+    assert da["g"] == db["g"] == nominal["g"]
+    for n in changed:  # within the profile's +-3 %
+        assert abs(da[n] / nominal[n] - 1) <= prof.mismatch + 1e-12
+    assert not np.array_equal(a.x_true, b.x_true)
+    # perturbed_params itself: seeded, and zero mismatch is the identity.
+    assert perturbed_params(PARAMS, 0.03, np.random.default_rng(7)) == pa
+    assert perturbed_params(PARAMS, 0.0, np.random.default_rng(7)) == PARAMS
+
+
+def test_unknown_profile_is_rejected():
+    assert get_profile("rig") is PROFILES["rig"]
+    with pytest.raises(ValueError, match="unknown profile 'bench'"):
+        get_profile("bench")
+
+
+# ---- call time ----------------------------------------------------------------------------------
+
+
+def test_controller_step_time_is_measured(short_swing_up):
+    """Median wall time of TransitionController.step over hold and transition steps (reported,
+    not asserted: it depends on the machine)."""
+    s, tr, prof = short_swing_up
+    log, _ = fly(s, prof, tr.x0, seed=7)
+    ctl = TransitionController(s, delay_steps=1)
+    times = np.empty(s.n_steps)
+    u = np.empty(s.n_steps)
+    for k, y in enumerate(log.y):
+        t0 = time.perf_counter_ns()
+        u[k] = ctl.step(k, y)
+        times[k] = time.perf_counter_ns() - t0
+    np.testing.assert_array_equal(u, log.u)
+    med = np.median(times) / 1e3
+    p99 = np.percentile(times, 99) / 1e3
+    print(f"\nTransitionController.step: median {med:.1f} us, 99th percentile {p99:.1f} us")
+    assert med > 0
