@@ -118,6 +118,38 @@ def _eig_str(eig: np.ndarray) -> str:
     return "  ".join(parts)
 
 
+# ---- rdip hold ----------------------------------------------------------------------------------
+
+
+def cmd_hold(args) -> int:
+    from rdip.equilibria import equilibria
+    from rdip.lqr import Q_HOLD, R_HOLD, design_hold, loop_margins
+
+    params = _load_params(args.params)
+    print(
+        f"LQ hold, Q = diag{tuple(float(q) for q in np.diag(Q_HOLD))}, R = {R_HOLD[0, 0]:g}, "
+        f"dt = 1 ms (parameters {params.content_hash()})"
+    )
+    for ep in equilibria(2):
+        d = design_hold(ep, params)
+        m = loop_margins(d)
+        pc = d.poles_c
+        zeta = -pc.real / np.abs(pc)
+        print(f"\n{ep.name} {ep.label}")
+        print(f"  closed-loop poles [1/s]: {_eig_str(np.sort_complex(pc))}")
+        print(
+            f"  min damping ratio {zeta.min():.3f}; slowest |Re| {-pc.real.max():.3f} 1/s; "
+            f"max |z| (discrete) {np.abs(d.poles_d).max():.5f}"
+        )
+        print(
+            f"  min |1 + L(jw)| = {m['min_return_difference']:.4f}; phase margin "
+            f"{m['phase_margin_deg']:.1f} deg at {m['crossover_rad_s']:.1f} rad/s; delay "
+            f"margin {1e3 * m['delay_margin_s']:.1f} ms"
+        )
+        print("  K_d = [" + ", ".join(f"{k:.3f}" for k in d.K_d[0]) + "]  (u = -K (x - x_ep))")
+    return 0
+
+
 # ---- rdip transitions ---------------------------------------------------------------------------
 
 
@@ -588,6 +620,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--verbose", action="store_true", help="log every solver step")
     p.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser(
+        "hold",
+        help="the LQ hold design at each equilibrium",
+        description="Print the hold LQR at EP0..EP3: closed-loop poles, damping, "
+        "return difference, phase and delay margins, discrete gains.",
+    )
+    _add_params(p)
+    p.set_defaults(func=cmd_hold)
 
     p = sub.add_parser(
         "run",

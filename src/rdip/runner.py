@@ -130,8 +130,27 @@ def run_tour(
     )
 
 
+def gain_report(res: RunResult) -> list[dict]:
+    """Per transition: where the gains spike, and how far the discrete gains the controller
+    runs are from the continuous DRE gains (relative to max |K_c| at each time)."""
+    rows = []
+    for number, d in sorted(res.designs.items()):
+        row = {"number": number, **d.spikes()}
+        if d.K_c is not None:
+            rel = np.abs(d.K_c[:-1] - d.K_d).max(axis=1) / np.abs(d.K_c[:-1]).max(axis=1)
+            row.update(
+                {
+                    "discrete_vs_continuous_median_rel": float(np.median(rel)),
+                    "discrete_vs_continuous_max_rel": float(rel.max()),
+                }
+            )
+        rows.append(row)
+    return rows
+
+
 def summary_dict(res: RunResult) -> dict:
     return {
+        "gains": gain_report(res),
         "success": res.success,
         "profile": res.profile.as_dict(),
         "seed": res.seed,
@@ -177,6 +196,28 @@ def summary_text(res: RunResult) -> str:
             "peak|u| [rad/s^2]",
         ),
         rows,
+    )
+    grows = [
+        (
+            g["number"],
+            f"{g['max_abs_K_d']:.0f}",
+            f"{g['t_max_abs_K_d']:.3f}",
+            f"{g['max_eig_P_d']:.3g}",
+            f"{100 * g['discrete_vs_continuous_median_rel']:.2f}"
+            if "discrete_vs_continuous_median_rel" in g
+            else "-",
+            f"{100 * g['discrete_vs_continuous_max_rel']:.1f}"
+            if "discrete_vs_continuous_max_rel" in g
+            else "-",
+        )
+        for g in gain_report(res)
+    ]
+    gains = format_table(
+        ("#", "max|K_d|", "at t [s]", "max eig P_d", "K_d vs K_c median %", "K_d vs K_c max %"),
+        grows,
+    )
+    table = (
+        table + "\n\nTVLQR gains (discrete = what the controller runs; continuous = DRE)\n" + gains
     )
     t = res.timings
     tail = (
