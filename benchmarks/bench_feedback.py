@@ -50,8 +50,9 @@ def main() -> None:
     ap.add_argument("--mc-tours", type=int, default=40)
     args = ap.parse_args()
     params, cat = Params(), load_catalogue()
-    items = solve_transitions(list(cat), params, SolverSettings(), default_cache_dir(), 2,
-                              progress=lambda m: None)
+    items = solve_transitions(
+        list(cat), params, SolverSettings(), default_cache_dir(), 2, progress=lambda m: None
+    )
     trajs = {it.stored.number: it.stored.knots for it in items}
     profile = get_profile("rig")
 
@@ -67,17 +68,20 @@ def main() -> None:
     tr11 = cat.get(11)
     hd = design_hold(tr11.end, params)
     t11 = np.minimum(np.arange(2501) * 1e-3, 2.5)
-    t_dop = median_time(lambda: continuous_tracking(trajs[11], params, hd.P_c, t11,
-                                                    method="dop853"), 1)
-    t_rk4_11 = median_time(lambda: continuous_tracking(trajs[11], params, hd.P_c, t11),
-                           args.repeats)
+    t_dop = median_time(
+        lambda: continuous_tracking(trajs[11], params, hd.P_c, t11, method="dop853"), 1
+    )
+    t_rk4_11 = median_time(
+        lambda: continuous_tracking(trajs[11], params, hd.P_c, t11), args.repeats
+    )
 
     schedule = build_schedule(cat, trajs, params)
 
     def tour():
         rng = np.random.default_rng(1)
-        plant = SimulatedRig(perturbed_params(params, profile.mismatch, rng), profile,
-                             cat.transitions[0].x0, rng)
+        plant = SimulatedRig(
+            perturbed_params(params, profile.mismatch, rng), profile, cat.transitions[0].x0, rng
+        )
         run_experiment(schedule, plant, TransitionController(schedule), profile)
 
     t_tour = median_time(tour, args.repeats)
@@ -92,23 +96,40 @@ def main() -> None:
 
     workers = os.cpu_count() or 1
     t0 = time.perf_counter()
-    run_montecarlo(schedule, params, profile, cat.transitions[0].x0, [3.0], args.mc_tours, 0,
-                   workers, progress=lambda m: None)
+    run_montecarlo(
+        schedule,
+        params,
+        profile,
+        cat.transitions[0].x0,
+        [3.0],
+        args.mc_tours,
+        0,
+        workers,
+        progress=lambda m: None,
+    )
     t_mc = time.perf_counter() - t0
 
     print("| measurement | median | note |")
     print("|---|---|---|")
-    print(f"| discrete TVLQR + Kalman tables, all 12 transitions + 4 holds | {t_sched:.2f} s | "
-          f"build_schedule |")
+    print(
+        f"| discrete TVLQR + Kalman tables, all 12 transitions + 4 holds | {t_sched:.2f} s | "
+        f"build_schedule |"
+    )
     print(f"| continuous DRE (RK4, 4 steps/ms), all 12 | {t_cont:.2f} s | one core |")
-    print(f"| continuous DRE, transition 11: RK4 vs DOP853 rtol 1e-10 (baseline) | "
-          f"{t_rk4_11:.2f} s vs {t_dop:.2f} s | ratio {t_rk4_11 / t_dop:.2f} |")
+    print(
+        f"| continuous DRE, transition 11: RK4 vs DOP853 rtol 1e-10 (baseline) | "
+        f"{t_rk4_11:.2f} s vs {t_dop:.2f} s | ratio {t_rk4_11 / t_dop:.2f} |"
+    )
     print(f"| 65 s 'rig' tour, solving excluded | {t_tour:.2f} s | {65 / t_tour:.0f}x real time |")
-    print(f"| controller step | {1e6 * t_ctl:.1f} us | {100 * t_ctl / 1e-3:.1f} % of the 1 ms "
-          f"budget |")
-    print(f"| Monte Carlo, {args.mc_tours} tours on {workers} cores | {t_mc:.1f} s | "
-          f"{60 * args.mc_tours / t_mc:.0f} tours/min; 1,000 tours ~ "
-          f"{1000 * t_mc / args.mc_tours / 60:.1f} min |")
+    print(
+        f"| controller step | {1e6 * t_ctl:.1f} us | {100 * t_ctl / 1e-3:.1f} % of the 1 ms "
+        f"budget |"
+    )
+    print(
+        f"| Monte Carlo, {args.mc_tours} tours on {workers} cores | {t_mc:.1f} s | "
+        f"{60 * args.mc_tours / t_mc:.0f} tours/min; 1,000 tours ~ "
+        f"{1000 * t_mc / args.mc_tours / 60:.1f} min |"
+    )
 
 
 if __name__ == "__main__":

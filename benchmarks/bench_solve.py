@@ -55,8 +55,9 @@ print(json.dumps({"wall": time.perf_counter() - t0, "ok": len(items),
 
 
 def run(code: str, *args: str) -> dict:
-    out = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
-                         check=True)
+    out = subprocess.run(
+        [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -65,10 +66,17 @@ def median_of(label: str, repeats: int, code: str, *args: str) -> dict:
     for i in range(repeats):
         last = run(code, *args)
         walls.append(last["wall"])
-        print(f"  {label} run {i + 1}/{repeats}: {last['wall']:.2f} s ({last['ok']}/12 ok)",
-              file=sys.stderr, flush=True)
-    return {"median": statistics.median(walls), "runs": walls, "ok": last["ok"],
-            "costs": last["costs"]}
+        print(
+            f"  {label} run {i + 1}/{repeats}: {last['wall']:.2f} s ({last['ok']}/12 ok)",
+            file=sys.stderr,
+            flush=True,
+        )
+    return {
+        "median": statistics.median(walls),
+        "runs": walls,
+        "ok": last["ok"],
+        "costs": last["costs"],
+    }
 
 
 def main() -> None:
@@ -82,11 +90,15 @@ def main() -> None:
     pipe2 = median_of("pipeline, 2 workers", args.repeats, PIPELINE, "2", "all")
     print("\n| run | median wall [s] | solved | ratio to baseline |")
     print("|---|---|---|---|")
-    print(f"| baseline: plain HS N=100, straight line, no verification | {base['median']:.2f} | "
-          f"{base['ok']}/12 | 1.00 |")
+    print(
+        f"| baseline: plain HS N=100, straight line, no verification | {base['median']:.2f} | "
+        f"{base['ok']}/12 | 1.00 |"
+    )
     for name, r in (("pipeline, 1 worker", pipe1), ("pipeline, 2 workers", pipe2)):
-        print(f"| {name} (verified, refined) | {r['median']:.2f} | {r['ok']}/12 verified | "
-              f"{r['median'] / base['median']:.2f} |")
+        print(
+            f"| {name} (verified, refined) | {r['median']:.2f} | {r['ok']}/12 verified | "
+            f"{r['median'] / base['median']:.2f} |"
+        )
     print("\n| # | baseline J (unverified) | pipeline J (verified) |")
     print("|---|---|---|")
     for k in range(1, 13):

@@ -9,6 +9,7 @@ TVLQR gains along a real transition.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -160,8 +161,8 @@ def test_discrete_hold_converges_to_continuous_at_first_order(ep):
     """The sampled cost Q dt, R dt makes K_d -> K_c as dt -> 0, the gap halving with dt."""
     K_c = design_hold(ep, PARAMS).K_c
     gaps = [rel(design_hold(ep, PARAMS, dt=dt).K_d, K_c) for dt in (4e-3, 2e-3, 1e-3)]
-    assert gaps[2] < 0.03  # measured 0.7 % (EP1, EP2) to 1.5 % (EP3) at 1 ms
-    for coarse, fine in zip(gaps, gaps[1:], strict=False):
+    assert gaps[2] < 0.03  # measured 0.83 % (EP2) to 1.7 % (EP0) at 1 ms
+    for coarse, fine in itertools.pairwise(gaps):
         assert 1.7 < coarse / fine < 2.3
 
 
@@ -277,7 +278,7 @@ def test_discrete_and_continuous_tvlqr_agree_to_first_order_in_dt(swing_up):
     assert np.ptp(K_c, axis=0).max() > 0.5 * np.abs(K_c).max()
     # Smooth hand-over: at the end both meet the hold gains at the target EP.
     assert rel(K_c[-1], hd.K_c[0]) < 1e-9  # P(T) = P_c, B(T) is B at the EP
-    assert rel(K_d[-1], hd.K_d[0]) < 1e-2  # last interval's midpoint is 0.5 ms before T
+    assert rel(K_d[-1], hd.K_d[0]) < 1e-6  # measured 5.6e-9 (midpoint 0.5 ms before T)
 
 
 def test_rk4_riccati_agrees_with_dop853(swing_up):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import tempfile
@@ -11,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rdip.catalogue import Transition
-from rdip.feedforward import SolverSettings, solve_transition
+from rdip.feedforward import SolveError, SolverSettings, solve_transition
 from rdip.ocp import TransitionProblem
 from rdip.params import Params
 from rdip.trajfile import (
@@ -40,12 +41,41 @@ def _log(msg: str) -> None:
 
 
 def _solve_one(args) -> tuple[int, dict, object]:
-    tr, params, settings, key, verbose, min_time = args
+    tr, params, settings, key, verbose, min_time, guesses = args
     problem = TransitionProblem(tr, params)
     if min_time:
         problem = problem.minimum_time()
-    result = solve_transition(problem, settings, progress=_log if verbose else (lambda _m: None))
+    run_settings = settings
+    if guesses:  # the reverse pass: only the given starting points
+        run_settings = dataclasses.replace(settings, explore=(), starts=0)
+    result = solve_transition(
+        problem, run_settings, progress=_log if verbose else (lambda _m: None), guesses=guesses
+    )
     return tr.number, build_sidecar(result, settings.as_dict(), key), result.sampled
+
+
+def _objective(meta: dict) -> float:
+    """What the solve minimised: J for fixed T, T (+ tiny energy term) in minimum-time mode."""
+    if meta.get("mode") == "minimum-time":
+        return float(meta["transition"]["T"])
+    return float(meta["cost"])
+
+
+def _reverse_jobs(todo, items, params):
+    """Jobs re-solving each transition from the time-reversed solution of its reverse
+    transition (with little friction the reversal is nearly feasible): local optima found for
+    one direction are offered to the other."""
+    by_edge = {(a[0].start.index, a[0].end.index): a[0] for a in todo}
+    jobs = []
+    for args in todo:
+        tr = args[0]
+        partner = by_edge.get((tr.end.index, tr.start.index))
+        if partner is None or partner.number not in items:
+            continue
+        rev = items[partner.number].stored.knots.time_reversed(params)
+        label = f"time-reversed solution of transition {partner.number}"
+        jobs.append((*args[:6], ((label, rev),)))
+    return jobs
 
 
 def solve_transitions(
@@ -70,13 +100,44 @@ def solve_transitions(
             items[tr.number] = BatchItem(hit, True, 0.0)
             progress(f"transition {tr.label}: from cache (key {key})")
         else:
-            todo.append((tr, params, settings, key, verbose, min_time))
+            todo.append((tr, params, settings, key, verbose, min_time, ()))
     with tempfile.TemporaryDirectory(prefix="rdip-solve-") as scratch:
         scratch = Path(scratch)
+        first = {}
         for number, sidecar, sampled, elapsed in _run(todo, workers, progress):
             write_trajectory(scratch, number, sampled, sidecar)
-            cache_store(cache_dir, sidecar["cache_key"], scratch, number)
-            items[number] = BatchItem(read_trajectory(scratch / csv_name(number)), False, elapsed)
+            first[number] = BatchItem(read_trajectory(scratch / csv_name(number)), False, elapsed)
+        reverse = _reverse_jobs(todo, first, params)
+        if reverse:
+            progress(
+                f"reverse pass: {len(reverse)} transition(s) re-solved from the time-reversed "
+                f"solution of their reverse transition"
+            )
+        try:
+            improved = list(_run(reverse, workers, progress, quiet=True))
+        except SolveError:
+            improved = []  # the first pass stands
+        for number, sidecar, sampled, elapsed in improved:
+            old = first[number].stored.meta
+            if _objective(sidecar) < _objective(old) * (1 - 1e-4):
+                sidecar["kept"] += (
+                    f"; reverse pass improved the first pass's "
+                    f"{_objective(old):.4g} to {_objective(sidecar):.4g}"
+                )
+                sidecar["attempts"] = old["attempts"] + sidecar["attempts"]
+                write_trajectory(scratch, number, sampled, sidecar)
+                progress(
+                    f"transition {number}: reverse pass improved {_objective(old):.4g} -> "
+                    f"{_objective(sidecar):.4g}"
+                )
+                first[number] = BatchItem(
+                    read_trajectory(scratch / csv_name(number)),
+                    False,
+                    first[number].wall_time + elapsed,
+                )
+        for number, item in first.items():
+            cache_store(cache_dir, item.stored.meta["cache_key"], scratch, number)
+            items[number] = item
     progress(
         f"{len(transitions)} transitions ready in {time.perf_counter() - t0:.1f} s "
         f"({sum(1 for i in items.values() if i.from_cache)} from cache)"
@@ -90,8 +151,10 @@ def write_items(directory: Path, items: list[BatchItem]) -> None:
         write_trajectory(directory, item.stored.number, item.stored.sampled, item.stored.meta)
 
 
-def _run(todo, workers: int, progress):
+def _run(todo, workers: int, progress, quiet: bool = False):
     """Yield (number, sidecar, sampled, seconds) as solves finish."""
+    if quiet:
+        progress = _quiet_progress
     if not todo:
         return
     if workers <= 1 or len(todo) == 1:
@@ -120,6 +183,10 @@ def _run(todo, workers: int, progress):
             for fut in futures:
                 fut.cancel()
             raise
+
+
+def _quiet_progress(_msg: str) -> None:
+    pass
 
 
 def _done_line(sidecar: dict, seconds: float) -> str:

@@ -67,6 +67,17 @@ def transition_record(tr: Transition) -> dict:
     return tr.as_dict()
 
 
+def ipopt_version() -> str:
+    """The version of the IPOPT library bundled with CasADi (from its file name)."""
+    import re
+
+    for lib in sorted(Path(casadi.__file__).parent.glob("libipopt*")):
+        m = re.search(r"\.(\d+\.\d+\.\d+)", lib.name)
+        if m:
+            return m.group(1)
+    return "unknown"
+
+
 def cache_key(params: Params, tr: Transition, settings: dict) -> str:
     """Content key of a solve: same parameters, transition and settings -> same trajectory."""
     payload = json.dumps(
@@ -101,6 +112,8 @@ def build_sidecar(result, settings: dict, key: str) -> dict:
         "n_segments": sol.n_segments,
         "solver": {
             "name": "ipopt",
+            "version": ipopt_version(),
+            "linear_solver": "mumps",
             "via": f"casadi {casadi.__version__}",
             "status": sol.status,
             "iterations": sol.iterations,
