@@ -48,9 +48,14 @@ def _solve_one(args) -> tuple[int, dict, object]:
     run_settings = settings
     if guesses:  # the reverse pass: only the given starting points
         run_settings = dataclasses.replace(settings, explore=(), starts=0)
-    result = solve_transition(
-        problem, run_settings, progress=_log if verbose else (lambda _m: None), guesses=guesses
-    )
+    try:
+        result = solve_transition(
+            problem, run_settings, progress=_log if verbose else (lambda _m: None), guesses=guesses
+        )
+    except SolveError:
+        if guesses:  # a reverse-pass start that leads nowhere is no error: the first pass stands
+            return tr.number, None, None
+        raise
     return tr.number, build_sidecar(result, settings.as_dict(), key), result.sampled
 
 
@@ -113,11 +118,9 @@ def solve_transitions(
                 f"reverse pass: {len(reverse)} transition(s) re-solved from the time-reversed "
                 f"solution of their reverse transition"
             )
-        try:
-            improved = list(_run(reverse, workers, progress, quiet=True))
-        except SolveError:
-            improved = []  # the first pass stands
-        for number, sidecar, sampled, elapsed in improved:
+        for number, sidecar, sampled, elapsed in _run(reverse, workers, progress, quiet=True):
+            if sidecar is None:
+                continue
             old = first[number].stored.meta
             if _objective(sidecar) < _objective(old) * (1 - 1e-4):
                 sidecar["kept"] += (
@@ -125,6 +128,7 @@ def solve_transitions(
                     f"{_objective(old):.4g} to {_objective(sidecar):.4g}"
                 )
                 sidecar["attempts"] = old["attempts"] + sidecar["attempts"]
+                sidecar["pipeline_wall_time_s"] += old["pipeline_wall_time_s"]
                 write_trajectory(scratch, number, sampled, sidecar)
                 progress(
                     f"transition {number}: reverse pass improved {_objective(old):.4g} -> "
@@ -177,7 +181,7 @@ def _run(todo, workers: int, progress, quiet: bool = False):
             for fut in as_completed(futures):
                 number, sidecar, sampled = fut.result()
                 dt = time.perf_counter() - t_start
-                progress(_done_line(sidecar, sidecar["pipeline_wall_time_s"]))
+                progress(_done_line(sidecar, sidecar["pipeline_wall_time_s"] if sidecar else 0.0))
                 yield number, sidecar, sampled, dt
         except BaseException:
             for fut in futures:
@@ -189,7 +193,9 @@ def _quiet_progress(_msg: str) -> None:
     pass
 
 
-def _done_line(sidecar: dict, seconds: float) -> str:
+def _done_line(sidecar: dict | None, seconds: float) -> str:
+    if sidecar is None:
+        return "a reverse-pass solve found no verified solution"
     v = sidecar["verification"]
     return (
         f"transition {sidecar['transition']['number']:>2}: solved and verified, "
