@@ -38,8 +38,9 @@ class NativeFunction:
         self._in = [np.zeros(fn.nnz_in(i)) for i in range(n_in)]
         self._out = np.zeros(fn.nnz_out(0))
         dp = ctypes.POINTER(ctypes.c_double)
-        self._arg = (dp * max(n_in, 1))(*[a.ctypes.data_as(dp) for a in self._in])
-        self._res = (dp * 1)(self._out.ctypes.data_as(dp))
+        # Functions that call others need sz_arg / sz_res slots, not only their own inputs.
+        self._arg = (dp * max(n_in, fn.sz_arg(), 1))(*[a.ctypes.data_as(dp) for a in self._in])
+        self._res = (dp * max(1, fn.sz_res()))(self._out.ctypes.data_as(dp))
         self._iw = (ctypes.c_longlong * max(fn.sz_iw(), 1))()
         self._w = (ctypes.c_double * max(fn.sz_w(), 1))()
 

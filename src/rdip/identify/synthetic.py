@@ -1,0 +1,56 @@
+"""Synthetic recordings from the package's own simulated rig (rdip.plant.SimulatedRig).
+
+The rig integrates the full double-pendulum model (RK4, 4 substeps per 1 ms sample) under the
+commands held per sample and reads the three encoders (quantised to 2 pi / CPR, optionally with
+Gaussian noise). A single-pendulum recording uses `pendulum2_removed`: pendulum 2's mass,
+inertias and friction scaled by 1e-9 (Params requires positive masses). Its natural frequency
+and damping ratio are scale-free, so it still moves normally, but its reaction on pendulum 1 is
+1e-9 of the real one: the record is that of pendulum 1 alone to far below encoder resolution.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rdip.identify.experiments import Excitation
+from rdip.identify.recording import Recording
+from rdip.identify.reduced import PENDULUM2_FIELDS
+from rdip.params import Params
+from rdip.plant import DT, PlantProfile, SimulatedRig
+
+REMOVED_SCALE = 1e-9
+
+
+def pendulum2_removed(params: Params) -> Params:
+    """`params` with pendulum 2 made (practically) massless, for a single-pendulum rig."""
+    return params.replace(**{n: getattr(params, n) * REMOVED_SCALE for n in PENDULUM2_FIELDS})
+
+
+def synthesise(
+    params: Params,
+    exc: Excitation,
+    alpha0: float,
+    beta0: float = 0.0,
+    rng: np.random.Generator | None = None,
+    noise_std: float = 0.0,
+    quantise: bool = True,
+    single: bool = False,
+) -> Recording:
+    """Record `exc` on the simulated rig from rest at (0, alpha0, beta0). Sample k is read at
+    t_k = k dt, before u_k is applied. `single`: pendulum 2 removed, no beta column."""
+    rig_params = pendulum2_removed(params) if single else params
+    profile = PlantProfile("identification", quantise=quantise, noise_std=noise_std)
+    rng = rng if rng is not None else np.random.default_rng(0)
+    x0 = np.array([0.0, alpha0, beta0, 0.0, 0.0, 0.0, 0.0])
+    rig = SimulatedRig(rig_params, profile, x0, rng)
+    y = np.empty((exc.t.size, 3))
+    for k in range(exc.t.size):
+        y[k] = rig.measure()
+        rig.step(float(exc.u[k]))
+    return Recording(
+        t=np.arange(exc.t.size) * DT,
+        theta=y[:, 0],
+        alpha=y[:, 1],
+        beta=None if single else y[:, 2],
+        source=f"synthetic {exc.kind}",
+    )

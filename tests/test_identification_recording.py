@@ -1,0 +1,171 @@
+"""Recording files (format, validation, counts) and the excitation command sequences."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rdip.identify.experiments import (
+    ArmLimits,
+    chirp,
+    free_decay,
+    read_commands,
+    sine,
+    write_commands,
+)
+from rdip.identify.recording import (
+    Recording,
+    RecordingError,
+    arm_motion_from_theta,
+    read_recording,
+    write_recording,
+)
+from rdip.params import Params
+from rdip.plant import DT, ENCODER_CPR, PlantProfile, SimulatedRig
+
+
+def _write(path, header, rows):
+    path.write_text(header + "\n" + "\n".join(",".join(map(str, r)) for r in rows) + "\n")
+    return path
+
+
+def _good_rows(n=200, dt=1e-3):
+    t = np.arange(n) * dt
+    return [(f"{tk:.4f}", 0.0, -math.pi + 0.1 * math.cos(8 * tk), 0.05) for tk in t]
+
+
+def test_round_trip_and_optional_beta(tmp_path):
+    t = np.arange(300) * DT
+    rec = Recording(t, 0.01 * t, -np.pi + 0.2 * np.cos(8 * t), None, "x")
+    write_recording(tmp_path / "r.csv", rec, comment="synthetic\nsecond line")
+    back = read_recording(tmp_path / "r.csv")
+    assert back.beta is None
+    np.testing.assert_allclose(back.alpha, rec.alpha, atol=1e-9)
+    rows = _good_rows()
+    p = _write(
+        tmp_path / "reordered.csv",
+        "alpha,beta,t,theta,u_extra",
+        [(r[2], r[3], r[0], r[1], 9) for r in rows],
+    )
+    rec2 = read_recording(p)
+    assert rec2.beta is not None and rec2.t[1] == pytest.approx(1e-3)
+
+
+def test_counts_with_cpr(tmp_path):
+    t = np.arange(200) * DT
+    counts = np.column_stack([t * 0, np.round(-4096 + 100 * np.cos(8 * t)), t * 0 + 7])
+    rows = [(f"{a:.3f}", int(b), int(c), int(d)) for a, (b, c, d) in zip(t, counts, strict=True)]
+    p = _write(tmp_path / "c.csv", "t,theta,alpha,beta", rows)
+    rec = read_recording(p, cpr=ENCODER_CPR)
+    np.testing.assert_allclose(rec.alpha, counts[:, 1] * 2 * np.pi / 8192)
+    assert rec.resolution[2] == pytest.approx(2 * np.pi / 4096)
+    with pytest.raises(RecordingError, match="look like degrees or encoder counts"):
+        read_recording(p)  # counts read as radians
+
+
+@pytest.mark.parametrize(
+    ("mutate", "message"),
+    [
+        (lambda h, r: ("t,theta,beta", [x[:2] + x[3:] for x in r]), "missing column 'alpha'"),
+        (lambda h, r: ("t,theta,alpha,beta", r[:50]), "only 50 samples"),
+        (
+            lambda h, r: (h, [*r[:20], (r[19][0], *r[20][1:]), *r[21:]]),
+            "line 22: time is not increasing",
+        ),
+        (lambda h, r: (h, r[:100] + r[130:]), "a gap of 0.031 s"),
+        (
+            lambda h, r: (h, [*r[:10], (r[10][0], "nan", r[10][2], r[10][3]), *r[11:]]),
+            "line 12: theta is nan",
+        ),
+        (
+            lambda h, r: (h, [*r[:10], (r[10][0], "abc", r[10][2], r[10][3]), *r[11:]]),
+            "line 12: theta = 'abc'",
+        ),
+        (lambda h, r: (h, [*r[:10], r[10][:3], *r[11:]]), "line 12: 3 fields"),
+        (lambda h, r: (h, [(x[0], x[1], math.degrees(float(x[2])), x[3]) for x in r]), "degrees"),
+        (lambda h, r: (h, [(float(x[0]) * 1000, *x[1:]) for x in r]), "milliseconds"),
+        (lambda h, r: (h, [(float(x[0]) * 50, *x[1:]) for x in r]), "too coarse"),
+        (lambda h, r: ("", r), "no header line"),
+    ],
+)
+def test_bad_files_give_clear_errors(tmp_path, mutate, message):
+    header, rows = mutate("t,theta,alpha,beta", _good_rows())
+    path = tmp_path / "bad.csv"
+    text = (header + "\n" if header else "") + "\n".join(",".join(map(str, r)) for r in rows)
+    path.write_text(text + "\n")
+    with pytest.raises(RecordingError, match=message):
+        read_recording(path)
+
+
+def test_missing_and_binary_files(tmp_path):
+    with pytest.raises(RecordingError, match="no such file"):
+        read_recording(tmp_path / "absent.csv")
+    (tmp_path / "b.csv").write_bytes(b"\xff\xfe\x00")
+    with pytest.raises(RecordingError, match="not a text"):
+        read_recording(tmp_path / "b.csv")
+    (tmp_path / "frac.csv").write_text(
+        "t,theta,alpha\n" + "\n".join(f"{k / 1000},0,1.5" for k in range(200))
+    )
+    with pytest.raises(RecordingError, match="not a whole count"):
+        read_recording(tmp_path / "frac.csv", cpr=ENCODER_CPR)
+
+
+def test_savitzky_golay_arm_motion_on_quantised_theta():
+    t = np.arange(4001) * DT
+    theta = 0.3 * np.sin(2 * np.pi * t)
+    q = 2 * np.pi / 20000
+    thd, u = arm_motion_from_theta(t, np.round(theta / q) * q)
+    inner = slice(50, -50)
+    np.testing.assert_allclose(thd[inner], (0.6 * np.pi * np.cos(2 * np.pi * t))[inner], atol=2e-2)
+    u_true = -0.3 * (2 * np.pi) ** 2 * np.sin(2 * np.pi * t)
+    assert np.sqrt(np.mean((u - u_true)[inner] ** 2)) < 0.02 * np.abs(u_true).max()
+
+
+@pytest.mark.parametrize(
+    "exc",
+    [sine(0.1, 1.5, 6.0, ramp=1.0, settle=2.0), chirp(0.05, 0.3, 3.0, 8.0, settle=1.0)],
+    ids=["sine", "chirp"],
+)
+def test_excitation_starts_and_ends_at_rest_and_rig_follows_it(exc):
+    """The arm motion returned is exactly what the rig does under the held commands, the
+    excitation is the intended sinusoid, and the arm ends at rest near 0."""
+    assert exc.u[0] == pytest.approx(0.0, abs=1e-3) and exc.u[-1] == 0.0
+    assert abs(exc.theta[-1]) < 1e-4 and abs(exc.theta_dot[-1]) < 1e-4
+    rig = SimulatedRig(
+        Params(),
+        PlantProfile("ideal"),
+        np.array([0, -np.pi, 0, 0, 0, 0, 0.0]),
+        np.random.default_rng(0),
+    )
+    theta = np.empty(exc.t.size)
+    for k in range(exc.t.size):
+        theta[k] = rig.state[0]
+        rig.step(float(exc.u[k]))
+    np.testing.assert_allclose(theta, exc.theta, atol=1e-9)
+    if exc.kind == "sine":
+        mid = (exc.t > 1.5) & (exc.t < 4.5)
+        np.testing.assert_allclose(exc.theta[mid], 0.1 * np.sin(3 * np.pi * exc.t[mid]), atol=1e-5)
+    exc.check(ArmLimits())
+
+
+def test_limits_are_enforced_and_reported():
+    exc = sine(0.5, 2.0, 5.0)
+    use = exc.limit_use(ArmLimits())
+    assert use["u"] > 100
+    with pytest.raises(RecordingError, match=r"u at \d+ % of its limit"):
+        exc.check(ArmLimits())
+    with pytest.raises(RecordingError, match="ramp"):
+        sine(0.1, 1.0, 1.0, ramp=0.8)
+
+
+def test_command_file_round_trip(tmp_path):
+    exc = chirp(0.05, 0.5, 2.0, 4.0)
+    write_commands(tmp_path / "c.csv", exc, ArmLimits())
+    t, u = read_commands(tmp_path / "c.csv")
+    np.testing.assert_allclose(t, exc.t, atol=1e-9)
+    np.testing.assert_allclose(u, exc.u, rtol=1e-9, atol=1e-12)
+    assert (tmp_path / "c.csv").read_text().startswith("# rdip excitation: chirp")
+    fd = free_decay(2.0)
+    assert fd.t.size == 2001 and not fd.u.any()
