@@ -702,9 +702,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--N", default="25,50,100,200,400", help="comma-separated segment counts")
     p.add_argument("--transcription", action="append", choices=("trapezoidal", "hermite-simpson"))
     p.set_defaults(func=cmd_mesh_study)
+    from rdip.cli_export import register as register_export
     from rdip.cli_identify import register as register_identify
 
     register_identify(sub)
+    register_export(sub)
     return parser
 
 

@@ -24,6 +24,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -31,23 +32,38 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         raise
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 @contextlib.contextmanager
 def staged_directory(final: Path) -> Iterator[Path]:
-    """Yield a temporary sibling folder; on success its files are moved into `final`.
+    """Yield a temporary sibling folder; on success it replaces `final` by renames.
 
-    On any exception (Ctrl-C included) the staging folder is removed and `final` is left as it
-    was: output folders are complete or untouched.
+    A new `final` is the staging folder renamed (atomic). An existing `final` is first renamed
+    aside, then replaced, then removed: at every instant `final` is either the old folder or the
+    new complete one. On any exception (Ctrl-C included) the staging folder is removed and
+    `final` is left as it was.
     """
     final = Path(final)
     final.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.", suffix=".partial"))
     try:
         yield stage
-        final.mkdir(parents=True, exist_ok=True)
-        for item in stage.iterdir():
-            target = final / item.name
-            if target.is_dir() and not target.is_symlink():
-                shutil.rmtree(target)
-            os.replace(item, target)
+        os.chmod(stage, 0o777 & ~_umask())
+        if not final.exists():
+            os.replace(stage, final)
+        else:
+            old = Path(tempfile.mkdtemp(dir=final.parent, prefix=f".{final.name}.", suffix=".old"))
+            os.rmdir(old)
+            os.replace(final, old)
+            try:
+                os.replace(stage, final)
+            except BaseException:
+                os.replace(old, final)
+                raise
+            shutil.rmtree(old, ignore_errors=True)
     finally:
         shutil.rmtree(stage, ignore_errors=True)

@@ -11,6 +11,7 @@ Run folder contents:
                                          u command and actual, mode, active transition
   summary.json, summary.txt              per-transition metrics and success
   figure10_gains.png, figure11_tour.png  the paper's Figures 10 and 11 from this run
+  report.html                            one self-contained page of the whole run (rdip.report)
 """
 
 from __future__ import annotations
@@ -137,7 +138,9 @@ def gain_report(res: RunResult) -> list[dict]:
     for number, d in sorted(res.designs.items()):
         row = {"number": number, **d.spikes()}
         if d.K_c is not None:
-            rel = np.abs(d.K_c[:-1] - d.K_d).max(axis=1) / np.abs(d.K_c[:-1]).max(axis=1)
+            # Relative to the transition's largest gain: near-zero gains make pointwise
+            # ratios meaningless.
+            rel = np.abs(d.K_c[:-1] - d.K_d).max(axis=1) / np.abs(d.K_c).max()
             row.update(
                 {
                     "discrete_vs_continuous_median_rel": float(np.median(rel)),
@@ -309,3 +312,6 @@ def write_run(out: Path, res: RunResult) -> None:
         save_figure(figure_experiment(log, res.schedule, title), stage / "figure11_tour.png")
         number = 11 if 11 in res.designs else next(iter(res.designs))
         save_figure(figure_gains(res.designs[number], number), stage / "figure10_gains.png")
+        from rdip.report import write_report
+
+        write_report(stage, stage / "report.html")
