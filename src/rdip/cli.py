@@ -371,6 +371,7 @@ def cmd_run(args) -> int:
         workers,
         continuous_gains=not args.no_continuous_gains,
         progress=say,
+        plant_kind=args.plant,
     )
     out = Path(args.out)
     write_run(out, res)
@@ -431,6 +432,7 @@ def cmd_montecarlo(args) -> int:
         args.seed,
         workers,
         progress=say,
+        plant=args.plant,
     )
     rates = success_rates(results, levels)
     numbers = [t.number for t in cat]
@@ -656,6 +658,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: cores)")
     p.add_argument("--cache", metavar="DIR", help="trajectory cache (default ~/.cache/rdip)")
     p.add_argument("--no-cache", action="store_true", help="always solve")
+    p.add_argument(
+        "--plant",
+        choices=("builtin", "mujoco"),
+        default="builtin",
+        help="who integrates the rig: the package's model (default) or MuJoCo",
+    )
     p.set_defaults(func=cmd_run, seed_solver=0)
 
     p = sub.add_parser(
@@ -687,6 +695,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tol", type=float, default=5e-5, help=argparse.SUPPRESS)
     p.add_argument("--transcription", action="append", help=argparse.SUPPRESS)
     p.add_argument("--starts", type=int, default=5, help=argparse.SUPPRESS)
+    p.add_argument(
+        "--plant",
+        choices=("builtin", "mujoco"),
+        default="builtin",
+        help="who integrates the rig: the package's model (default) or MuJoCo",
+    )
     p.set_defaults(func=cmd_montecarlo, seed_solver=0)
 
     p = sub.add_parser(
@@ -702,11 +716,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--N", default="25,50,100,200,400", help="comma-separated segment counts")
     p.add_argument("--transcription", action="append", choices=("trapezoidal", "hermite-simpson"))
     p.set_defaults(func=cmd_mesh_study)
+    from rdip.cli_animate import register as register_animate
     from rdip.cli_export import register as register_export
     from rdip.cli_identify import register as register_identify
 
     register_identify(sub)
     register_export(sub)
+    register_animate(sub)
     return parser
 
 

@@ -17,7 +17,8 @@ import numpy as np
 from rdip.controller import TransitionController
 from rdip.experiment import run_experiment, transition_metrics
 from rdip.params import Params
-from rdip.plant import PlantProfile, SimulatedRig, perturbed_params
+from rdip.plant import PlantProfile, perturbed_params
+from rdip.plants import make_plant
 from rdip.schedule import Schedule
 
 _STATE: dict = {}
@@ -32,8 +33,8 @@ class TrialResult:
     max_error: np.ndarray  # (n_transitions,) last-second error [rad]
 
 
-def _init(schedule, params, profile, x0, seed):
-    _STATE.update(schedule=schedule, params=params, profile=profile, x0=x0, seed=seed)
+def _init(schedule, params, profile, x0, seed, plant="builtin"):
+    _STATE.update(schedule=schedule, params=params, profile=profile, x0=x0, seed=seed, plant=plant)
 
 
 def _trial(job) -> TrialResult:
@@ -42,7 +43,7 @@ def _trial(job) -> TrialResult:
     rng = np.random.default_rng([s["seed"], int(round(level * 1000)), i])
     plant_params = perturbed_params(s["params"], level / 100.0, rng)
     profile = replace(s["profile"], mismatch=level / 100.0)
-    plant = SimulatedRig(plant_params, profile, s["x0"], rng)
+    plant = make_plant(s["plant"], plant_params, profile, s["x0"], rng)
     ctl = TransitionController(s["schedule"], delay_steps=profile.delay_steps)
     log = run_experiment(s["schedule"], plant, ctl, profile)
     m = transition_metrics(log, s["schedule"])
@@ -65,6 +66,7 @@ def run_montecarlo(
     seed: int,
     workers: int,
     progress=print,
+    plant: str = "builtin",
 ) -> list[TrialResult]:
     """All trials of all levels; results sorted by (level, trial)."""
     jobs = [(p, i) for p in levels for i in range(trials)]
@@ -72,7 +74,7 @@ def run_montecarlo(
     t0 = time.perf_counter()
     step = max(1, len(jobs) // 20)
     if workers <= 1:
-        _init(schedule, params, profile, x0, seed)
+        _init(schedule, params, profile, x0, seed, plant)
         it = map(_trial, jobs)
         for n, r in enumerate(it, 1):
             results.append(r)
@@ -86,7 +88,7 @@ def run_montecarlo(
             workers,
             mp_context=ctx,
             initializer=_init,
-            initargs=(schedule, params, profile, x0, seed),
+            initargs=(schedule, params, profile, x0, seed, plant),
         ) as pool:
             for n, r in enumerate(pool.map(_trial, jobs, chunksize=4), 1):
                 results.append(r)

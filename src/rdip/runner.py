@@ -35,7 +35,8 @@ from rdip.feedforward import SolverSettings
 from rdip.fileio import atomic_write_text, staged_directory
 from rdip.lqr import design_hold
 from rdip.params import Params
-from rdip.plant import PlantProfile, SimulatedRig, perturbed_params
+from rdip.plant import PlantProfile, perturbed_params
+from rdip.plants import make_plant
 from rdip.schedule import Schedule, build_schedule
 from rdip.tvlqr import Q_TRACK, R_TRACK, TrackingDesign, design_tracking
 
@@ -52,6 +53,7 @@ class RunResult:
     log: ExperimentLog
     metrics: list[dict]
     timings: dict
+    plant_kind: str = "builtin"
 
     @property
     def success(self) -> bool:
@@ -73,8 +75,10 @@ def run_tour(
     workers: int,
     continuous_gains: bool = True,
     progress=print,
+    plant_kind: str = "builtin",
 ) -> RunResult:
-    """Everything of one run, in memory."""
+    """Everything of one run, in memory. `plant_kind`: 'builtin' (the package's model) or
+    'mujoco' (MuJoCo integrates the rig, rdip.mujoco_rig)."""
     problems = catalogue.chain_problems()
     if problems:
         raise RdipError(f"{catalogue.source}: the flight order does not chain: {problems[0]}")
@@ -111,7 +115,7 @@ def run_tour(
     )
     rng = np.random.default_rng(seed)
     plant_params = perturbed_params(params, profile.mismatch, rng)
-    plant = SimulatedRig(plant_params, profile, catalogue.transitions[0].x0, rng)
+    plant = make_plant(plant_kind, plant_params, profile, catalogue.transitions[0].x0, rng)
     controller = TransitionController(schedule, delay_steps=profile.delay_steps)
     t3 = time.perf_counter()
 
@@ -156,6 +160,7 @@ def summary_dict(res: RunResult) -> dict:
         "gains": gain_report(res),
         "success": res.success,
         "profile": res.profile.as_dict(),
+        "plant": res.plant_kind,
         "seed": res.seed,
         "fault": res.log.fault_reason,
         "params_hash": res.params.content_hash(),

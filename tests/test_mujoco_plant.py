@@ -1,0 +1,113 @@
+"""The kinematic drive and the MuJoCo plant (issue 5, items 1 and 3)."""
+
+import math
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+from rdip.errors import RdipError  # noqa: E402
+from rdip.mujoco_rig.drive import arm_torque  # noqa: E402
+from rdip.mujoco_rig.mjcf import compile_model  # noqa: E402
+from rdip.mujoco_rig.plant import MujocoRig  # noqa: E402
+from rdip.params import Params  # noqa: E402
+from rdip.plant import DT, PlantProfile, SimulatedRig, get_profile  # noqa: E402
+from rdip.plants import make_plant  # noqa: E402
+
+X0 = np.array([0.1, -np.pi + 0.3, 0.2, 0.5, -1.0, 2.0, 0.01])
+
+
+def test_prescribed_acceleration_holds_at_every_rk4_stage():
+    """Record theta_ddot at each stage MuJoCo evaluates: all equal u to ~1e-9."""
+    model = compile_model(Params())
+    data = mujoco.MjData(model)
+    data.qpos[:] = X0[:3]
+    data.qvel[:] = X0[3:6]
+    M = np.zeros((3, 3))
+    u = 37.5
+    seen = []
+
+    def control(m, d):
+        d.ctrl[0] = arm_torque(m, d, u, M)
+
+    mujoco.set_mjcb_control(control)
+    try:
+        for _ in range(20):
+            mujoco.mj_step(model, data)
+            # the stage-0 forward of the next step: qacc is that stage's result
+            seen.append(float(data.qacc[0]))
+        mujoco.mj_forward(model, data)
+        seen.append(float(data.qacc[0]))
+    finally:
+        mujoco.set_mjcb_control(None)
+    np.testing.assert_allclose(seen, u, rtol=0, atol=1e-9)
+
+
+def test_arm_moves_exactly_as_a_double_integrator():
+    """With no lag the arm's motion over a sample is exactly quadratic in time: RK4 reproduces
+    it only if theta_ddot = u held at all four stages of all substeps."""
+    rig = MujocoRig(Params(), get_profile("ideal"), X0, np.random.default_rng(0))
+    th, thd, it = X0[0], X0[3], X0[6]
+    for k in range(500):
+        u = 40.0 * math.sin(0.01 * k)
+        rig.step(u)
+        it += th * DT + thd * DT**2 / 2 + u * DT**3 / 6
+        th += thd * DT + u * DT**2 / 2
+        thd += u * DT
+    s = rig.state
+    assert abs(s[3] - thd) < 1e-9 and abs(s[0] - th) < 1e-9 and abs(s[6] - it) < 1e-9
+
+
+def test_actuator_lag_and_saturation():
+    """u_actual follows the first-order lag of the saturated command."""
+    prof = PlantProfile("t", lag=0.003, accel_limit=120.0)
+    rig = MujocoRig(Params(), prof, X0, np.random.default_rng(0))
+    for k in range(1, 11):
+        rig.step(500.0)  # saturates at 120
+        exact = 120.0 * -math.expm1(-k * DT / prof.lag)
+        assert abs(rig.u_actual - exact) < 1e-6 * 120.0
+
+
+@pytest.mark.parametrize("profile", ["ideal", "rig"])
+def test_open_loop_matches_the_builtin_plant(profile):
+    """Same parameters, same command sequence, 2 s open loop through large swings: the two
+    independent integrations of the full nonlinear dynamics agree to ~1e-9."""
+    prof = get_profile(profile)
+    rng = np.random.default_rng(3)
+    commands = rng.uniform(-100, 100, 2000)
+    a = MujocoRig(Params(), prof, X0, np.random.default_rng(0))
+    b = SimulatedRig(Params(), prof, X0, np.random.default_rng(0))
+    alpha = []
+    for u in commands:
+        a.step(u)
+        b.step(u)
+        alpha.append(b.state[1])
+    np.testing.assert_allclose(a.state, b.state, rtol=0, atol=1e-8)
+    assert abs(a.u_actual - b.u_actual) < 1e-9
+    assert np.ptp(alpha) > 0.5  # the pendulums really swung
+
+
+def test_encoders_quantise_like_the_builtin_plant():
+    prof = get_profile("rig")
+    a = MujocoRig(Params(), prof, X0, np.random.default_rng(0))
+    b = SimulatedRig(Params(), prof, X0, np.random.default_rng(0))
+    ya, yb = a.measure(), b.measure()
+    np.testing.assert_array_equal(ya, yb)
+    counts = ya / (2 * np.pi / np.array([20000, 8192, 4096]))
+    np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)
+
+
+def test_make_plant():
+    prof = get_profile("ideal")
+    assert isinstance(make_plant("builtin", Params(), prof, X0, None), SimulatedRig)
+    assert isinstance(make_plant("mujoco", Params(), prof, X0, None), MujocoRig)
+    with pytest.raises(RdipError, match="unknown plant"):
+        make_plant("bullet", Params(), prof, X0, None)
+
+
+def test_callback_is_restored():
+    """The drive installs MuJoCo's (global) control callback only while it steps."""
+    rig = MujocoRig(Params(), get_profile("rig"), X0, np.random.default_rng(0))
+    rig.step(1.0)
+    assert mujoco.get_mjcb_control() is None
