@@ -206,6 +206,37 @@ def register(subparsers) -> None:
     p.set_defaults(func=cmd_identify)
 
     p = subparsers.add_parser(
+        "record",
+        help="record an experiment on the simulated rig (a virtual rig to practise on)",
+        description="Drive the simulated rig (encoders quantised at 20,000 / 8,192 / 4,096 CPR) "
+        "with a command file from `rdip excite`, from rest with pendulum 1 deflected by "
+        "--alpha0 from hanging, and write the recording t,theta,alpha[,beta] that "
+        "`rdip identify` reads. --pendulum 1 removes pendulum 2 (the paper's set-up).",
+    )
+    p.add_argument("commands", metavar="COMMANDS.csv", help="command file of `rdip excite`")
+    p.add_argument("--pendulum", type=int, choices=(1, 2), required=True)
+    p.add_argument("--params", metavar="FILE", help="the simulated rig's true parameters")
+    p.add_argument(
+        "--alpha0",
+        type=float,
+        default=0.3,
+        metavar="RAD",
+        help="initial deflection of pendulum 1 from hanging (default 0.3)",
+    )
+    p.add_argument("--beta0", type=float, default=0.0, metavar="RAD")
+    p.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        metavar="RAD",
+        help="Gaussian encoder noise on top of quantisation",
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, metavar="FILE")
+    p.add_argument("--force", action="store_true")
+    p.set_defaults(func=cmd_record)
+
+    p = subparsers.add_parser(
         "excite",
         help="an arm command sequence (1 kHz) for an identification experiment",
         description="Write a CSV t,u of arm accelerations held per 1 ms sample: free decay "
@@ -234,3 +265,38 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="rdip")
     register(parser.add_subparsers(dest="command", required=True))
     return parser
+
+
+def cmd_record(args) -> int:
+    """`rdip record`: a synthetic recording from the package's simulated rig."""
+    import math
+
+    import numpy as np
+
+    from rdip.identify.experiments import Excitation, read_commands
+    from rdip.identify.recording import write_recording
+    from rdip.identify.synthetic import synthesise
+    from rdip.params import Params
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise RdipError(f"{out}: exists (use --force to overwrite)")
+    params = Params() if args.params is None else Params.from_toml(args.params)
+    t, u = read_commands(args.commands)
+    exc = Excitation("recorded", t, u, np.zeros_like(t), np.zeros_like(t))
+    rec = synthesise(
+        params,
+        exc,
+        -math.pi + args.alpha0,
+        args.beta0,
+        rng=np.random.default_rng(args.seed),
+        noise_std=args.noise,
+        single=args.pendulum == 1,
+    )
+    write_recording(out, rec, comment=f"simulated rig, parameters {params.content_hash()}")
+    print(
+        f"wrote {out}: {t.size} samples ({t[-1]:.1f} s) of the simulated rig "
+        f"(pendulum {'1 alone' if args.pendulum == 1 else '1 and 2'}, parameters "
+        f"{params.content_hash()})"
+    )
+    return 0
