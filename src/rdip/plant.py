@@ -107,6 +107,20 @@ def _step_function(substeps: int, with_lag: bool) -> ca.Function:
     return ca.Function("plant_step", [xa, uc, p, tau], [z])
 
 
+_COUNT = np.array([2 * np.pi / c for c in ENCODER_CPR])
+
+
+def read_encoders(angles: np.ndarray, profile: PlantProfile, rng: np.random.Generator):
+    """What the encoders report for the true angles (theta, alpha, beta) [rad]: optional
+    Gaussian noise, then quantisation to 2 pi / CPR. Shared by every plant."""
+    y = np.array(angles, dtype=float)
+    if profile.noise_std > 0:
+        y = y + rng.normal(0.0, profile.noise_std, 3)
+    if profile.quantise:
+        y = np.round(y / _COUNT) * _COUNT
+    return y
+
+
 @functools.cache
 def _fast_step(substeps: int, with_lag: bool):
     """The plant step as native code (rdip.compiled), or the interpreted Function."""
@@ -131,7 +145,6 @@ class SimulatedRig:
         self._p = params.vector()
         self._fn = _fast_step(profile.substeps, profile.lag > 0)
         self._z = np.append(np.asarray(x0, dtype=float), 0.0)
-        self._q = np.array([2 * np.pi / c for c in ENCODER_CPR])
 
     @property
     def state(self) -> np.ndarray:
@@ -143,12 +156,7 @@ class SimulatedRig:
 
     def measure(self) -> np.ndarray:
         """Encoder angles (theta, alpha, beta) [rad] of the current state."""
-        y = self._z[:3].copy()
-        if self.profile.noise_std > 0:
-            y = y + self.rng.normal(0.0, self.profile.noise_std, 3)
-        if self.profile.quantise:
-            y = np.round(y / self._q) * self._q
-        return y
+        return read_encoders(self._z[:3], self.profile, self.rng)
 
     def step(self, u_cmd: float) -> None:
         """Hold u_cmd for one sample (after the actuator's saturation and lag)."""

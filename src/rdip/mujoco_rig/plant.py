@@ -27,7 +27,7 @@ import numpy as np
 from rdip.mujoco_rig.drive import arm_torque
 from rdip.mujoco_rig.mjcf import compile_model
 from rdip.params import Params
-from rdip.plant import DT, ENCODER_CPR, PlantProfile
+from rdip.plant import DT, PlantProfile
 
 
 class MujocoRig:
@@ -67,7 +67,6 @@ class MujocoRig:
         self.data.qvel[:] = x0[3:6]
         self._int_theta = float(x0[6])
         mujoco.mj_forward(self.model, self.data)
-        self._q = np.array([2 * np.pi / c for c in ENCODER_CPR])
 
     # ---- the interface of SimulatedRig ---------------------------------------------------------
 
@@ -82,12 +81,9 @@ class MujocoRig:
 
     def measure(self) -> np.ndarray:
         """Encoder angles (theta, alpha, beta) [rad] of the current state."""
-        y = self.data.qpos.copy()
-        if self.profile.noise_std > 0:
-            y = y + self.rng.normal(0.0, self.profile.noise_std, 3)
-        if self.profile.quantise:
-            y = np.round(y / self._q) * self._q
-        return y
+        from rdip.plant import read_encoders
+
+        return read_encoders(self.data.qpos, self.profile, self.rng)
 
     def step(self, u_cmd: float) -> None:
         """Hold u_cmd for one 1 ms sample (after the actuator's saturation and lag)."""
