@@ -131,13 +131,23 @@ def run_tour(
     timings["real_time_factor"] = schedule.n_steps * schedule.dt / timings["experiment_s"]
     metrics = transition_metrics(log, schedule)
     return RunResult(
-        params, plant_params, profile, seed, items, schedule, designs, log, metrics, timings
+        params,
+        plant_params,
+        profile,
+        seed,
+        items,
+        schedule,
+        designs,
+        log,
+        metrics,
+        timings,
+        plant_kind,
     )
 
 
 def gain_report(res: RunResult) -> list[dict]:
     """Per transition: where the gains spike, and how far the discrete gains the controller
-    runs are from the continuous DRE gains (relative to max |K_c| at each time)."""
+    runs are from the continuous DRE gains (relative to the transition's largest |K_c|)."""
     rows = []
     for number, d in sorted(res.designs.items()):
         row = {"number": number, **d.spikes()}
@@ -189,7 +199,7 @@ def summary_text(res: RunResult) -> str:
         for m in res.metrics
     ]
     head = (
-        f"65 s tour, profile '{res.profile.name}', seed {res.seed}: "
+        f"65 s tour, plant {res.plant_kind}, profile '{res.profile.name}', seed {res.seed}: "
         f"{sum(m['success'] for m in res.metrics)}/{len(res.metrics)} transitions succeeded"
         + (f"; FAULT: {res.log.fault_reason}" if res.log.fault_reason else "")
     )
@@ -311,7 +321,7 @@ def write_run(out: Path, res: RunResult) -> None:
         atomic_write_text(stage / "summary.json", json.dumps(summary_dict(res), indent=1) + "\n")
         atomic_write_text(stage / "summary.txt", summary_text(res) + "\n")
         title = (
-            f"65 s tour on the simulated rig, profile '{res.profile.name}' "
+            f"65 s tour on the simulated rig ({res.plant_kind}), profile '{res.profile.name}' "
             f"(seed {res.seed}): {sum(m['success'] for m in res.metrics)}/12 succeeded"
         )
         save_figure(figure_experiment(log, res.schedule, title), stage / "figure11_tour.png")
