@@ -35,6 +35,24 @@ def _add_catalogue(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_tour_options(p: argparse.ArgumentParser) -> None:
+    """Options shared by the commands that fly tours (`run`, `montecarlo`): the solver
+    settings the trajectories are solved (or looked up in the cache) with, and the plant."""
+    p.add_argument("--sample-rate", type=float, default=1000.0, help=argparse.SUPPRESS)
+    p.add_argument("--tol", type=float, default=5e-5, help=argparse.SUPPRESS)
+    p.add_argument("--transcription", action="append", help=argparse.SUPPRESS)
+    p.add_argument("--starts", type=int, default=5, help="seeded extra starts per transition")
+    p.add_argument("--workers", type=int, default=0, help="parallel processes (default: cores)")
+    p.add_argument("--cache", metavar="DIR", help="trajectory cache (default ~/.cache/rdip)")
+    p.add_argument("--no-cache", action="store_true", help="always solve")
+    p.add_argument(
+        "--plant",
+        choices=("builtin", "mujoco"),
+        default="builtin",
+        help="who integrates the rig: the package's model (default) or MuJoCo",
+    )
+
+
 # ---- rdip params --------------------------------------------------------------------------------
 
 
@@ -651,19 +669,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="skip the continuous Riccati integration (used only for comparison)",
     )
-    p.add_argument("--sample-rate", type=float, default=1000.0, help=argparse.SUPPRESS)
-    p.add_argument("--tol", type=float, default=5e-5, help=argparse.SUPPRESS)
-    p.add_argument("--transcription", action="append", help=argparse.SUPPRESS)
-    p.add_argument("--starts", type=int, default=5, help="seeded extra starts per transition")
-    p.add_argument("--workers", type=int, default=0, help="parallel processes (default: cores)")
-    p.add_argument("--cache", metavar="DIR", help="trajectory cache (default ~/.cache/rdip)")
-    p.add_argument("--no-cache", action="store_true", help="always solve")
-    p.add_argument(
-        "--plant",
-        choices=("builtin", "mujoco"),
-        default="builtin",
-        help="who integrates the rig: the package's model (default) or MuJoCo",
-    )
+    _add_tour_options(p)
     p.set_defaults(func=cmd_run, seed_solver=0)
 
     p = sub.add_parser(
@@ -688,19 +694,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", metavar="DIR", help="output folder")
-    p.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
-    p.add_argument("--cache", metavar="DIR", help="trajectory cache (default ~/.cache/rdip)")
-    p.add_argument("--no-cache", action="store_true")
-    p.add_argument("--sample-rate", type=float, default=1000.0, help=argparse.SUPPRESS)
-    p.add_argument("--tol", type=float, default=5e-5, help=argparse.SUPPRESS)
-    p.add_argument("--transcription", action="append", help=argparse.SUPPRESS)
-    p.add_argument("--starts", type=int, default=5, help=argparse.SUPPRESS)
-    p.add_argument(
-        "--plant",
-        choices=("builtin", "mujoco"),
-        default="builtin",
-        help="who integrates the rig: the package's model (default) or MuJoCo",
-    )
+    _add_tour_options(p)
     p.set_defaults(func=cmd_montecarlo, seed_solver=0)
 
     p = sub.add_parser(
