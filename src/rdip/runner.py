@@ -34,6 +34,7 @@ from rdip.experiment import MODES, ExperimentLog, run_experiment, transition_met
 from rdip.feedforward import SolverSettings
 from rdip.fileio import atomic_write_text, staged_directory
 from rdip.lqr import design_hold
+from rdip.model import STATE_NAMES
 from rdip.params import Params
 from rdip.plant import PlantProfile, perturbed_params
 from rdip.plants import make_plant
@@ -266,15 +267,7 @@ def write_run(out: Path, res: RunResult) -> None:
             meta = {
                 "transition": number,
                 "sign_convention": "u = u* - K (x - x*)",
-                "state_order": [
-                    "theta",
-                    "alpha",
-                    "beta",
-                    "theta_dot",
-                    "alpha_dot",
-                    "beta_dot",
-                    "int_theta",
-                ],
+                "state_order": list(STATE_NAMES),
                 "source": "discrete-time Riccati recursion on the exact 1 kHz ZOH "
                 "discretisation; row k applies over [t_k, t_k + 1 ms)",
                 "Q": np.diag(Q_TRACK).tolist(),
@@ -297,7 +290,7 @@ def write_run(out: Path, res: RunResult) -> None:
             {"role": "simulated rig", "profile": res.profile.name, "seed": res.seed},
         )
         log = res.log
-        names = ("theta", "alpha", "beta", "theta_dot", "alpha_dot", "beta_dot", "int_theta")
+        names = STATE_NAMES
         header = ",".join(
             ["t", "mode", "transition", "theta_meas", "alpha_meas", "beta_meas"]
             + [f"{n}_est" for n in names]

@@ -67,6 +67,20 @@ def transition_record(tr: Transition) -> dict:
     return tr.as_dict()
 
 
+def read_numeric_csv(path: Path, error: type[Exception], missing: str = "missing"):
+    """(header line, data (rows, cols)) of a CSV with one header line and numbers below;
+    `error(message)` is raised, naming the file, when it is absent or not numeric."""
+    try:
+        with open(path) as fh:
+            header = fh.readline().strip()
+            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    except FileNotFoundError:
+        raise error(f"{path}: {missing}") from None
+    except ValueError as e:
+        raise error(f"{path}: not a numeric CSV ({e})") from None
+    return header, data
+
+
 def ipopt_version() -> str:
     """The version of the IPOPT library bundled with CasADi (from its file name)."""
     import re
@@ -161,14 +175,7 @@ def read_trajectory(
     solved for other parameters or another transition."""
     csv_path = Path(csv_path)
     side = csv_path.with_suffix(".json")
-    try:
-        with open(csv_path) as fh:
-            header = fh.readline().strip()
-            data = np.loadtxt(fh, delimiter=",", ndmin=2)
-    except FileNotFoundError:
-        raise TrajectoryFileError(f"{csv_path}: no such trajectory file") from None
-    except ValueError as e:
-        raise TrajectoryFileError(f"{csv_path}: not a numeric CSV ({e})") from None
+    header, data = read_numeric_csv(csv_path, TrajectoryFileError, "no such trajectory file")
     if header != HEADER:
         raise TrajectoryFileError(f"{csv_path}: header must be exactly '{HEADER}', got '{header}'")
     if data.shape[1] != 9 or data.shape[0] < 2:

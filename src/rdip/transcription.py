@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from rdip.model import NX, symbolic
+from rdip.model import NX, STATE_NAMES, symbolic
 from rdip.ocp import TransitionProblem
 
 NW = NX + 1  # variables per point: x (7) and u (1)
@@ -310,7 +310,7 @@ def _variable_bounds(problem: TransitionProblem, P: int, backoff: float = 0.0):
 
 def _active_constraints(problem, points, T, lbx, ubx, rel: float = 1e-3) -> tuple[str, ...]:
     """Names of path limits that the solution touches (within `rel` of the limit)."""
-    names = ("theta", "alpha", "beta", "theta_dot", "alpha_dot", "beta_dot", "int_theta", "u")
+    names = (*STATE_NAMES, "u")
     P = points.shape[0]
     lb = lbx[:-1].reshape(P, NW)[1:-1]
     ub = ubx[:-1].reshape(P, NW)[1:-1]

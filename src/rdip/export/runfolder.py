@@ -28,7 +28,7 @@ from rdip.errors import RdipError
 from rdip.lqr import DT, Q_HOLD, R_HOLD, design_hold
 from rdip.model import STATE_NAMES, STATE_UNITS
 from rdip.params import Params
-from rdip.trajfile import TrajectoryFileError, read_trajectory
+from rdip.trajfile import TrajectoryFileError, read_numeric_csv, read_trajectory
 
 SIGN_CONVENTION = "u = u* - K (x - x*)"
 EXPORT_FORMAT = "rdip-export"
@@ -160,14 +160,7 @@ def _read_json(path: Path) -> dict:
 
 
 def _read_gains(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    try:
-        with open(path) as fh:
-            header = fh.readline().strip()
-            data = np.loadtxt(fh, delimiter=",", ndmin=2)
-    except FileNotFoundError:
-        raise RunFolderError(f"{path}: missing") from None
-    except ValueError as e:
-        raise RunFolderError(f"{path}: not a numeric CSV ({e})") from None
+    header, data = read_numeric_csv(path, RunFolderError)
     if header != GAINS_HEADER or data.shape[1] != 8:
         raise RunFolderError(f"{path}: header must be '{GAINS_HEADER}'")
     if not np.all(np.isfinite(data)):
