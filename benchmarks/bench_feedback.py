@@ -5,7 +5,7 @@
               adaptive DOP853 integration of one transition (the baseline, same process)
   experiment  wall time of the 65 s 'rig' tour (solving excluded) as a multiple of real time
   controller  time per TransitionController.step call [us]
-  montecarlo  tours per minute with all cores (rdip.montecarlo)
+  montecarlo  tours per minute with all cores (rdip.experiment.montecarlo)
 
 Needs the 12 trajectories: it solves them first (or takes them from the cache).
 
@@ -21,18 +21,19 @@ import time
 
 import numpy as np
 
-from rdip.batch import solve_transitions
-from rdip.catalogue import load_catalogue
-from rdip.controller import TransitionController
-from rdip.experiment import run_experiment
-from rdip.feedforward import SolverSettings
-from rdip.lqr import design_hold
-from rdip.montecarlo import run_montecarlo
-from rdip.params import Params
-from rdip.plant import SimulatedRig, get_profile, perturbed_params
-from rdip.schedule import build_schedule
-from rdip.trajfile import default_cache_dir
-from rdip.tvlqr import continuous_tracking
+from rdip.core.params import Params
+from rdip.experiment.loop import run_experiment
+from rdip.experiment.montecarlo import run_montecarlo
+from rdip.feedback.controller import TransitionController
+from rdip.feedback.hold import design_hold
+from rdip.feedback.schedule import build_schedule
+from rdip.feedback.tracking import continuous_tracking
+from rdip.feedforward.batch import solve_transitions
+from rdip.feedforward.cache import default_cache_dir
+from rdip.feedforward.catalogue import load_catalogue
+from rdip.feedforward.pipeline import SolverSettings
+from rdip.rig.plant import get_profile, perturbed_params
+from rdip.rig.simulated import SimulatedRig
 
 
 def median_time(fn, repeats):

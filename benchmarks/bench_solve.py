@@ -23,10 +23,10 @@ import time
 
 BASELINE = r"""
 import json, time
-from rdip.catalogue import load_catalogue
-from rdip.guesses import straight_line
-from rdip.ocp import TransitionProblem
-from rdip.transcription import get_transcription
+from rdip.feedforward.catalogue import load_catalogue
+from rdip.feedforward.guesses import straight_line
+from rdip.feedforward.problem import TransitionProblem
+from rdip.feedforward.transcription import get_transcription
 t0 = time.perf_counter()
 hs = get_transcription("hermite-simpson")
 ok, costs = 0, {}
@@ -40,10 +40,10 @@ print(json.dumps({"wall": time.perf_counter() - t0, "ok": ok, "costs": costs}))
 
 PIPELINE = r"""
 import json, sys, time
-from rdip.batch import solve_transitions
-from rdip.catalogue import load_catalogue
-from rdip.feedforward import SolverSettings
-from rdip.params import Params
+from rdip.feedforward.batch import solve_transitions
+from rdip.feedforward.catalogue import load_catalogue
+from rdip.feedforward.pipeline import SolverSettings
+from rdip.core.params import Params
 workers, only = int(sys.argv[1]), sys.argv[2]
 cat = load_catalogue()
 trs = list(cat) if only == "all" else [cat.get(int(only))]

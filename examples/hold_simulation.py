@@ -4,7 +4,7 @@ rig from a 0.1 rad push on pendulum 1.
     python examples/hold_simulation.py [--out DIR]
 
 The controller sees the true state (no estimator) to keep the example short; `rdip run` uses
-the full controller of rdip.controller (Kalman filter, delay compensation, safety checks).
+the full controller of rdip.feedback.controller (Kalman filter, delay compensation, safety checks).
 """
 
 from __future__ import annotations
@@ -16,11 +16,13 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from rdip.equilibria import equilibrium_by_name, wrap_angle
-from rdip.lqr import DT, design_hold
-from rdip.params import Params
-from rdip.plant import SimulatedRig, get_profile
-from rdip.plots.feedforward import save_figure
+from rdip.core.equilibria import equilibrium_by_name, wrap_angle
+from rdip.core.hardware import SAMPLE_PERIOD
+from rdip.core.params import Params
+from rdip.feedback.hold import design_hold
+from rdip.rig.plant import get_profile
+from rdip.rig.simulated import SimulatedRig
+from rdip.viz.feedforward import save_figure
 
 
 def main() -> None:
@@ -38,8 +40,8 @@ def main() -> None:
     x0 = ep.state.copy()
     x0[1] += 0.1  # push pendulum 1 by 0.1 rad
     rig = SimulatedRig(params, get_profile("ideal"), x0, np.random.default_rng(0))
-    n = int(round(6.0 / DT))
-    t = np.arange(n) * DT
+    n = int(round(6.0 / SAMPLE_PERIOD))
+    t = np.arange(n) * SAMPLE_PERIOD
     x = np.empty((n, 7))
     u = np.empty(n)
     for k in range(n):  # step by integer index: t = k dt

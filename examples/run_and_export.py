@@ -14,13 +14,13 @@ from pathlib import Path
 
 import numpy as np
 
-from rdip import runner
-from rdip.catalogue import Catalogue, load_catalogue
+from rdip.experiment import tour as runner
+from rdip.core.params import Params
+from rdip.experiment.report import write_report
 from rdip.export import export_run
-from rdip.feedforward import SolverSettings
-from rdip.params import Params
-from rdip.plant import get_profile
-from rdip.report import write_report
+from rdip.feedforward.catalogue import Catalogue, load_catalogue
+from rdip.feedforward.pipeline import SolverSettings
+from rdip.rig.plant import get_profile
 
 
 def fly_short_tour(run_dir: Path) -> None:

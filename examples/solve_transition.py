@@ -12,12 +12,13 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from rdip.catalogue import load_catalogue
-from rdip.feedforward import SolverSettings, solve_transition
-from rdip.ocp import TransitionProblem
-from rdip.params import Params
-from rdip.plots.feedforward import figure_states, save_figure
-from rdip.trajfile import build_sidecar, cache_key, read_trajectory, write_trajectory
+from rdip.core.params import Params
+from rdip.feedforward.cache import cache_key
+from rdip.feedforward.catalogue import load_catalogue
+from rdip.feedforward.files import build_sidecar, read_trajectory, write_trajectory
+from rdip.feedforward.pipeline import SolverSettings, solve_transition
+from rdip.feedforward.problem import TransitionProblem
+from rdip.viz.feedforward import figure_states, save_figure
 
 
 def main() -> None:
@@ -27,7 +28,7 @@ def main() -> None:
     args = ap.parse_args()
     out = args.out or Path(tempfile.mkdtemp(prefix="rdip_example_"))
 
-    params = Params()  # the paper's rig (SPEC.md Table 1)
+    params = Params()  # the paper's rig (the paper's Table 1)
     tr = load_catalogue().get(args.transition)
     settings = SolverSettings(explore=("hermite-simpson",), starts=0)  # one start: quick
     result = solve_transition(TransitionProblem(tr, params), settings)

@@ -1,4 +1,4 @@
-"""The transition catalogue: the paper's 12 transitions (SPEC.md section 4), the Eulerian
+"""The transition catalogue: the paper's 12 transitions (docs/model.md#the-transition-catalogue), the Eulerian
 circuit, user catalogue files and every validation rule."""
 
 from __future__ import annotations
@@ -13,10 +13,10 @@ import pytest
 
 import rdip
 from rdip import CatalogueError
-from rdip.catalogue import Catalogue, Limits, load_catalogue
+from rdip.feedforward.catalogue import Catalogue, Limits, load_catalogue
 
 PI = np.pi
-# SPEC.md section 4: number, start, end, x*(0), x*(T) (theta, alpha, beta), T, theta_lim,
+# The paper's Tables 2-4: number, start, end, x*(0), x*(T) (theta, alpha, beta), T, theta_lim,
 # thetadot_lim, u_lim.
 SPEC_TRANSITIONS = [
     (1, "EP0", "EP1", (0, -PI, 0), (0, -PI, -PI), 2.000, 1.7, 7.0, 50),

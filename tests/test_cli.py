@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from rdip import Params
-from rdip.cli import main
-from rdip.equilibria import analyse_equilibrium, equilibria
+from rdip.cli.main import main
+from rdip.core.equilibria import analyse_equilibrium, equilibria
 
 DEFAULT_HASH = "f4c2397704c9c577"
 NUMBER = r"[+-]?\d+(?:\.\d+)?(?:e[+-]?\d+)?"

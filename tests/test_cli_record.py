@@ -6,8 +6,8 @@ import argparse
 
 import pytest
 
-from rdip.cli_identify import register
-from rdip.params import Params
+from rdip.cli.identify import register
+from rdip.core.params import Params
 
 
 def _run(argv):
@@ -57,7 +57,7 @@ def test_record_refuses_to_overwrite(tmp_path):
     cmds, rec = tmp_path / "d.csv", tmp_path / "r.csv"
     _run(["excite", "free-decay", "--duration", "2", "--out", str(cmds)])
     rec.write_text("keep me")
-    from rdip.errors import RdipError
+    from rdip.core.errors import RdipError
 
     with pytest.raises(RdipError, match="exists"):
         _run(["record", str(cmds), "--pendulum", "1", "--out", str(rec)])

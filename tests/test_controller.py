@@ -1,4 +1,4 @@
-"""The 1 kHz controller (rdip.controller) on the simulated rig (rdip.plant): holding every EP,
+"""The 1 kHz controller (rdip.feedback.controller) on the simulated rig (rdip.rig.simulated): holding every EP,
 TVLQR tracking against the bare feedforward, angle wrapping after the 2 pi transition, the safety
 stop, determinism, and the cost of one `step`."""
 
@@ -10,16 +10,18 @@ import time
 import numpy as np
 import pytest
 
-from rdip.catalogue import Catalogue, load_catalogue
-from rdip.controller import TransitionController
-from rdip.equilibria import wrap_angle
-from rdip.experiment import MODES, ExperimentLog, run_experiment, transition_metrics
-from rdip.feedforward import SolverSettings, solve_transition
-from rdip.ocp import TransitionProblem
-from rdip.params import Params
-from rdip.plant import PROFILES, SimulatedRig, get_profile, perturbed_params
-from rdip.schedule import Schedule, build_schedule
-from rdip.trajectory import Trajectory
+from rdip.core.equilibria import wrap_angle
+from rdip.core.errors import RdipError
+from rdip.core.params import Params
+from rdip.experiment.loop import MODES, ExperimentLog, run_experiment, transition_metrics
+from rdip.feedback.controller import TransitionController
+from rdip.feedback.schedule import Schedule, build_schedule
+from rdip.feedforward.catalogue import Catalogue, load_catalogue
+from rdip.feedforward.pipeline import SolverSettings, solve_transition
+from rdip.feedforward.problem import TransitionProblem
+from rdip.feedforward.trajectory import Trajectory
+from rdip.rig.plant import PROFILES, get_profile, perturbed_params
+from rdip.rig.simulated import SimulatedRig
 
 PARAMS = Params()
 CAT = load_catalogue()
@@ -393,7 +395,7 @@ def test_different_seed_gives_a_different_plant(short_swing_up):
 
 def test_unknown_profile_is_rejected():
     assert get_profile("rig") is PROFILES["rig"]
-    with pytest.raises(ValueError, match="unknown profile 'bench'"):
+    with pytest.raises(RdipError, match="unknown profile 'bench'"):
         get_profile("bench")
 
 

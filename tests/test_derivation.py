@@ -1,4 +1,4 @@
-"""Independent SymPy derivation of the pendulum equations (SPEC.md section 2), checked against
+"""Independent SymPy derivation of the pendulum equations (docs/model.md), checked against
 the package's model.
 
 The Lagrangian is built here from the geometry alone, without using any of the package's h-terms:
@@ -22,8 +22,8 @@ import pytest
 import sympy as sp
 
 import rdip
-from rdip.errors import ParamsError
-from rdip.model import h_terms, symbolic
+from rdip.core.errors import ParamsError
+from rdip.core.model import h_terms, symbolic
 
 PARAM_NAMES = rdip.Params.names()
 TOL = 1e-10
@@ -253,9 +253,9 @@ def _zero_trig(e) -> bool:
 
 
 def _spec_terms(der, printed_d2: bool = False):
-    """SPEC.md section 2's mass-matrix form as SymPy expressions of the raw parameters."""
+    """The paper's mass-matrix form (with the corrected d2, docs/model.md) as SymPy expressions of the raw parameters."""
     q = SimpleNamespace(**der.prm)
-    h = {  # written out from SPEC.md, not taken from the package
+    h = {  # written out from the paper's equations, not taken from the package
         "h1": q.M1 * q.l1 * q.r1 + q.M2 * q.L1 * (q.R1 + q.r2) - q.Ixz1,
         "h2": q.M2 * q.l2 * (q.R1 + q.r2) - q.Ixz2,
         "h3": q.Ixx1 + q.M1 * q.l1**2 + q.M2 * q.L1**2,
@@ -296,7 +296,7 @@ def _spec_terms(der, printed_d2: bool = False):
 
 
 def test_spec_formulas_equal_derivation_exactly(der):
-    """Symbolic identity: the derived (M, n, d) equal SPEC.md's corrected formulas (h-terms in raw
+    """Symbolic identity: the derived (M, n, d) equal the paper's formulas with the corrected d2 (h-terms in raw
     parameters), and the paper's printed d2 is NOT identical to the derived d2."""
     M, n, d = _spec_terms(der)
     for derived, spec in ((der.M, M), (der.n, n), (der.d, d)):

@@ -12,7 +12,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import rdip
-from rdip.model import h_terms
+from rdip.core.model import h_terms
 
 T_END = 10.0
 GRID = np.linspace(0.0, T_END, 10_001)

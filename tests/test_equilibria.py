@@ -1,4 +1,4 @@
-"""Equilibria: binary naming (SPEC.md section 3), fixed points, linearisation, stability and
+"""Equilibria: binary naming (docs/model.md#equilibria), fixed points, linearisation, stability and
 controllability, equivalence modulo 2 pi."""
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ import pytest
 
 import rdip
 from rdip import Params
-from rdip.equilibria import (
+from rdip.core.equilibria import (
     analyse_equilibrium,
     controllability_matrix,
     equilibria,
@@ -18,7 +18,7 @@ from rdip.equilibria import (
 )
 
 PI = np.pi
-SPEC_TABLE = {  # SPEC.md section 3
+SPEC_TABLE = {  # the paper's equilibria (docs/model.md)
     "EP0": ("Down-Down", (0.0, -PI, 0.0)),
     "EP1": ("Down-Up", (0.0, -PI, -PI)),
     "EP2": ("Up-Down", (0.0, 0.0, -PI)),

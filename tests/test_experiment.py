@@ -1,5 +1,5 @@
 """`rdip run` end to end: the 65 s, 12-transition tour on the ideal simulated rig through
-`rdip.cli.main`, and the run folder it writes (rdip.runner's module docstring lists it)."""
+`rdip.cli.main.main`, and the run folder it writes (rdip.experiment.tour's module docstring lists it)."""
 
 from __future__ import annotations
 
@@ -10,11 +10,11 @@ import json
 import numpy as np
 import pytest
 
-from rdip.catalogue import load_catalogue
-from rdip.cli import main
-from rdip.equilibria import wrap_angle
-from rdip.experiment import MODES
-from rdip.lqr import design_hold
+from rdip.cli.main import main
+from rdip.core.equilibria import wrap_angle
+from rdip.experiment.loop import MODES
+from rdip.feedback.hold import design_hold
+from rdip.feedforward.catalogue import load_catalogue
 
 CAT = load_catalogue()
 DT = 1e-3

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.io import loadmat
 
-from rdip.errors import RdipError
+from rdip.core.errors import RdipError
 from rdip.export import export_run, load_run_folder
 from test_export_runfolder import two_transition_run
 
@@ -261,7 +261,7 @@ def test_c_tables_compile_and_match_the_csv(run_dir, tables, tmp_path):
 
 
 def _parser():
-    from rdip.cli_export import register
+    from rdip.cli.export import register
 
     parser = argparse.ArgumentParser(prog="rdip")
     register(parser.add_subparsers(dest="command", required=True))
@@ -289,7 +289,7 @@ def test_cli_command(run_dir, tmp_path, capsys):
 
 
 def test_main_cli_exit_code(run_dir, tmp_path, capsys):
-    """Through `rdip.cli.main` once `register` is wired into it: one-line error, exit 2."""
+    """Through `rdip.cli.main.main` once `register` is wired into it: one-line error, exit 2."""
     from rdip import cli
 
     try:
@@ -297,7 +297,7 @@ def test_main_cli_exit_code(run_dir, tmp_path, capsys):
     except SystemExit:
         pass
     if "export" not in capsys.readouterr().out:
-        pytest.skip("rdip export is not wired into rdip.cli yet")
+        pytest.skip("rdip export is not wired into rdip.cli.main yet")
     code = cli.main(["export", "--run", str(tmp_path / "no"), "--format", "c", "--out", "x"])
     err = capsys.readouterr().err
     assert code == 2 and "rdip: error:" in err and "Traceback" not in err
@@ -310,9 +310,9 @@ def test_main_cli_exit_code(run_dir, tmp_path, capsys):
 @pytest.mark.parametrize("fmt", ["mat", "c", "csv", "npz"])
 def test_interrupted_export_leaves_nothing(run_dir, tmp_path, monkeypatch, fmt):
     """Ctrl-C while the output is being written: no output, no temporary files."""
-    import rdip.fileio
+    import rdip.core.fileio
 
-    real = rdip.fileio.os.replace
+    real = rdip.core.fileio.os.replace
     calls = []
 
     def interrupt(src, dst):
@@ -321,11 +321,11 @@ def test_interrupted_export_leaves_nothing(run_dir, tmp_path, monkeypatch, fmt):
             raise KeyboardInterrupt
         return real(src, dst)
 
-    monkeypatch.setattr(rdip.fileio.os, "replace", interrupt)
+    monkeypatch.setattr(rdip.core.fileio.os, "replace", interrupt)
     out = tmp_path / "out" / f"export.{fmt}"
     with pytest.raises(KeyboardInterrupt):
         export_run(run_dir, fmt, out)
-    assert calls, "the writer did not go through rdip.fileio"
+    assert calls, "the writer did not go through rdip.core.fileio"
     assert not out.exists()
     assert _no_leftovers(out.parent) == []
 

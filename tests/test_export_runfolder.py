@@ -1,4 +1,4 @@
-"""The run-folder loader behind `rdip export` (rdip.export.runfolder), and the small run folder
+"""The run-folder loader behind `rdip export` (rdip.export.tables), and the small run folder
 the export and report tests share (two transitions, EP0 -> EP3 -> EP0, flown on the rig)."""
 
 from __future__ import annotations
@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rdip.export.runfolder import RunFolderError, load_run_folder
-from rdip.lqr import zoh
-from rdip.model import NX, linearize
-from rdip.params import Params
+from rdip.core.model import NX, linearize
+from rdip.core.params import Params
+from rdip.export.tables import RunFolderError, load_run_folder
+from rdip.feedback.discretize import zoh
 
 
 def two_transition_run(tmp_path_factory) -> Path:
@@ -22,11 +22,11 @@ def two_transition_run(tmp_path_factory) -> Path:
     root = tmp_path_factory.getbasetemp() / "rdip_two_transition_run"
     if (root / "summary.json").exists():
         return root
-    from rdip import runner
-    from rdip.catalogue import Catalogue, load_catalogue
-    from rdip.feedforward import SolverSettings
-    from rdip.plant import get_profile
-    from rdip.verify import Tolerances
+    from rdip.experiment import tour as runner
+    from rdip.feedforward.catalogue import Catalogue, load_catalogue
+    from rdip.feedforward.pipeline import SolverSettings
+    from rdip.feedforward.verify import Tolerances
+    from rdip.rig.plant import get_profile
 
     cat = load_catalogue()
     tour = Catalogue("EP0-EP3-EP0", (cat.get(11), cat.get(12)), "test tour")

@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rdip.catalogue import load_catalogue
-from rdip.cli import main
-from rdip.feedforward import SolveError, SolverSettings, solve_transition
-from rdip.ocp import TransitionProblem
-from rdip.params import Params
-from rdip.trajectory import Trajectory
-from rdip.verify import Tolerances, limit_use, verify
+from rdip.cli.main import main
+from rdip.core.params import Params
+from rdip.feedforward.catalogue import load_catalogue
+from rdip.feedforward.pipeline import SolveError, SolverSettings, solve_transition
+from rdip.feedforward.problem import TransitionProblem
+from rdip.feedforward.trajectory import Trajectory
+from rdip.feedforward.verify import Tolerances, limit_use, verify
 
 FAST = SolverSettings(starts=1)
 

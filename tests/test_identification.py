@@ -11,7 +11,8 @@ import tomllib
 import numpy as np
 import pytest
 
-from rdip.errors import RdipError
+from rdip.core.errors import RdipError
+from rdip.core.params import Params
 from rdip.identify import (
     DOUBLE,
     SINGLE,
@@ -26,7 +27,6 @@ from rdip.identify import (
 )
 from rdip.identify.experiments import write_commands
 from rdip.identify.synthetic import synthesise
-from rdip.params import Params
 
 # "A user's rig": not the paper's values, which serve as the prior.
 TRUE = Params().replace(Ixx1=1.1e-3, c1=3.0e-6, Ixx2=9.3e-4, c2=1.5e-6)
@@ -145,7 +145,7 @@ def test_standard_errors_agree_with_the_scatter_over_noise_seeds():
 
 
 def _cli(*argv: str) -> int:
-    from rdip.cli_identify import register
+    from rdip.cli.identify import register
 
     parser = argparse.ArgumentParser(prog="rdip")
     register(parser.add_subparsers(dest="command", required=True))

@@ -1,5 +1,5 @@
 """The reduced models of rdip.identify come from the one model definition; the simulator and its
-sensitivities are checked against rdip.integrate and finite differences."""
+sensitivities are checked against rdip.core.integrate and finite differences."""
 
 from __future__ import annotations
 
@@ -7,6 +7,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from rdip.core.integrate import simulate_linear_input
+from rdip.core.model import pendulum_terms
+from rdip.core.params import Params
 from rdip.identify.reduced import (
     DOUBLE,
     PENDULUM2_FIELDS,
@@ -18,9 +21,6 @@ from rdip.identify.reduced import (
 )
 from rdip.identify.simulate import Rollout, simulate
 from rdip.identify.synthetic import pendulum2_removed
-from rdip.integrate import simulate_linear_input
-from rdip.model import pendulum_terms
-from rdip.params import Params
 
 IDX = {n: i for i, n in enumerate(Params.names())}
 

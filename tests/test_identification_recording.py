@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from rdip.core.hardware import ENCODER_CPR, SAMPLE_PERIOD
+from rdip.core.params import Params
 from rdip.identify.experiments import (
     ArmLimits,
     chirp,
@@ -22,8 +24,8 @@ from rdip.identify.recording import (
     read_recording,
     write_recording,
 )
-from rdip.params import Params
-from rdip.plant import DT, ENCODER_CPR, PlantProfile, SimulatedRig
+from rdip.rig.plant import PlantProfile
+from rdip.rig.simulated import SimulatedRig
 
 
 def _write(path, header, rows):
@@ -37,7 +39,7 @@ def _good_rows(n=200, dt=1e-3):
 
 
 def test_round_trip_and_optional_beta(tmp_path):
-    t = np.arange(300) * DT
+    t = np.arange(300) * SAMPLE_PERIOD
     rec = Recording(t, 0.01 * t, -np.pi + 0.2 * np.cos(8 * t), None, "x")
     write_recording(tmp_path / "r.csv", rec, comment="synthetic\nsecond line")
     back = read_recording(tmp_path / "r.csv")
@@ -54,7 +56,7 @@ def test_round_trip_and_optional_beta(tmp_path):
 
 
 def test_counts_with_cpr(tmp_path):
-    t = np.arange(200) * DT
+    t = np.arange(200) * SAMPLE_PERIOD
     counts = np.column_stack([t * 0, np.round(-4096 + 100 * np.cos(8 * t)), t * 0 + 7])
     rows = [(f"{a:.3f}", int(b), int(c), int(d)) for a, (b, c, d) in zip(t, counts, strict=True)]
     p = _write(tmp_path / "c.csv", "t,theta,alpha,beta", rows)
@@ -113,7 +115,7 @@ def test_missing_and_binary_files(tmp_path):
 
 
 def test_savitzky_golay_arm_motion_on_quantised_theta():
-    t = np.arange(4001) * DT
+    t = np.arange(4001) * SAMPLE_PERIOD
     theta = 0.3 * np.sin(2 * np.pi * t)
     q = 2 * np.pi / 20000
     thd, u = arm_motion_from_theta(t, np.round(theta / q) * q)

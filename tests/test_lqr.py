@@ -1,4 +1,4 @@
-"""LQ hold at the equilibria (rdip.lqr) and time-varying LQ tracking (rdip.tvlqr).
+"""LQ hold at the equilibria (rdip.feedback.hold) and time-varying LQ tracking (rdip.feedback.tracking).
 
 Checked against SciPy's Riccati solvers, an independent ZOH (series expansion and fine-step
 integration), the LQR return-difference guarantee, the convergence of the finite-horizon
@@ -17,22 +17,23 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import solve_continuous_are, solve_discrete_are
 
-from rdip.catalogue import load_catalogue
-from rdip.equilibria import equilibria
-from rdip.feedforward import SolverSettings, solve_transition
-from rdip.lqr import DT, Q_HOLD, R_HOLD, design_hold, loop_margins, zoh
-from rdip.model import NX, linearize
-from rdip.ocp import TransitionProblem
-from rdip.params import Params
-from rdip.trajectory import Trajectory
-from rdip.tvlqr import (
+from rdip.core.equilibria import equilibria
+from rdip.core.hardware import SAMPLE_PERIOD
+from rdip.core.model import NX, linearize
+from rdip.core.params import Params
+from rdip.feedback.discretize import zoh
+from rdip.feedback.hold import Q_HOLD, R_HOLD, design_hold, loop_margins
+from rdip.feedback.tracking import (
     Q_TRACK,
     R_TRACK,
     continuous_tracking,
     design_tracking,
     discrete_tracking,
-    zoh_batch,
 )
+from rdip.feedforward.catalogue import load_catalogue
+from rdip.feedforward.pipeline import SolverSettings, solve_transition
+from rdip.feedforward.problem import TransitionProblem
+from rdip.feedforward.trajectory import Trajectory
 
 PARAMS = Params()
 EPS = equilibria()
@@ -93,7 +94,7 @@ def hold(request):
 
 
 @pytest.mark.parametrize("ep", EPS, ids=EP_IDS)
-@pytest.mark.parametrize("dt", [DT, 0.05])
+@pytest.mark.parametrize("dt", [SAMPLE_PERIOD, 0.05])
 def test_zoh_matches_series_and_fine_integration(ep, dt):
     A, B = linearize(ep.state, 0.0, PARAMS)
     Ad, Bd = zoh(A, B, dt)
@@ -112,9 +113,9 @@ def test_zoh_batch_equals_zoh_per_system():
     systems = [linearize(ep.state, u, PARAMS) for ep in EPS for u in (0.0, 7.5)]
     A = np.stack([a for a, _ in systems])
     B = np.stack([b for _, b in systems])
-    Ad, Bd = zoh_batch(A, B, DT)
+    Ad, Bd = zoh(A, B, SAMPLE_PERIOD)
     for i, (a, b) in enumerate(systems):
-        ad, bd = zoh(a, b, DT)
+        ad, bd = zoh(a, b, SAMPLE_PERIOD)
         np.testing.assert_allclose(Ad[i], ad, rtol=1e-13, atol=1e-15)
         np.testing.assert_allclose(Bd[i], bd, rtol=1e-13, atol=1e-15)
 
@@ -127,12 +128,12 @@ def test_hold_uses_the_linearisation_at_the_equilibrium(hold):
     np.testing.assert_array_equal(hold.A, A)
     np.testing.assert_array_equal(hold.B, B)
     assert hold.K_c.shape == hold.K_d.shape == (1, NX)
-    assert hold.dt == DT
+    assert hold.dt == SAMPLE_PERIOD
 
 
 def test_discrete_hold_gain_equals_scipy_dare_on_the_zoh_pair(hold):
-    Ad, Bd = zoh_series(hold.A, hold.B, DT)  # independent discretisation
-    Qd, Rd = Q_HOLD * DT, R_HOLD * DT
+    Ad, Bd = zoh_series(hold.A, hold.B, SAMPLE_PERIOD)  # independent discretisation
+    Qd, Rd = Q_HOLD * SAMPLE_PERIOD, R_HOLD * SAMPLE_PERIOD
     P = solve_discrete_are(Ad, Bd, Qd, Rd)
     K = np.linalg.solve(Rd + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
     np.testing.assert_allclose(hold.P_d, P, rtol=1e-7, atol=1e-9 * np.abs(P).max())
@@ -168,7 +169,7 @@ def test_discrete_hold_converges_to_continuous_at_first_order(ep):
 
 def test_closed_loop_poles_are_stable(hold):
     poles_c = np.linalg.eigvals(hold.A - hold.B @ hold.K_c)
-    Ad, Bd = zoh(hold.A, hold.B, DT)
+    Ad, Bd = zoh(hold.A, hold.B, SAMPLE_PERIOD)
     poles_d = np.linalg.eigvals(Ad - Bd @ hold.K_d)
     np.testing.assert_allclose(np.sort_complex(hold.poles_c), np.sort_complex(poles_c), rtol=1e-9)
     np.testing.assert_allclose(np.sort_complex(hold.poles_d), np.sort_complex(poles_d), rtol=1e-9)
@@ -194,7 +195,7 @@ def test_return_difference_meets_the_lqr_guarantee(hold):
     assert math.isclose(
         m["delay_margin_s"], math.radians(m["phase_margin_deg"]) / m["crossover_rad_s"]
     )
-    assert m["delay_margin_s"] > 2 * DT  # a one-sample delay eats little of the margin
+    assert m["delay_margin_s"] > 2 * SAMPLE_PERIOD  # a one-sample delay eats little of the margin
 
 
 def test_return_difference_detects_a_non_optimal_gain(hold):
@@ -284,7 +285,7 @@ def test_discrete_and_continuous_tvlqr_agree_to_first_order_in_dt(swing_up):
 def test_rk4_riccati_agrees_with_dop853(swing_up):
     tr, traj = swing_up
     hd = design_hold(tr.end, PARAMS)
-    t = np.minimum(np.arange(round(traj.T / DT) + 1) * DT, traj.T)
+    t = np.minimum(np.arange(round(traj.T / SAMPLE_PERIOD) + 1) * SAMPLE_PERIOD, traj.T)
     K_rk4, eig_rk4 = continuous_tracking(traj, PARAMS, hd.P_c, t, method="rk4")
     K_ref, eig_ref = continuous_tracking(traj, PARAMS, hd.P_c, t, method="dop853", rtol=1e-10)
     assert rel(K_rk4, K_ref) < 1e-6  # measured 1.3e-8

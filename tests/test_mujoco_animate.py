@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 from PIL import Image, ImageSequence
 
-from rdip.cli_animate import main
-from rdip.mujoco_rig.animation import frame_angles, load_run, window
-from rdip.mujoco_rig.linedraw import LineRenderer, rig_points
-from rdip.params import Params
+from rdip.cli.animate import main
+from rdip.core.params import Params
+from rdip.viz.animation import frame_angles, load_run, window
+from rdip.viz.linedraw import LineRenderer, rig_points
 
 YELLOW = np.array([242, 178, 25])  # pendulum 2, COLOURS["pend2"] * 255
 
@@ -70,7 +70,7 @@ def test_rig_points_geometry():
     seg = rig_points(p, 0.0, 0.0, 0.0)
     np.testing.assert_allclose(seg["pend2"][1], [p.R1 + p.r2, 0, p.L1 + 2 * p.l2])
     seg = rig_points(p, 0.0, 0.5, 0.0)
-    assert seg["pend1"][1][1] > 0  # positive alpha tilts toward +y (SPEC.md section 2)
+    assert seg["pend1"][1][1] > 0  # positive alpha tilts toward +y (docs/model.md)
 
 
 def test_window_and_frame_sampling(tmp_path):
@@ -114,7 +114,7 @@ def test_unknown_transition(tmp_path, capsys):
 
 def _gl_backend():
     pytest.importorskip("mujoco")
-    from rdip.mujoco_rig.render import find_backend
+    from rdip.rig.mujoco.render import find_backend
 
     name, _ = find_backend()
     if name is None:
@@ -128,7 +128,7 @@ def test_mujoco_render_swing_up(tmp_path):
     out = tmp_path / "m.gif"
     env = dict(os.environ, MUJOCO_GL=name)
     code = (
-        "import sys; from rdip.cli_animate import main; "
+        "import sys; from rdip.cli.animate import main; "
         f"sys.exit(main(['animate', '--run', {str(run)!r}, '--out', {str(out)!r}, "
         "'--renderer', 'mujoco', '--fps', '10']))"
     )

@@ -1,6 +1,6 @@
 """MuJoCo as a second opinion on the equations of motion (issue 5, items 1-2).
 
-The MJCF is built from the geometry of SPEC.md section 2 only; these tests compare MuJoCo's
+The MJCF is built from the rig's geometry only (docs/model.md); these tests compare MuJoCo's
 accelerations with `rdip.dynamics` and show the comparison would catch a flipped convention.
 """
 
@@ -9,10 +9,10 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from rdip.model import dynamics  # noqa: E402
-from rdip.mujoco_rig.drive import forward_accelerations  # noqa: E402
-from rdip.mujoco_rig.mjcf import compile_model, rig_mjcf  # noqa: E402
-from rdip.params import Params  # noqa: E402
+from rdip.core.model import dynamics  # noqa: E402
+from rdip.core.params import Params  # noqa: E402
+from rdip.rig.mujoco.drive import forward_accelerations  # noqa: E402
+from rdip.rig.mujoco.mjcf import compile_model, rig_mjcf  # noqa: E402
 
 N_STATES = 1000
 

@@ -7,13 +7,15 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
-from rdip.errors import RdipError  # noqa: E402
-from rdip.mujoco_rig.drive import arm_torque  # noqa: E402
-from rdip.mujoco_rig.mjcf import compile_model  # noqa: E402
-from rdip.mujoco_rig.plant import MujocoRig  # noqa: E402
-from rdip.params import Params  # noqa: E402
-from rdip.plant import DT, PlantProfile, SimulatedRig, get_profile  # noqa: E402
-from rdip.plants import make_plant  # noqa: E402
+from rdip.core.errors import RdipError  # noqa: E402
+from rdip.core.hardware import SAMPLE_PERIOD  # noqa: E402
+from rdip.core.params import Params  # noqa: E402
+from rdip.rig.kinds import make_plant  # noqa: E402
+from rdip.rig.mujoco.drive import arm_torque  # noqa: E402
+from rdip.rig.mujoco.mjcf import compile_model  # noqa: E402
+from rdip.rig.mujoco.plant import MujocoRig  # noqa: E402
+from rdip.rig.plant import PlantProfile, get_profile  # noqa: E402
+from rdip.rig.simulated import SimulatedRig  # noqa: E402
 
 X0 = np.array([0.1, -np.pi + 0.3, 0.2, 0.5, -1.0, 2.0, 0.01])
 
@@ -52,9 +54,9 @@ def test_arm_moves_exactly_as_a_double_integrator():
     for k in range(500):
         u = 40.0 * math.sin(0.01 * k)
         rig.step(u)
-        it += th * DT + thd * DT**2 / 2 + u * DT**3 / 6
-        th += thd * DT + u * DT**2 / 2
-        thd += u * DT
+        it += th * SAMPLE_PERIOD + thd * SAMPLE_PERIOD**2 / 2 + u * SAMPLE_PERIOD**3 / 6
+        th += thd * SAMPLE_PERIOD + u * SAMPLE_PERIOD**2 / 2
+        thd += u * SAMPLE_PERIOD
     s = rig.state
     assert abs(s[3] - thd) < 1e-9 and abs(s[0] - th) < 1e-9 and abs(s[6] - it) < 1e-9
 
@@ -65,7 +67,7 @@ def test_actuator_lag_and_saturation():
     rig = MujocoRig(Params(), prof, X0, np.random.default_rng(0))
     for k in range(1, 11):
         rig.step(500.0)  # saturates at 120
-        exact = 120.0 * -math.expm1(-k * DT / prof.lag)
+        exact = 120.0 * -math.expm1(-k * SAMPLE_PERIOD / prof.lag)
         assert abs(rig.u_actual - exact) < 1e-6 * 120.0
 
 

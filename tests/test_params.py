@@ -1,4 +1,4 @@
-"""Params: SPEC.md Table 1 values, TOML files, the content hash, and every validation rule."""
+"""Params: the paper's Table 1 values, TOML files, the content hash, and every validation rule."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 import rdip
 from rdip import Params, ParamsError
 
-# SPEC.md section 2, Table 1, copied literally (SI units).
+# The paper's Table 1, copied literally (SI units).
 TABLE_1 = {
     "M1": 0.187,
     "M2": 0.132,

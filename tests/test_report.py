@@ -1,4 +1,4 @@
-"""`report.html` (rdip.report): one self-contained page with every figure embedded as a PNG
+"""`report.html` (rdip.experiment.report): one self-contained page with every figure embedded as a PNG
 and every table, built from a run folder's files only, written atomically."""
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from rdip.fileio import staged_directory
-from rdip.report import PNG_SIGNATURE, write_report
+from rdip.core.fileio import staged_directory
+from rdip.experiment.report import PNG_SIGNATURE, write_report
 from test_export_runfolder import two_transition_run
 
 
@@ -134,19 +134,19 @@ def test_robustness_section_when_montecarlo_present(run_dir, tmp_path):
 
 def test_interrupted_report_leaves_no_file(run_dir, tmp_path, monkeypatch):
     """Ctrl-C while the report is built or written: no report.html, no temporary file."""
-    import rdip.plots.feedforward
+    import rdip.viz.feedforward
 
     def interrupted(*_a, **_k):
         raise KeyboardInterrupt
 
     out = tmp_path / "report.html"
-    monkeypatch.setattr(rdip.plots.feedforward, "figure_inputs", interrupted)
+    monkeypatch.setattr(rdip.viz.feedforward, "figure_inputs", interrupted)
     with pytest.raises(KeyboardInterrupt):
         write_report(run_dir, out)
     monkeypatch.undo()
-    import rdip.fileio
+    import rdip.core.fileio
 
-    monkeypatch.setattr(rdip.fileio.os, "fsync", interrupted)  # mid-write
+    monkeypatch.setattr(rdip.core.fileio.os, "fsync", interrupted)  # mid-write
     with pytest.raises(KeyboardInterrupt):
         write_report(run_dir, out)
     assert list(tmp_path.iterdir()) == []

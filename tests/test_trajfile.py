@@ -13,19 +13,19 @@ import casadi
 import numpy as np
 import pytest
 
-import rdip.batch
-from rdip.catalogue import load_catalogue
-from rdip.cli import main
-from rdip.feedforward import SolverSettings, solve_transition
-from rdip.ocp import TransitionProblem
-from rdip.params import Params
-from rdip.trajfile import (
+import rdip.feedforward.batch
+from rdip.cli.main import main
+from rdip.core.params import Params
+from rdip.feedforward.cache import cache_key
+from rdip.feedforward.catalogue import load_catalogue
+from rdip.feedforward.files import (
     TrajectoryFileError,
     build_sidecar,
-    cache_key,
     read_trajectory,
     write_trajectory,
 )
+from rdip.feedforward.pipeline import SolverSettings, solve_transition
+from rdip.feedforward.problem import TransitionProblem
 
 HEADER = "t,theta,alpha,beta,theta_dot,alpha_dot,beta_dot,int_theta,u"
 SETTINGS = SolverSettings(starts=1)
@@ -171,7 +171,7 @@ def test_refuses_a_missing_file(tmp_path):
 @pytest.fixture(scope="module")
 def cli_runs(tmp_path_factory):
     """`rdip solve --transition 11` twice into two folders with one cache. The second run must
-    not solve: `rdip.batch.solve_transition` is replaced by a function that fails the test."""
+    not solve: `rdip.feedforward.batch.solve_transition` is replaced by a function that fails the test."""
     root = tmp_path_factory.mktemp("cli")
     cache, d1, d2 = root / "cache", root / "D1", root / "D2"
     mp = pytest.MonkeyPatch()
@@ -184,7 +184,7 @@ def cli_runs(tmp_path_factory):
                 def no_solve(*_a, **_k):
                     raise AssertionError("the second run solved instead of using the cache")
 
-                mp.setattr(rdip.batch, "solve_transition", no_solve)
+                mp.setattr(rdip.feedforward.batch, "solve_transition", no_solve)
             argv = ["solve", "--transition", "11", "--out", str(out), "--cache", str(cache)]
             cap = _Capture()
             with cap:

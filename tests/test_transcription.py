@@ -16,12 +16,12 @@ import pytest
 from scipy.integrate import quad
 from scipy.optimize import brentq
 
-from rdip.catalogue import Limits, Transition
-from rdip.equilibria import equilibrium_by_name
-from rdip.guesses import straight_line
-from rdip.model import NP, NX
-from rdip.ocp import TransitionProblem
-from rdip.transcription import HermiteSimpson, Trapezoidal
+from rdip.core.equilibria import equilibrium_by_name
+from rdip.core.model import NP, NX
+from rdip.feedforward.catalogue import Limits, Transition
+from rdip.feedforward.guesses import straight_line
+from rdip.feedforward.problem import TransitionProblem
+from rdip.feedforward.transcription import HermiteSimpson, Trapezoidal
 
 D, T = 0.8, 1.7  # move [rad], duration [s]
 J_STAR = 12 * D**2 / T**3

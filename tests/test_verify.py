@@ -7,15 +7,21 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from rdip.catalogue import load_catalogue
-from rdip.feedforward import SolverSettings, solve_transition
-from rdip.guesses import straight_line
-from rdip.integrate import propagate_intervals
-from rdip.model import NX, dynamics
-from rdip.ocp import TransitionProblem
-from rdip.trajectory import Trajectory
-from rdip.transcription import HermiteSimpson
-from rdip.verify import Tolerances, knot_interval_errors, limit_use, verify, window_error
+from rdip.core.integrate import propagate_intervals
+from rdip.core.model import NX, dynamics
+from rdip.feedforward.catalogue import load_catalogue
+from rdip.feedforward.guesses import straight_line
+from rdip.feedforward.pipeline import SolverSettings, solve_transition
+from rdip.feedforward.problem import TransitionProblem
+from rdip.feedforward.trajectory import Trajectory
+from rdip.feedforward.transcription import HermiteSimpson
+from rdip.feedforward.verify import (
+    Tolerances,
+    knot_interval_errors,
+    limit_use,
+    verify,
+    window_error,
+)
 
 
 @pytest.fixture(scope="module")

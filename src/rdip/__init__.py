@@ -1,7 +1,7 @@
 """rdip: transition control of a rotary double inverted pendulum."""
 
-from rdip.errors import CatalogueError, ParamsError, RdipError
-from rdip.model import (
+from rdip.core.errors import CatalogueError, ParamsError, RdipError
+from rdip.core.model import (
     STATE_NAMES,
     STATE_UNITS,
     dynamics,
@@ -10,7 +10,7 @@ from rdip.model import (
     linearize,
     mass_matrix_form,
 )
-from rdip.params import Params
+from rdip.core.params import Params
 
 __version__ = "0.1.0"
 

@@ -18,9 +18,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from rdip.errors import RdipError
+from rdip.core.errors import RdipError
 from rdip.export import c, csv, mat, npz
-from rdip.export.runfolder import RunFolderError, RunTables, load_run_folder
+from rdip.export.tables import RunFolderError, RunTables, load_run_folder
 
 WRITERS = {"mat": mat.write, "c": c.write, "csv": csv.write, "npz": npz.write}
 

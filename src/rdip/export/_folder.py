@@ -1,6 +1,6 @@
 """Folder outputs that are complete or absent, including during the final step.
 
-`rdip.fileio.staged_directory` moves the staged files into the target one by one, so a Ctrl-C
+`rdip.core.fileio.staged_directory` moves the staged files into the target one by one, so a Ctrl-C
 between two moves leaves a mixed folder. Here the staged folder replaces the target with
 renames only: the target is either the old export, absent for an instant, or the new export.
 """
@@ -14,7 +14,7 @@ import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from rdip.errors import RdipError
+from rdip.core.errors import RdipError
 
 
 @contextlib.contextmanager

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 
 from rdip import __version__
+from rdip.core.fileio import atomic_write_text
+from rdip.core.model import STATE_NAMES, STATE_UNITS
 from rdip.export._folder import replaced_folder
-from rdip.export.runfolder import RunTables
-from rdip.fileio import atomic_write_text
-from rdip.model import STATE_NAMES, STATE_UNITS
+from rdip.export.tables import RunTables
 
 HEADER_NAME = "rdip_tables.h"
 SOURCE_NAME = "rdip_tables.c"

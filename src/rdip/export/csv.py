@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
+from rdip.core.fileio import atomic_write_text
+from rdip.core.model import STATE_NAMES
 from rdip.export._folder import replaced_folder
-from rdip.export.runfolder import EXPORT_FORMAT, RunTables
-from rdip.fileio import atomic_write_text
-from rdip.model import STATE_NAMES
+from rdip.export.tables import EXPORT_FORMAT, RunTables
 
 KS = [f"K{i}" for i in range(1, 8)]
 TRANSITION_HEADER = ",".join(["k", "t", *STATE_NAMES, "u", *KS])

@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 from scipy.io import savemat
 
-from rdip.export.runfolder import RunTables, TransitionTable
-from rdip.fileio import atomic_write_bytes
+from rdip.core.fileio import atomic_write_bytes
+from rdip.export.tables import RunTables, TransitionTable
 
 
 def _cell(items) -> np.ndarray:

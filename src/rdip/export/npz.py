@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rdip.export.runfolder import RunTables
-from rdip.fileio import atomic_write_bytes
+from rdip.core.fileio import atomic_write_bytes
+from rdip.export.tables import RunTables
 
 
 def arrays(tables: RunTables) -> dict[str, np.ndarray]:

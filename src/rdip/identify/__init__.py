@@ -1,7 +1,7 @@
 """Parameter estimation for a user's own rig (paper section 2.3; docs/identification.md).
 
 Modules, one job each:
-    reduced      the single- and double-pendulum models, both from rdip.model's one definition
+    reduced      the single- and double-pendulum models, both from rdip.core.model's one definition
     simulate     simulation over a record with forward sensitivities (native code when possible)
     recording    the recording CSV format, its validation, the arm input from recorded theta
     experiments  excitation command sequences at 1 kHz (free decay, sine, chirp) and their files

@@ -27,17 +27,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-from rdip.errors import ParamsError, RdipError
+from rdip.core.errors import ParamsError, RdipError
+from rdip.core.params import Params
 from rdip.identify.recording import Recording, arm_motion_from_theta
 from rdip.identify.reduced import SINGLE, ReducedModel, single_pendulum_coefficients
 from rdip.identify.simulate import Rollout
-from rdip.params import Params
 
 RANK_TOL = 1e-7  # smallest / largest singular value below this: rank deficient
 COND_WARN = 1e3  # condition number above this: badly conditioned
 REL_SE_WARN = 0.10  # relative standard error above this: parameter poorly excited
 CORR_WARN = 0.98
-_INDEX = {n: i for i, n in enumerate(Params.names())}
+_INDEX = Params.index()
 _KIND = {n: f.metadata["kind"] for n, f in Params.__dataclass_fields__.items()}
 
 
@@ -362,7 +362,7 @@ def identify(
 def pendulum_invariants(p: np.ndarray, model_name: str) -> dict[str, float]:
     """The identifiable combinations of eq. 4: z1, z2 of pendulum 1 (single) or of both
     pendulums (double; pendulum 2's z1_2 = h7/h6, z2_2 = c2/h6 are its own eq. 4 values)."""
-    from rdip.model import h_terms
+    from rdip.core.model import h_terms
 
     c = single_pendulum_coefficients(p)
     out = {"z1_1": c["z1"], "z2_1": c["z2"]}

@@ -24,13 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
+from rdip.core.hardware import SAMPLE_PERIOD
 from rdip.identify.recording import RecordingError, check_time, read_table
-from rdip.plant import DT
 
 
 @dataclass(frozen=True)
 class ArmLimits:
-    """Rig limits the commands must respect (defaults: the tightest of SPEC.md section 4)."""
+    """Rig limits the commands must respect (defaults: the tightest of the paper's catalogue)."""
 
     theta_max: float = 1.5  # rad
     theta_dot_max: float = 7.0  # rad/s
@@ -97,13 +97,15 @@ def _envelope(t: np.ndarray, T: float, ramp: float):
 def _grid(duration: float) -> np.ndarray:
     if not duration > 0:
         raise RecordingError(f"duration must be > 0 s, got {duration}")
-    return np.arange(int(round(duration / DT)) + 1) * DT
+    return np.arange(int(round(duration / SAMPLE_PERIOD)) + 1) * SAMPLE_PERIOD
 
 
 def _held(kind: str, t: np.ndarray, u: np.ndarray, settings: dict) -> Excitation:
     """Exact arm motion under u held per sample (u[-1] is not applied: the record ends)."""
-    thd = np.concatenate([[0.0], np.cumsum(u[:-1] * DT)])
-    theta = np.concatenate([[0.0], np.cumsum(thd[:-1] * DT + u[:-1] * DT**2 / 2)])
+    thd = np.concatenate([[0.0], np.cumsum(u[:-1] * SAMPLE_PERIOD)])
+    theta = np.concatenate(
+        [[0.0], np.cumsum(thd[:-1] * SAMPLE_PERIOD + u[:-1] * SAMPLE_PERIOD**2 / 2)]
+    )
     return Excitation(kind, t, u, theta, thd, settings)
 
 
@@ -117,7 +119,7 @@ def _sinusoidal(kind, amplitude, f0, f1, duration, ramp, settle) -> Excitation:
     if settle < 0:
         raise RecordingError(f"settle must be >= 0 s, got {settle}")
     t = _grid(duration + settle)
-    tm = np.minimum(t + DT / 2, duration)  # u_k = theta''(middle of sample k)
+    tm = np.minimum(t + SAMPLE_PERIOD / 2, duration)  # u_k = theta''(middle of sample k)
     e, e1, e2 = _envelope(tm, duration, ramp)
     w0, w1 = 2 * math.pi * f0, 2 * math.pi * f1
     phi = w0 * tm + (w1 - w0) * tm**2 / (2 * duration)
@@ -125,7 +127,7 @@ def _sinusoidal(kind, amplitude, f0, f1, duration, ramp, settle) -> Excitation:
     ddphi = (w1 - w0) / duration
     s, c = np.sin(phi), np.cos(phi)
     u = amplitude * (e2 * s + 2 * e1 * dphi * c + e * (ddphi * c - dphi**2 * s))
-    u[t + DT / 2 > duration] = 0.0
+    u[t + SAMPLE_PERIOD / 2 > duration] = 0.0
     settings = {
         "amplitude_rad": amplitude,
         "f0_hz": f0,
@@ -164,10 +166,10 @@ def chirp(
 
 def write_commands(path: str | Path, exc: Excitation, limits: ArmLimits | None = None) -> None:
     """CSV `t,u` at 1 kHz with the experiment described in `#` comment lines (atomic)."""
-    from rdip.fileio import atomic_write_text
+    from rdip.core.fileio import atomic_write_text
 
     lines = [
-        f"# rdip excitation: {exc.kind}, {exc.duration:g} s at {1 / DT:g} Hz",
+        f"# rdip excitation: {exc.kind}, {exc.duration:g} s at {1 / SAMPLE_PERIOD:g} Hz",
         "# u [rad/s^2] is the arm acceleration held from t to t + 1 ms; the arm starts at rest",
         "# settings: " + ", ".join(f"{k}={v:g}" for k, v in exc.settings.items()),
     ]

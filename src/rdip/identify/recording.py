@@ -2,7 +2,7 @@
 
 Format: a CSV file with the header `t,theta,alpha,beta` (any column order; `beta` optional for a
 single-pendulum recording; other columns are ignored; lines starting with `#` are comments).
-Units: t in seconds, angles in radians with SPEC.md's conventions (alpha from the upward
+Units: t in seconds, angles in radians with the conventions of docs/model.md (alpha from the upward
 vertical, so a hanging pendulum reads about -pi; beta relative to pendulum 1). With `cpr` the
 angle columns are integer encoder counts instead, converted as angle = 2 pi count / CPR.
 
@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from rdip.errors import RdipError
-from rdip.plant import ENCODER_CPR
+from rdip.core.errors import RdipError
+from rdip.core.hardware import ENCODER_CPR
 
 ANGLES = ("theta", "alpha", "beta")
 MIN_SAMPLES = 100
@@ -219,7 +219,7 @@ def read_recording(path: str | Path, cpr: tuple[int, int, int] | None = None) ->
 
 def write_recording(path: str | Path, rec: Recording, comment: str = "") -> None:
     """Write a recording in the format read_recording accepts (radians, atomically)."""
-    from rdip.fileio import atomic_write_text
+    from rdip.core.fileio import atomic_write_text
 
     cols = ["t", "theta", "alpha"] + (["beta"] if rec.beta is not None else [])
     arrays = [rec.t, rec.theta, rec.alpha] + ([rec.beta] if rec.beta is not None else [])

@@ -1,10 +1,10 @@
-"""The two models the estimator fits, both derived from the one definition in `rdip.model`.
+"""The two models the estimator fits, both derived from the one definition in `rdip.core.model`.
 
-Double pendulum: `rdip.model.continuous_dynamics` itself, 7 states
+Double pendulum: `rdip.core.model.continuous_dynamics` itself, 7 states
 `x = [theta, alpha, beta, theta_dot, alpha_dot, beta_dot, int_theta]`.
 
 Single pendulum (pendulum 2 removed, the paper's section 2.3 set-up): the double pendulum's
-Lagrangian with pendulum 2 massless. Concretely, `rdip.model.pendulum_terms` is evaluated on the
+Lagrangian with pendulum 2 massless. Concretely, `rdip.core.model.pendulum_terms` is evaluated on the
 parameter vector with M2, Ixx2, Iyy2, Izz2, Ixz2 and c2 set to zero (the vector bypasses `Params`
 validation; it never leaves this module). Then h2 = h4 = h6 = h7 = h9 = 0, the coupling
 m12 = h6 + h4 cos(beta) vanishes and the alpha row of `n u + M q_ddot + d = 0` no longer depends on
@@ -31,12 +31,12 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from rdip.model import NP, continuous_dynamics, h_terms, pendulum_terms
-from rdip.params import Params
+from rdip.core.model import NP, continuous_dynamics, h_terms, pendulum_terms
+from rdip.core.params import Params
 
 # Fields that describe pendulum 2; zeroed to remove it.
 PENDULUM2_FIELDS = ("M2", "Ixx2", "Iyy2", "Izz2", "Ixz2", "c2")
-_INDEX = {n: i for i, n in enumerate(Params.names())}
+_INDEX = Params.index()
 
 
 def without_pendulum2(p):

@@ -7,14 +7,14 @@ import datetime
 
 import numpy as np
 
+from rdip.core.textable import format_table
 from rdip.identify.estimate import Estimate
-from rdip.textable import format_table
 
 _UNITS = {"alpha0": "rad", "beta0": "rad", "alpha_dot0": "rad/s", "beta_dot0": "rad/s"}
 
 
 def _unit(name: str) -> str:
-    from rdip.params import Params
+    from rdip.core.params import Params
 
     units = {n: u for n, u, _ in Params.fields()}
     return units.get(name, _UNITS.get(name, ""))

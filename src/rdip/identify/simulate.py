@@ -1,8 +1,8 @@
 """Output-error simulation of a reduced model over a record, with forward sensitivities.
 
 Between consecutive samples t_k, t_{k+1} the input is linear from u_a[k] to u_b[k] (u_a = u_b is
-the rig's 1 kHz sample-and-hold); classical RK4 with `substeps` steps per interval, built in CasADi
-from the model's right-hand side (`ReducedModel.f`). The sensitivities S = dx/dz are propagated
+the rig's 1 kHz sample-and-hold); the package's RK4 (`rdip.core.integrate.rk4`) with `substeps`
+steps per interval, built in CasADi from the model's right-hand side (`ReducedModel.f`). The sensitivities S = dx/dz are propagated
 with the exact derivative of the discrete step (CasADi AD of the same expression):
 
     x_{k+1} = F(x_k, z_p),    S_{k+1} = dF/dx S_k + [dF/dz_p, 0],    S_0 = [0, E_q]
@@ -23,9 +23,11 @@ import functools
 import casadi as ca
 import numpy as np
 
-from rdip.compiled import NativeFunction, native
+from rdip.core.compiled import native
+from rdip.core.integrate import rk4
+from rdip.core.interpolants import linear
+from rdip.core.model import NP
 from rdip.identify.reduced import ReducedModel
-from rdip.model import NP
 
 CHUNK = 500
 
@@ -36,32 +38,8 @@ def _step(model: ReducedModel, substeps: int) -> ca.Function:
     x0 = ca.SX.sym("x0", model.nx)
     ua, ub, h = ca.SX.sym("ua"), ca.SX.sym("ub"), ca.SX.sym("h")
     p = ca.SX.sym("p", NP)
-    dt = h / substeps
-    x = x0
-    for i in range(substeps):
-        s0, sm, s1 = i / substeps, (i + 0.5) / substeps, (i + 1) / substeps
-        u0, um, u1 = (ua + s * (ub - ua) for s in (s0, sm, s1))
-        k1 = f(x, u0, p)
-        k2 = f(x + dt / 2 * k1, um, p)
-        k3 = f(x + dt / 2 * k2, um, p)
-        k4 = f(x + dt * k3, u1, p)
-        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x = rk4(lambda z, s: f(z, linear(ua, ub, s), p), x0, h, substeps)
     return ca.Function(f"ident_{model.name}_step_{substeps}", [x0, ua, ub, h, p], [x])
-
-
-class _Native(NativeFunction):
-    """rdip.compiled.NativeFunction sizes its argument arrays for `n_in` pointers, enough for a
-    plain SX Function; a Function that calls another (here the mapaccum) needs `sz_arg`/`sz_res`
-    scratch pointers, so they are reallocated here."""
-
-    def __init__(self, fn: ca.Function, lib):
-        import ctypes
-
-        super().__init__(fn, lib)
-        dp = ctypes.POINTER(ctypes.c_double)
-        ptrs = [a.ctypes.data_as(dp) for a in self._in]
-        self._arg = (dp * max(fn.sz_arg(), 1))(*ptrs)
-        self._res = (dp * max(fn.sz_res(), 1))(self._out.ctypes.data_as(dp))
 
 
 class Rollout:
@@ -158,9 +136,9 @@ def _chunk_function(model: ReducedModel, free_params: tuple[int, ...], nz: int, 
         [xa_, u_a, u_b, h_, zp_, pb_, ps_],
         [acc(xa_, u_a, u_b, h_, *rep)],
     )
-    base = native(chunk)
-    if base is not None:
-        return _Native(chunk, base._lib)
+    fast = native(chunk)
+    if fast is not None:
+        return fast
 
     def interpreted(xa, ua, ub, h, zp, pb, ps):
         return np.asarray(chunk(xa, ua[None, :], ub[None, :], h[None, :], zp, pb, ps)).ravel("F")
@@ -180,7 +158,7 @@ def simulate(
     """States at the sample times t (K,) from x0 (nx,) under the input u_a/u_b (K-1,)
     [rad/s^2] (u_b None: sample-and-hold); p = Params.vector() (default: the paper's rig).
     Returns (K, nx)."""
-    from rdip.params import Params
+    from rdip.core.params import Params
 
     p = Params().vector() if p is None else np.asarray(p, dtype=float)
     X, _ = Rollout(model, substeps=substeps).run(np.zeros(0), p, np.ones_like(p), x0, t, u_a, u_b)

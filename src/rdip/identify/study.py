@@ -11,11 +11,11 @@ import math
 
 import numpy as np
 
+from rdip.core.params import Params
 from rdip.identify.estimate import arm_input_from_commands, arm_input_from_recording, identify
 from rdip.identify.experiments import chirp, free_decay
 from rdip.identify.reduced import DOUBLE, SINGLE
 from rdip.identify.synthetic import synthesise
-from rdip.params import Params
 
 TRUE = Params().replace(Ixx1=1.1e-3, c1=3.0e-6, Ixx2=9.3e-4, c2=1.5e-6)
 

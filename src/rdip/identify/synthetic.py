@@ -1,4 +1,4 @@
-"""Synthetic recordings from the package's own simulated rig (rdip.plant.SimulatedRig).
+"""Synthetic recordings from the package's own simulated rig (rdip.rig.simulated.SimulatedRig).
 
 The rig integrates the full double-pendulum model (RK4, 4 substeps per 1 ms sample) under the
 commands held per sample and reads the three encoders (quantised to 2 pi / CPR, optionally with
@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from rdip.core.hardware import SAMPLE_PERIOD
+from rdip.core.params import Params
 from rdip.identify.experiments import Excitation
 from rdip.identify.recording import Recording
 from rdip.identify.reduced import PENDULUM2_FIELDS
-from rdip.params import Params
-from rdip.plant import DT, PlantProfile, SimulatedRig
+from rdip.rig.plant import PlantProfile
+from rdip.rig.simulated import SimulatedRig
 
 REMOVED_SCALE = 1e-9
 
@@ -48,7 +50,7 @@ def synthesise(
         y[k] = rig.measure()
         rig.step(float(exc.u[k]))
     return Recording(
-        t=np.arange(exc.t.size) * DT,
+        t=np.arange(exc.t.size) * SAMPLE_PERIOD,
         theta=y[:, 0],
         alpha=y[:, 1],
         beta=None if single else y[:, 2],

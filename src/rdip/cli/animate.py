@@ -1,0 +1,128 @@
+"""`rdip animate`: an animation of a run folder, rendered by MuJoCo where an OpenGL backend is
+available, else by the Matplotlib line drawing of the rig (every user gets an animation).
+
+Hook into the main parser with `register(subparsers)`; `python -m rdip.cli.animate ...` runs it
+on its own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from rdip.core.errors import RdipError
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        "animate",
+        help="animation (.gif or .mp4) of a run folder",
+        description="Render the true motion recorded in a run folder (experiment.csv of "
+        "`rdip run`) as an animation: MuJoCo's offscreen renderer where an OpenGL "
+        "backend works (EGL, OSMesa, GLFW; set MUJOCO_GL to choose), otherwise the "
+        "Matplotlib 3-D line drawing. Default: transition 11, the swing-up.",
+    )
+    p.add_argument("--run", metavar="DIR", required=True, help="run folder written by `rdip run`")
+    p.add_argument("--out", metavar="FILE", required=True, help="output file, .gif or .mp4")
+    p.add_argument(
+        "--transition",
+        type=int,
+        default=11,
+        metavar="K",
+        help="animate transition K with a little of the holds around it (default 11); "
+        "0 animates the whole run",
+    )
+    p.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
+    p.add_argument(
+        "--speed", type=float, default=1.0, help="simulated seconds per real second (default 1)"
+    )
+    p.add_argument("--width", type=int, default=320, help="frame width in pixels (default 320)")
+    p.add_argument("--height", type=int, default=240, help="frame height in pixels (default 240)")
+    p.add_argument(
+        "--renderer",
+        choices=("auto", "mujoco", "lines"),
+        default="auto",
+        help="auto (default): MuJoCo if it can render here, else the line drawing",
+    )
+    p.set_defaults(func=cmd_animate)
+    return p
+
+
+def _say(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _choose_renderer(kind: str) -> str:
+    """'mujoco' (with MUJOCO_GL set for this process) or 'lines'."""
+    if kind == "lines":
+        return "lines"
+    try:
+        import importlib.util
+
+        have_mujoco = importlib.util.find_spec("mujoco") is not None
+    except ValueError:
+        have_mujoco = False
+    if not have_mujoco:
+        why = "the Python package 'mujoco' is not installed"
+    else:
+        from rdip.rig.mujoco.render import find_backend, use_backend
+
+        name, reasons = find_backend()
+        if name is not None:
+            use_backend(name)
+            _say(f"rdip animate: rendering with MuJoCo (MUJOCO_GL={name})")
+            return "mujoco"
+        why = "no OpenGL backend for MuJoCo works here (" + "; ".join(
+            f"{k}: {v}" for k, v in reasons.items()
+        )
+        why += "); on Debian: apt-get install libosmesa6, pip install PyOpenGL, MUJOCO_GL=osmesa"
+    if kind == "mujoco":
+        raise RdipError(f"cannot render with MuJoCo: {why}")
+    _say(f"rdip animate: {why}; falling back to the Matplotlib line drawing")
+    return "lines"
+
+
+def cmd_animate(args) -> int:
+    from rdip.viz.animation import FORMATS, frame_angles, load_run, window, write_frames
+
+    out = Path(args.out)
+    if out.suffix.lower() not in FORMATS:
+        raise RdipError(f"--out {out}: expected a .gif or .mp4 file name")
+    if args.width < 16 or args.height < 16:
+        raise RdipError("--width and --height must be >= 16 pixels")
+    run = load_run(args.run)
+    number = None if args.transition == 0 else args.transition
+    t0, t1 = window(run, number)
+    times, angles = frame_angles(run, t0, t1, args.fps, args.speed)
+    kind = _choose_renderer(args.renderer)
+    if kind == "mujoco":
+        from rdip.rig.mujoco.render import RigRenderer as Renderer
+    else:
+        from rdip.viz.linedraw import LineRenderer as Renderer
+    start = time.perf_counter()
+    with Renderer(run.params, args.width, args.height) as r:
+        n = write_frames((r.frame(*a) for a in angles), out, args.fps)
+    el = time.perf_counter() - start
+    what = "the whole run" if number is None else f"transition {number}"
+    print(
+        f"wrote {out}: {n} frames {args.width}x{args.height} at {args.fps:g} fps, {what} "
+        f"(t = {t0:.2f} .. {times[-1]:.2f} s), renderer {kind}, {1e3 * el / max(n, 1):.0f} ms/frame"
+    )
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="rdip")
+    register(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except RdipError as e:
+        print(f"rdip: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

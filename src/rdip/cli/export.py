@@ -1,0 +1,53 @@
+"""`rdip export`: write a run folder's controller tables for deployment (rdip.export).
+
+Wired into the main parser by `rdip.cli.main.build_parser` through `register(sub)`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from rdip.core.errors import RdipError
+
+FORMATS = ("mat", "c", "csv", "npz")
+
+
+def cmd_export(args) -> int:
+    from rdip.export import export_run
+
+    run_dir, out = Path(args.run), Path(args.out)
+    if out.resolve() == run_dir.resolve():
+        raise RdipError(f"--out {out}: must not be the run folder itself")
+    print(f"exporting {run_dir} as {args.format} ...", file=sys.stderr)
+    tables = export_run(run_dir, args.format, out)
+    steps = sum(tr.n_steps for tr in tables.transitions)
+    what = "file" if args.format in ("mat", "npz") else "folder"
+    print(
+        f"wrote {out} ({args.format} {what}): {len(tables.transitions)} transitions "
+        f"({steps} control steps at {1 / tables.dt:g} Hz: t, x*, u*, K), hold gains at "
+        f"{len(tables.holds)} equilibria, schedule, limits; parameters {tables.params_hash}; "
+        "u = u* - K (x - x*)"
+    )
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = sub.add_parser(
+        "export",
+        help="export a run folder's controller tables (MATLAB, C, CSV, NumPy)",
+        description="Write everything a real-time controller needs from a run folder of "
+        "`rdip run`, sampled at the control rate: per transition t, x*, u* and the TVLQR "
+        "gains K(t); the hold LQR gain of each equilibrium (recomputed from the run's "
+        "params.toml); the schedule; the limits; the sign convention u = u* - K (x - x*) and "
+        "the parameter hash. mat and npz write one file, c and csv a folder; the output is "
+        "complete or absent. docs/deployment.md describes the layouts.",
+    )
+    p.add_argument("--run", metavar="DIR", required=True, help="run folder of `rdip run --out`")
+    p.add_argument("--format", required=True, choices=FORMATS, help="output format")
+    p.add_argument(
+        "--out", metavar="PATH", required=True, help="output file (mat, npz) or folder (c, csv)"
+    )
+    p.set_defaults(func=cmd_export)
+    return p

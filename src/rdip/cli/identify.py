@@ -1,0 +1,305 @@
+"""`rdip identify` and `rdip excite`: parameter estimation for a user's own rig.
+
+`register(subparsers)` adds both subcommands to the `rdip` parser; each command function raises
+RdipError for anything the user can fix (the CLI prints it as one line, exit code 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from rdip.core.errors import RdipError
+
+# Pendulum k's fields: measured (mass, CoM distance) and estimated by default.
+_MEASURED = {1: ("M1", "l1"), 2: ("M2", "l2")}
+_DEFAULT_FREE = {1: ("Ixx1", "c1"), 2: ("Ixx2", "c2")}
+
+
+def _prior(path: str | None):
+    from rdip.core.params import Params
+
+    return Params() if path is None else Params.from_toml(path)
+
+
+def _check_hanging(rec) -> None:
+    """Identification experiments swing about the hanging position, alpha = -pi (docs/model.md)."""
+    centre = float(np.mean(rec.alpha))
+    if abs(math.remainder(centre, 2 * math.pi)) < 1.0:
+        raise RdipError(
+            f"{rec.source}: alpha swings about {centre:.3g} rad, but rdip measures alpha from "
+            "the upward vertical (a hanging pendulum reads -pi); subtract pi from alpha (or "
+            "4096 counts at 8192 CPR)"
+        )
+
+
+def cmd_identify(args) -> int:
+    from rdip.core.params import Params
+    from rdip.identify.estimate import (
+        arm_input_from_commands,
+        arm_input_from_recording,
+        identify,
+    )
+    from rdip.identify.experiments import read_commands
+    from rdip.identify.figure import figure_fit
+    from rdip.identify.recording import parse_cpr, read_recording
+    from rdip.identify.reduced import get_model
+    from rdip.identify.report import correlation_table, estimate_table, provenance
+    from rdip.viz.feedforward import save_figure
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise RdipError(f"{out}: exists (use --force to overwrite)")
+    k = args.pendulum
+    for flag, v in (("--mass", args.mass), ("--com", args.com)):
+        if not (v > 0 and math.isfinite(v)):
+            raise RdipError(f"{flag} must be a positive number (kg, m), got {v}")
+    prior = _prior(args.params)
+    mass_name, com_name = _MEASURED[k]
+    prior = prior.replace(**{mass_name: args.mass, com_name: args.com})
+    if args.free:
+        free = tuple(n.strip() for n in args.free.split(",") if n.strip())
+        unknown = [n for n in free if n not in Params.names()]
+        if unknown:
+            raise RdipError(
+                f"--free: unknown parameter(s) {', '.join(unknown)} (fields: "
+                f"{', '.join(Params.names())})"
+            )
+    else:
+        free = _DEFAULT_FREE[k]
+    rec = read_recording(args.data, parse_cpr(args.cpr))
+    model = get_model(k)
+    if k == 2 and rec.beta is None:
+        raise RdipError(
+            f"{args.data}: no beta column; --pendulum 2 fits the double pendulum and needs "
+            "t,theta,alpha,beta"
+        )
+    if k == 1 and rec.beta is not None:
+        print(
+            "note: the beta column is ignored; --pendulum 1 fits pendulum 1 alone (pendulum 2 "
+            "removed, paper section 2.3)"
+        )
+    _check_hanging(rec)
+    if args.input:
+        t_cmd, u_cmd = read_commands(args.input)
+        arm = arm_input_from_commands(rec, t_cmd, u_cmd)
+    else:
+        arm = arm_input_from_recording(rec)
+    print(
+        f"identify: {args.data}: {rec.t.size} samples, {rec.duration:.3g} s at "
+        f"{1 / rec.dt:.4g} Hz; {model.name} pendulum model; fixed {mass_name} = {args.mass:g} kg, "
+        f"{com_name} = {args.com:g} m; estimating {', '.join(free)}; arm input from "
+        f"{arm.source}"
+    )
+    est = identify(rec, model, prior, free, arm)
+    print(estimate_table(est, prior={n: getattr(prior, n) for n in free}))
+    print("\ncorrelation")
+    print(correlation_table(est))
+    rms = ", ".join(f"{o} {1e3 * v:.3g} mrad" for o, v in est.rms.items())
+    print(f"\nfit RMS: {rms}; condition number {est.condition:.3g}; {est.nfev} evaluations")
+    if args.figure:
+        save_figure(figure_fit(est), Path(args.figure))
+        print(f"wrote the fit figure to {args.figure}")
+    for s in est.statements:
+        print(f"warning: {s}")
+    if not est.identifiable:
+        raise RdipError(f"no parameter file written: {est.statements[0]}")
+    if est.params is None:
+        raise RdipError(f"no parameter file written: {est.statements[-1]}")
+    prov = provenance(
+        est,
+        data=str(args.data),
+        fixed={mass_name: args.mass, com_name: args.com},
+        extra={
+            "pendulum": k,
+            "prior": args.params or "built-in (the paper's rig, docs/model.md#parameters)",
+        },
+    )
+    est.params.to_toml(out, provenance=prov)
+    print(f"wrote {out} (parameter hash {est.params.content_hash()}; estimates in [provenance])")
+    return 0
+
+
+def cmd_excite(args) -> int:
+    from rdip.identify import experiments as ex
+    from rdip.identify.reduced import SINGLE
+    from rdip.identify.simulate import simulate
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise RdipError(f"{out}: exists (use --force to overwrite)")
+    limits = ex.ArmLimits(args.theta_max, args.theta_dot_max, args.u_max)
+    if args.kind == "free-decay":
+        exc = ex.free_decay(args.duration)
+    elif args.kind == "sine":
+        exc = ex.sine(args.amplitude, args.freq, args.duration, args.ramp, args.settle)
+    else:
+        exc = ex.chirp(args.amplitude, args.f0, args.f1, args.duration, args.ramp, args.settle)
+    exc.check(limits)
+    ex.write_commands(out, exc, limits)
+    use = exc.limit_use(limits)
+    print(
+        f"wrote {out}: {exc.kind}, {exc.t.size} commands at 1 kHz ({exc.duration:g} s); limit use "
+        + ", ".join(f"{k} {v:.0f} %" for k, v in use.items())
+    )
+    if exc.kind == "free-decay":
+        print("hold the arm at rest, deflect pendulum 1 by 0.3-0.5 rad and release at t = 0")
+        return 0
+    prior = _prior(args.params)
+    x = simulate(SINGLE, [0.0, -math.pi, 0.0, 0.0], exc.t, exc.u[:-1], p=prior.vector())
+    swing = float(np.abs(x[:, 1] + math.pi).max())
+    print(
+        f"predicted pendulum-1 swing (alone, parameters {prior.content_hash()}): "
+        f"{swing:.2f} rad from hanging"
+    )
+    if swing > math.pi / 2:
+        print(
+            "warning: the pendulum would swing above the horizontal; reduce --amplitude or move "
+            "the frequency away from its resonance"
+        )
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add `identify` and `excite` to the `rdip` subcommands."""
+    p = subparsers.add_parser(
+        "identify",
+        help="estimate a pendulum's inertia and friction from a recording",
+        description="Fit the reduced model (pendulum 1 alone, or the double pendulum for "
+        "pendulum 2) to recorded encoder angles by output-error least squares, "
+        "with the measured mass and CoM distance fixed, and write a full parameter file "
+        "with the estimates, standard errors, correlations and fit RMS in [provenance] "
+        "(docs/identification.md).",
+    )
+    p.add_argument("data", metavar="DATA.csv", help="recording: t,theta,alpha[,beta]")
+    p.add_argument("--pendulum", type=int, choices=(1, 2), required=True)
+    p.add_argument("--mass", type=float, required=True, metavar="KG", help="measured mass")
+    p.add_argument(
+        "--com", type=float, required=True, metavar="M", help="measured pivot-to-CoM distance"
+    )
+    p.add_argument(
+        "--params",
+        metavar="FILE",
+        help="parameter file for every value not estimated (default: the paper's rig); for "
+        "--pendulum 2 use the file written for pendulum 1",
+    )
+    p.add_argument(
+        "--input",
+        metavar="COMMANDS.csv",
+        help="the command sequence that drove the arm (rdip excite); default: the arm "
+        "acceleration from the recorded theta (Savitzky-Golay)",
+    )
+    p.add_argument(
+        "--cpr",
+        nargs="?",
+        const="20000,8192,4096",
+        metavar="T,A,B",
+        help="the angle columns are encoder counts with these counts per revolution "
+        "(default with no value: 20000,8192,4096)",
+    )
+    p.add_argument(
+        "--free", metavar="NAMES", help="comma-separated fields to estimate (default Ixx, c)"
+    )
+    p.add_argument("--figure", metavar="PNG", help="write the fit figure")
+    p.add_argument("--out", required=True, metavar="FILE", help="parameter TOML file to write")
+    p.add_argument("--force", action="store_true", help="overwrite --out")
+    p.set_defaults(func=cmd_identify)
+
+    p = subparsers.add_parser(
+        "record",
+        help="record an experiment on the simulated rig (a virtual rig to practise on)",
+        description="Drive the simulated rig (encoders quantised at 20,000 / 8,192 / 4,096 CPR) "
+        "with a command file from `rdip excite`, from rest with pendulum 1 deflected by "
+        "--alpha0 from hanging, and write the recording t,theta,alpha[,beta] that "
+        "`rdip identify` reads. --pendulum 1 removes pendulum 2 (the paper's set-up).",
+    )
+    p.add_argument("commands", metavar="COMMANDS.csv", help="command file of `rdip excite`")
+    p.add_argument("--pendulum", type=int, choices=(1, 2), required=True)
+    p.add_argument("--params", metavar="FILE", help="the simulated rig's true parameters")
+    p.add_argument(
+        "--alpha0",
+        type=float,
+        default=0.3,
+        metavar="RAD",
+        help="initial deflection of pendulum 1 from hanging (default 0.3)",
+    )
+    p.add_argument("--beta0", type=float, default=0.0, metavar="RAD")
+    p.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        metavar="RAD",
+        help="Gaussian encoder noise on top of quantisation",
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, metavar="FILE")
+    p.add_argument("--force", action="store_true")
+    p.set_defaults(func=cmd_record)
+
+    p = subparsers.add_parser(
+        "excite",
+        help="an arm command sequence (1 kHz) for an identification experiment",
+        description="Write a CSV t,u of arm accelerations held per 1 ms sample: free decay "
+        "(arm at rest), or a sine / chirp of the arm angle with smooth ramps, checked "
+        "against the rig's limits.",
+    )
+    p.add_argument("kind", choices=("free-decay", "sine", "chirp"))
+    p.add_argument("--duration", type=float, default=20.0, metavar="S", help="excitation length")
+    p.add_argument("--amplitude", type=float, default=0.05, metavar="RAD", help="arm amplitude")
+    p.add_argument("--freq", type=float, default=1.0, metavar="HZ", help="sine frequency")
+    p.add_argument("--f0", type=float, default=0.3, metavar="HZ", help="chirp start frequency")
+    p.add_argument("--f1", type=float, default=3.0, metavar="HZ", help="chirp end frequency")
+    p.add_argument("--ramp", type=float, default=1.0, metavar="S", help="fade in/out time")
+    p.add_argument("--settle", type=float, default=5.0, metavar="S", help="rest after (decay)")
+    p.add_argument("--theta-max", type=float, default=1.5, metavar="RAD")
+    p.add_argument("--theta-dot-max", type=float, default=7.0, metavar="RAD_S")
+    p.add_argument("--u-max", type=float, default=50.0, metavar="RAD_S2")
+    p.add_argument("--params", metavar="FILE", help="parameters for the predicted swing")
+    p.add_argument("--out", required=True, metavar="FILE")
+    p.add_argument("--force", action="store_true")
+    p.set_defaults(func=cmd_excite)
+
+
+def _parser() -> argparse.ArgumentParser:
+    """A stand-alone parser with only these commands (for tests and `python -m`)."""
+    parser = argparse.ArgumentParser(prog="rdip")
+    register(parser.add_subparsers(dest="command", required=True))
+    return parser
+
+
+def cmd_record(args) -> int:
+    """`rdip record`: a synthetic recording from the package's simulated rig."""
+    import math
+
+    import numpy as np
+
+    from rdip.core.params import Params
+    from rdip.identify.experiments import Excitation, read_commands
+    from rdip.identify.recording import write_recording
+    from rdip.identify.synthetic import synthesise
+
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise RdipError(f"{out}: exists (use --force to overwrite)")
+    params = Params() if args.params is None else Params.from_toml(args.params)
+    t, u = read_commands(args.commands)
+    exc = Excitation("recorded", t, u, np.zeros_like(t), np.zeros_like(t))
+    rec = synthesise(
+        params,
+        exc,
+        -math.pi + args.alpha0,
+        args.beta0,
+        rng=np.random.default_rng(args.seed),
+        noise_std=args.noise,
+        single=args.pendulum == 1,
+    )
+    write_recording(out, rec, comment=f"simulated rig, parameters {params.content_hash()}")
+    print(
+        f"wrote {out}: {t.size} samples ({t[-1]:.1f} s) of the simulated rig "
+        f"(pendulum {'1 alone' if args.pendulum == 1 else '1 and 2'}, parameters "
+        f"{params.content_hash()})"
+    )
+    return 0

@@ -1,0 +1,47 @@
+"""The `rdip` entry point: build the parser from every command group, run the command, map
+errors to exit codes.
+
+Errors the user can act on are printed as one line `rdip: error: ...` with exit code 2; nothing
+is printed as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from rdip.core.errors import RdipError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from rdip.cli import animate, export, identify, info, solve, tour
+
+    parser = argparse.ArgumentParser(
+        prog="rdip",
+        description="Transition control of a rotary double inverted pendulum: verified model, "
+        "optimal feedforward, time-varying LQ tracking, 1 kHz closed-loop simulation.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for group in (info, solve, tour, identify, export, animate):
+        group.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except RdipError as e:
+        print(f"rdip: error: {e}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        sys.stderr.close()  # the reader (e.g. `head`) went away; that is not an error
+        return 0
+    except KeyboardInterrupt:
+        print("rdip: interrupted; no partial output was kept", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

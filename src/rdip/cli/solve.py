@@ -1,0 +1,140 @@
+"""`rdip solve` and `rdip mesh-study`: optimal feedforward trajectories by direct collocation."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rdip.cli.common import (
+    add_catalogue,
+    add_params,
+    add_solver_options,
+    cache_from_args,
+    load_params,
+    say,
+    settings_from_args,
+)
+from rdip.core.errors import RdipError
+
+
+def _select(cat, args):
+    if args.all == (args.transition is not None):
+        raise RdipError("give exactly one of --all or --transition K")
+    return list(cat) if args.all else [cat.get(args.transition)]
+
+
+def cmd_solve(args) -> int:
+    from rdip.core.fileio import atomic_write_text, staged_directory
+    from rdip.feedforward.batch import default_workers, solve_transitions, write_items
+    from rdip.feedforward.catalogue import load_catalogue
+    from rdip.feedforward.table import solve_table
+    from rdip.viz.feedforward import figure_inputs, figure_states, save_figure
+
+    params = load_params(args.params)
+    cat = load_catalogue(args.catalogue)
+    transitions = _select(cat, args)
+    settings = settings_from_args(args, seed=args.seed)
+    cache = cache_from_args(args)
+    workers = args.workers or default_workers()
+    say(
+        f"solving {len(transitions)} transition(s) for parameters {params.content_hash()} "
+        f"({workers} worker(s), cache {cache or 'off'})"
+    )
+    items = solve_transitions(
+        transitions, params, settings, cache, workers, args.verbose, min_time=args.min_time
+    )
+    table = solve_table(items)
+    print(table)
+    if args.out:
+        out = Path(args.out)
+        stored = [i.stored for i in items]
+        showcase = cat.showcase().number
+        fig_state = next((s for s in stored if s.number == showcase), stored[0])
+        with staged_directory(out) as stage:
+            write_items(stage, items)
+            atomic_write_text(stage / "solve_summary.txt", table + "\n")
+            save_figure(figure_states(fig_state), stage / "figure8_states.png")
+            save_figure(figure_inputs(stored), stage / "figure9_inputs.png")
+        print(
+            f"wrote {len(items)} trajectory files (+ sidecars), solve_summary.txt, "
+            f"figure8_states.png (transition {fig_state.number}) and figure9_inputs.png to {out}"
+        )
+    return 0
+
+
+def cmd_mesh_study(args) -> int:
+    from rdip.feedforward.catalogue import load_catalogue
+    from rdip.feedforward.mesh_study import MARKDOWN_HEADER, mesh_study
+    from rdip.feedforward.problem import TransitionProblem
+    from rdip.feedforward.transcription import TRANSCRIPTIONS
+
+    params = load_params(args.params)
+    cat = load_catalogue(args.catalogue)
+    tr = cat.get(args.transition) if args.transition is not None else cat.showcase()
+    try:
+        sizes = [int(v) for v in args.N.split(",")]
+    except ValueError:
+        raise RdipError(f"--N must be a comma-separated list of integers, got {args.N!r}") from None
+    if any(n < 2 for n in sizes):
+        raise RdipError("--N values must be >= 2")
+    rows = mesh_study(
+        TransitionProblem(tr, params),
+        sizes,
+        args.transcription or tuple(TRANSCRIPTIONS),
+        progress=lambda row: say(row.markdown()),
+    )
+    print(
+        f"Transition {tr.label}, T = {tr.T:g} s, straight-line guess, IPOPT; parameters "
+        f"{params.content_hash()}.\n"
+    )
+    print(MARKDOWN_HEADER)
+    print("\n".join(row.markdown() for row in rows))
+    return 0
+
+
+def register(sub) -> None:
+    from rdip.feedforward.problem import MIN_TIME_ENERGY_WEIGHT
+    from rdip.feedforward.transcription import TRANSCRIPTIONS
+
+    p = sub.add_parser(
+        "solve",
+        help="optimal feedforward trajectories by direct collocation",
+        description="Solve the minimum-energy transitions (docs/feedforward.md), "
+        "verify every solution independently, refine the mesh until "
+        "the dynamics error is below --tol, and write "
+        "transition_KK.csv + .json sidecars, solve_summary.txt and "
+        "figures 8 and 9 to --out. Solutions are cached by provenance.",
+    )
+    add_params(p)
+    add_catalogue(p)
+    p.add_argument("--all", action="store_true", help="every transition of the catalogue")
+    p.add_argument("--transition", type=int, metavar="K", help="only transition K")
+    p.add_argument("--out", metavar="DIR", help="output folder (written completely or not at all)")
+    add_solver_options(p)
+    p.add_argument("--seed", type=int, default=0, help="seed of the extra starts")
+    p.add_argument(
+        "--min-time",
+        action="store_true",
+        help=f"free T: minimise T + {MIN_TIME_ENERGY_WEIGHT:g} * integral u^2 under the same "
+        "limits; the table compares the shortest T with the catalogue's",
+    )
+    p.add_argument("--verbose", action="store_true", help="log every solver step")
+    p.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser(
+        "mesh-study",
+        help="cost and error of one transition versus N",
+        description="Solve one transition from the straight-line guess on several "
+        "meshes and print a Markdown table of cost, dynamics error, "
+        "collocation error and 10 ms window error (docs/feedforward.md).",
+    )
+    add_params(p)
+    add_catalogue(p)
+    p.add_argument(
+        "--transition",
+        type=int,
+        metavar="K",
+        help="the transition (default: the catalogue's swing-up from all-down to all-up)",
+    )
+    p.add_argument("--N", default="25,50,100,200,400", help="comma-separated segment counts")
+    p.add_argument("--transcription", action="append", choices=tuple(TRANSCRIPTIONS))
+    p.set_defaults(func=cmd_mesh_study)

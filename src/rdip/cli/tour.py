@@ -1,0 +1,173 @@
+"""`rdip run` and `rdip montecarlo`: fly the tour of a catalogue on a simulated rig, once or
+many times with perturbed parameters."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from rdip.cli.common import (
+    add_catalogue,
+    add_params,
+    add_plant,
+    add_solver_options,
+    cache_from_args,
+    load_params,
+    say,
+    settings_from_args,
+)
+from rdip.core.errors import RdipError
+
+
+def cmd_run(args) -> int:
+    from rdip.experiment.tour import run_tour, summary_text, write_run
+    from rdip.feedforward.batch import default_workers
+    from rdip.feedforward.catalogue import load_catalogue
+    from rdip.rig.plant import get_profile
+
+    params = load_params(args.params)
+    cat = load_catalogue(args.catalogue)
+    profile = get_profile(args.profile)
+    settings = settings_from_args(args)
+    workers = args.workers or default_workers()
+    say(
+        f"rdip run: {len(cat)} transitions, profile '{profile.name}', seed {args.seed}, "
+        f"parameters {params.content_hash()}"
+    )
+    res = run_tour(
+        params,
+        cat,
+        profile,
+        args.seed,
+        settings,
+        cache_from_args(args),
+        workers,
+        continuous_gains=not args.no_continuous_gains,
+        progress=say,
+        plant_kind=args.plant,
+    )
+    out = Path(args.out)
+    write_run(out, res)
+    print(summary_text(res))
+    print(
+        f"wrote the run record to {out} (experiment.csv, summary.json, figure11_tour.png, "
+        f"figure10_gains.png, trajectories, gains, parameters)"
+    )
+    return 0 if res.success else 1
+
+
+def cmd_montecarlo(args) -> int:
+    from rdip.experiment.montecarlo import (
+        default_workers,
+        montecarlo_table,
+        run_montecarlo,
+        summarise,
+        write_montecarlo,
+    )
+    from rdip.feedback.schedule import build_schedule
+    from rdip.feedforward.batch import solve_transitions
+    from rdip.feedforward.catalogue import load_catalogue
+    from rdip.rig.plant import get_profile
+
+    if args.trials < 1:
+        raise RdipError(f"--trials must be >= 1, got {args.trials}")
+    if any(not (math.isfinite(p) and 0 <= p < 100) for p in args.perturb):
+        raise RdipError("--perturb values must be percentages in [0, 100)")
+    params = load_params(args.params)
+    cat = load_catalogue(args.catalogue)
+    profile = get_profile("rig")
+    settings = settings_from_args(args)
+    workers = args.workers or default_workers()
+    items = solve_transitions(
+        list(cat), params, settings, cache_from_args(args), workers, progress=say
+    )
+    trajs = {it.stored.number: it.stored.knots for it in items}
+    schedule = build_schedule(cat, trajs, params, quantised=True)
+    levels = sorted(set(args.perturb))
+    say(
+        f"Monte Carlo: {args.trials} tours x {len(levels)} level(s) (+-{levels} %), rig "
+        f"sensors and delay, seed {args.seed}, {workers} worker(s)"
+    )
+    results = run_montecarlo(
+        schedule,
+        params,
+        profile,
+        cat.transitions[0].x0,
+        levels,
+        args.trials,
+        args.seed,
+        workers,
+        progress=say,
+        plant=args.plant,
+    )
+    study = summarise(results, levels, [t.number for t in cat], args.seed)
+    table = montecarlo_table(study)
+    print(f"success rate [%] per transition, {args.trials} tours per level")
+    print(table)
+    print(study.verdict())
+    if args.out:
+        write_montecarlo(Path(args.out), study, results, params, profile)
+        print(
+            f"wrote montecarlo.txt, montecarlo.json, trials.csv, figure_montecarlo.png to "
+            f"{args.out}"
+        )
+    return 0
+
+
+def register(sub) -> None:
+    from rdip.rig.plant import PROFILES
+
+    profiles = tuple(PROFILES)
+    p = sub.add_parser(
+        "run",
+        help="the full experiment: every transition of the catalogue on the simulated rig",
+        description="Solve (or take from the cache) the catalogue's trajectories, design "
+        "the hold LQR and TVLQR gains, fly the whole tour at 1 kHz on "
+        "the simulated rig and write the complete run record to --out "
+        "(experiment.csv, summary.json, figures 10 and 11, trajectories, "
+        "gains, parameters, report.html). Exit code 1 if a transition fails.",
+    )
+    add_params(p)
+    add_catalogue(p)
+    p.add_argument("--out", metavar="DIR", required=True, help="run folder (complete or absent)")
+    p.add_argument(
+        "--profile",
+        default="rig",
+        choices=profiles,
+        help="plant profile (default rig: quantised encoders, delay, lag, mismatch)",
+    )
+    p.add_argument("--seed", type=int, default=1, help="seed of the plant's parameter mismatch")
+    p.add_argument(
+        "--no-continuous-gains",
+        action="store_true",
+        help="skip the continuous Riccati integration (used only for comparison)",
+    )
+    add_solver_options(p, hidden=True)
+    add_plant(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser(
+        "montecarlo",
+        help="robustness: seeded tours with perturbed parameters",
+        description="Run N seeded tours per perturbation level with every "
+        "physical parameter of the simulated rig drawn uniformly "
+        "within +-P %, rig sensors and delay on; print and write the "
+        "success rate per transition (table, JSON, per-trial CSV, "
+        "heat map).",
+    )
+    add_params(p)
+    add_catalogue(p)
+    p.add_argument("--trials", type=int, default=100, help="tours per level (default 100)")
+    p.add_argument(
+        "--perturb",
+        type=float,
+        nargs="+",
+        default=[5.0],
+        metavar="P",
+        help="perturbation level(s) in percent (default 5)",
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", metavar="DIR", help="output folder")
+    add_solver_options(p, hidden=True)
+    add_plant(p)
+    p.set_defaults(func=cmd_montecarlo)

@@ -1,0 +1,117 @@
+"""The 65 s, 12-transition experiment on the simulated rig (the paper's Figure 11).
+
+The loop steps an integer index k (t = k dt): measure -> controller -> (delay) -> plant.
+A transition succeeds when, over the last second of its 5 s cycle, |alpha - alpha_target| and
+|beta - beta_target| (modulo 2 pi) stay below 0.05 rad and the supervisor never faulted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from rdip.core.equilibria import wrap_angle
+from rdip.core.model import NX
+from rdip.feedback.controller import TransitionController
+from rdip.feedback.schedule import Schedule
+from rdip.rig.plant import PlantProfile
+from rdip.rig.simulated import SimulatedRig
+
+SUCCESS_TOL = 0.05  # rad
+MODES = ("hold", "transition", "fault")
+
+
+@dataclass(frozen=True)
+class ExperimentLog:
+    """Per step k = 0..K-1 (t = k dt): y measured angles (K, 3); x_true (K, 7); x_est (K, 7);
+    x_ref (K, 7); u command (K,) and u_actual (K,) [rad/s^2]; mode index into MODES (K,);
+    transition number active (K,) (0 during holds)."""
+
+    t: np.ndarray
+    y: np.ndarray
+    x_true: np.ndarray
+    x_est: np.ndarray
+    x_ref: np.ndarray
+    u: np.ndarray
+    u_actual: np.ndarray
+    mode: np.ndarray
+    transition: np.ndarray
+    fault_reason: str | None
+
+
+def run_experiment(
+    schedule: Schedule,
+    plant: SimulatedRig,
+    controller: TransitionController,
+    profile: PlantProfile,
+    progress=None,
+) -> ExperimentLog:
+    """Run every step of the schedule. `progress(k, n)` is called about every simulated second."""
+    n = schedule.n_steps
+    t = np.arange(n) * schedule.dt
+    y_log = np.empty((n, 3))
+    xt, xe, xr = np.empty((n, NX)), np.empty((n, NX)), np.empty((n, NX))
+    u_log, ua_log = np.empty(n), np.empty(n)
+    mode = np.empty(n, dtype=np.int8)
+    trn = np.zeros(n, dtype=np.int16)
+    mode_index = {m: i for i, m in enumerate(MODES)}
+    pending = 0.0
+    every = int(round(1.0 / schedule.dt))
+    for k in range(n):
+        y = plant.measure()
+        xt[k] = plant.state
+        ua_log[k] = plant.u_actual
+        u = controller.step(k, y)
+        y_log[k], xe[k], xr[k] = y, controller.x_est, controller.x_ref
+        u_log[k] = u
+        mode[k] = mode_index[controller.mode]
+        ph, _ = schedule.at(k)
+        trn[k] = ph.transition or 0
+        if profile.delay_steps:
+            applied, pending = pending, u
+        else:
+            applied = u
+        if controller.mode == "fault":
+            applied = 0.0
+        plant.step(applied)
+        if progress is not None and k % every == 0:
+            progress(k, n)
+    return ExperimentLog(t, y_log, xt, xe, xr, u_log, ua_log, mode, trn, controller.fault_reason)
+
+
+def transition_metrics(log: ExperimentLog, schedule: Schedule, cycle: float = 5.0) -> list[dict]:
+    """Per transition: tracking errors during it, the error at the end of its cycle, peaks, and
+    the success verdict over the last second of its cycle."""
+    dt = schedule.dt
+    out = []
+    fault_k = np.flatnonzero(log.mode == MODES.index("fault"))
+    first_fault = int(fault_k[0]) if fault_k.size else None
+    for ph in schedule.phases:
+        if ph.kind != "transition":
+            continue
+        a, b = ph.start, ph.start + ph.n
+        cycle_end = min(int(round((ph.start * dt + cycle) / dt)), schedule.n_steps)
+        last = slice(max(cycle_end - int(round(1.0 / dt)), a), cycle_end)
+        err = wrap_angle(log.x_true[:, 1:3] - log.x_ref[:, 1:3])
+        target = ph.equilibrium.state[1:3]
+        end_err = wrap_angle(log.x_true[last, 1:3] - target)
+        faulted = first_fault is not None and first_fault < cycle_end
+        ok = bool(np.all(np.abs(end_err) < SUCCESS_TOL)) and not faulted
+        out.append(
+            {
+                "number": ph.transition,
+                "start_s": a * dt,
+                "duration_s": ph.n * dt,
+                "success": ok,
+                "max_abs_alpha_error_rad": float(np.abs(err[a:b, 0]).max()),
+                "max_abs_beta_error_rad": float(np.abs(err[a:b, 1]).max()),
+                "end_of_cycle_alpha_error_rad": float(abs(end_err[-1, 0])),
+                "end_of_cycle_beta_error_rad": float(abs(end_err[-1, 1])),
+                "last_second_max_error_rad": float(np.abs(end_err).max()),
+                "peak_abs_theta_rad": float(np.abs(log.x_true[a:cycle_end, 0]).max()),
+                "peak_abs_u": float(np.abs(log.u[a:cycle_end]).max()),
+                "faulted": faulted,
+            }
+        )
+    return out

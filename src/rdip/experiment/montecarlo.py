@@ -1,0 +1,204 @@
+"""Robustness: many seeded tours with the physical parameters of the simulated rig drawn
+uniformly within +-P % of nominal, the controller designed once for the nominal model.
+
+Trial i at level P draws from numpy.random.default_rng([seed, round(P * 1000), i]): the result
+of any trial is reproducible on its own, whatever the number of workers.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from rdip.core.params import Params
+from rdip.experiment.loop import run_experiment, transition_metrics
+from rdip.feedback.controller import TransitionController
+from rdip.feedback.schedule import Schedule
+from rdip.rig.kinds import make_plant
+from rdip.rig.plant import PlantProfile, perturbed_params
+
+_STATE: dict = {}
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    level: float
+    trial: int
+    success: np.ndarray  # (n_transitions,) bool
+    fault: str | None
+    max_error: np.ndarray  # (n_transitions,) last-second error [rad]
+
+
+def _init(schedule, params, profile, x0, seed, plant="builtin"):
+    _STATE.update(schedule=schedule, params=params, profile=profile, x0=x0, seed=seed, plant=plant)
+
+
+def _trial(job) -> TrialResult:
+    level, i = job
+    s = _STATE
+    rng = np.random.default_rng([s["seed"], int(round(level * 1000)), i])
+    plant_params = perturbed_params(s["params"], level / 100.0, rng)
+    profile = replace(s["profile"], mismatch=level / 100.0)
+    plant = make_plant(s["plant"], plant_params, profile, s["x0"], rng)
+    ctl = TransitionController(s["schedule"], delay_steps=profile.delay_steps)
+    log = run_experiment(s["schedule"], plant, ctl, profile)
+    m = transition_metrics(log, s["schedule"])
+    return TrialResult(
+        level,
+        i,
+        np.array([x["success"] for x in m]),
+        log.fault_reason,
+        np.array([x["last_second_max_error_rad"] for x in m]),
+    )
+
+
+def run_montecarlo(
+    schedule: Schedule,
+    params: Params,
+    profile: PlantProfile,
+    x0: np.ndarray,
+    levels: list[float],
+    trials: int,
+    seed: int,
+    workers: int,
+    progress=print,
+    plant: str = "builtin",
+) -> list[TrialResult]:
+    """All trials of all levels; results sorted by (level, trial)."""
+    jobs = [(p, i) for p in levels for i in range(trials)]
+    results = []
+    t0 = time.perf_counter()
+    step = max(1, len(jobs) // 20)
+    if workers <= 1:
+        _init(schedule, params, profile, x0, seed, plant)
+        it = map(_trial, jobs)
+        for n, r in enumerate(it, 1):
+            results.append(r)
+            if n % step == 0 or n == len(jobs):
+                progress(_progress_line(n, len(jobs), t0))
+    else:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        with ProcessPoolExecutor(
+            workers,
+            mp_context=ctx,
+            initializer=_init,
+            initargs=(schedule, params, profile, x0, seed, plant),
+        ) as pool:
+            for n, r in enumerate(pool.map(_trial, jobs, chunksize=4), 1):
+                results.append(r)
+                if n % step == 0 or n == len(jobs):
+                    progress(_progress_line(n, len(jobs), t0))
+    return sorted(results, key=lambda r: (r.level, r.trial))
+
+
+def _progress_line(n: int, total: int, t0: float) -> str:
+    el = time.perf_counter() - t0
+    eta = el / n * (total - n)
+    return f"  {n}/{total} tours ({100 * n / total:.0f} %), {el:.0f} s elapsed, ~{eta:.0f} s left"
+
+
+def success_rates(results: list[TrialResult], levels: list[float]) -> np.ndarray:
+    """(n_levels, n_transitions) fraction of trials in which each transition succeeded."""
+    return np.array([np.mean([r.success for r in results if r.level == p], axis=0) for p in levels])
+
+
+def default_workers() -> int:
+    return max(1, os.cpu_count() or 1)
+
+
+@dataclass(frozen=True)
+class MonteCarloStudy:
+    """The verdict of a study. rates: (n_levels, n_transitions) success fraction per
+    transition; tour_rates: (n_levels,) fraction of whole tours with every transition
+    succeeding; `first_level_below` the first level [%] at which some transition's rate is
+    below `threshold`, or None."""
+
+    trials: int
+    levels: list[float]
+    transitions: list[int]
+    rates: np.ndarray
+    tour_rates: np.ndarray
+    seed: int
+    threshold: float = 0.95
+
+    @property
+    def first_level_below(self) -> float | None:
+        below = [
+            p for p, r in zip(self.levels, self.rates, strict=True) if r.min() < self.threshold
+        ]
+        return below[0] if below else None
+
+    def verdict(self) -> str:
+        level = self.first_level_below
+        if level is None:
+            return f"no transition dropped below {100 * self.threshold:g} % at the levels tried"
+        return (
+            f"first level where a transition drops below {100 * self.threshold:g} %: +-{level:g} %"
+        )
+
+
+def summarise(
+    results: list[TrialResult], levels: list[float], transitions: list[int], seed: int
+) -> MonteCarloStudy:
+    """The study's success rates and verdict from its trials."""
+    tours = np.array([np.mean([r.success.all() for r in results if r.level == p]) for p in levels])
+    trials = sum(1 for r in results if r.level == levels[0])
+    return MonteCarloStudy(
+        trials, list(levels), list(transitions), success_rates(results, levels), tours, seed
+    )
+
+
+def montecarlo_table(study: MonteCarloStudy) -> str:
+    """Success rate [%] per transition and of whole tours, one row per level."""
+    from rdip.core.textable import format_table
+
+    rows = [
+        [f"+-{p:g} %"]
+        + [f"{100 * r:.1f}" for r in study.rates[i]]
+        + [f"{100 * study.tour_rates[i]:.1f}"]
+        for i, p in enumerate(study.levels)
+    ]
+    return format_table(
+        ["perturbation"] + [str(n) for n in study.transitions] + ["whole tour"], rows
+    )
+
+
+def write_montecarlo(out, study: MonteCarloStudy, results: list[TrialResult], params, profile):
+    """The study's folder: montecarlo.txt, montecarlo.json, trials.csv, figure_montecarlo.png."""
+    import json
+    from pathlib import Path
+
+    from rdip.core.fileio import atomic_write_text, staged_directory
+    from rdip.viz.experiment import figure_montecarlo
+    from rdip.viz.feedforward import save_figure
+
+    with staged_directory(Path(out)) as stage:
+        atomic_write_text(
+            stage / "montecarlo.txt", montecarlo_table(study) + "\n" + study.verdict() + "\n"
+        )
+        doc = {
+            "trials": study.trials,
+            "levels_percent": study.levels,
+            "seed": study.seed,
+            "transitions": study.transitions,
+            "success_rate": study.rates.tolist(),
+            "tour_success_rate": study.tour_rates.tolist(),
+            "first_level_below_95_percent": study.first_level_below,
+            "params_hash": params.content_hash(),
+            "profile": profile.as_dict(),
+        }
+        atomic_write_text(stage / "montecarlo.json", json.dumps(doc, indent=1) + "\n")
+        lines = ["level,trial,fault," + ",".join(f"ok_{n}" for n in study.transitions)]
+        for r in results:
+            lines.append(
+                f"{r.level:g},{r.trial},{json.dumps(r.fault or '')},"
+                + ",".join(str(int(v)) for v in r.success)
+            )
+        atomic_write_text(stage / "trials.csv", "\n".join(lines) + "\n")
+        save_figure(figure_montecarlo(study.levels, study.rates), stage / "figure_montecarlo.png")

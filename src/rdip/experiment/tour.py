@@ -1,0 +1,325 @@
+"""`rdip run`: solve or load the 12 trajectories, design all gains, fly the 65 s tour on the
+simulated rig, and write a complete record of the run into one folder.
+
+Run folder contents:
+  transition_KK.csv / .json              feedforward (see rdip.feedforward.files)
+  transition_KK_gains.csv / .json        discrete 1 kHz TVLQR gains the controller runs
+                                         (header t,K1..K7; u = u* - K (x - x*))
+  transition_KK_gains_continuous.csv     continuous DRE gains at the same times (comparison)
+  params.toml, plant_params.toml         the controller's model and the simulated rig's
+  experiment.csv                         every 1 ms: measured, estimated, reference, true states,
+                                         u command and actual, mode, active transition
+  summary.json, summary.txt              per-transition metrics and success
+  figure10_gains.png, figure11_tour.png  the paper's Figures 10 and 11 from this run
+  report.html                            one self-contained page of the whole run (rdip.experiment.report)
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rdip import __version__
+from rdip.core.errors import RdipError
+from rdip.core.fileio import atomic_write_text, staged_directory
+from rdip.core.model import STATE_NAMES
+from rdip.core.params import Params
+from rdip.experiment.loop import MODES, ExperimentLog, run_experiment, transition_metrics
+from rdip.feedback.controller import TransitionController
+from rdip.feedback.hold import design_hold
+from rdip.feedback.schedule import Schedule, build_schedule
+from rdip.feedback.tracking import Q_TRACK, R_TRACK, TrackingDesign, design_tracking
+from rdip.feedforward.batch import BatchItem, solve_transitions, write_items
+from rdip.feedforward.catalogue import Catalogue
+from rdip.feedforward.pipeline import SolverSettings
+from rdip.rig.kinds import make_plant
+from rdip.rig.plant import PlantProfile, perturbed_params
+
+
+@dataclass(frozen=True)
+class RunResult:
+    params: Params
+    plant_params: Params
+    profile: PlantProfile
+    seed: int
+    items: list[BatchItem]
+    schedule: Schedule
+    designs: dict[int, TrackingDesign]
+    log: ExperimentLog
+    metrics: list[dict]
+    timings: dict
+    plant_kind: str = "builtin"
+
+    @property
+    def success(self) -> bool:
+        return all(m["success"] for m in self.metrics) and self.log.fault_reason is None
+
+
+def _design(args):
+    traj, params, H_c, H_d, continuous = args
+    return design_tracking(traj, params, H_c, H_d, continuous=continuous)
+
+
+def run_tour(
+    params: Params,
+    catalogue: Catalogue,
+    profile: PlantProfile,
+    seed: int,
+    settings: SolverSettings,
+    cache_dir: Path | None,
+    workers: int,
+    continuous_gains: bool = True,
+    progress=print,
+    plant_kind: str = "builtin",
+) -> RunResult:
+    """Everything of one run, in memory. `plant_kind`: 'builtin' (the package's model) or
+    'mujoco' (MuJoCo integrates the rig, rdip.rig.mujoco)."""
+    problems = catalogue.chain_problems()
+    if problems:
+        raise RdipError(f"{catalogue.source}: the flight order does not chain: {problems[0]}")
+    timings = {}
+    t0 = time.perf_counter()
+    items = solve_transitions(
+        list(catalogue), params, settings, cache_dir, workers, progress=progress
+    )
+    timings["feedforward_s"] = time.perf_counter() - t0
+    trajs = {it.stored.number: it.stored.knots for it in items}
+    t1 = time.perf_counter()
+    jobs = []
+    for tr in catalogue:
+        hd = design_hold(tr.end, params)
+        jobs.append((trajs[tr.number], params, hd.P_c, hd.P_d, continuous_gains))
+    if continuous_gains and workers > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            designs = dict(zip([t.number for t in catalogue], pool.map(_design, jobs), strict=True))
+    else:
+        designs = {tr.number: _design(job) for tr, job in zip(catalogue, jobs, strict=True)}
+    schedule = build_schedule(
+        catalogue,
+        trajs,
+        params,
+        quantised=profile.quantise,
+        noise_std=profile.noise_std,
+        designs=designs,
+    )
+    timings["gain_design_s"] = time.perf_counter() - t1
+    progress(
+        f"designed hold LQR at 4 equilibria, TVLQR gains (discrete"
+        f"{' and continuous' if continuous_gains else ''}) and Kalman tables for "
+        f"{len(catalogue)} transitions in {timings['gain_design_s']:.2f} s"
+    )
+    rng = np.random.default_rng(seed)
+    plant_params = perturbed_params(params, profile.mismatch, rng)
+    plant = make_plant(plant_kind, plant_params, profile, catalogue.transitions[0].x0, rng)
+    controller = TransitionController(schedule, delay_steps=profile.delay_steps)
+    t3 = time.perf_counter()
+
+    def tick(k, n):
+        if k % 5000 == 0:
+            progress(
+                f"  t = {k * schedule.dt:4.0f} s of {n * schedule.dt:.0f} s ({controller.mode}: "
+                f"{controller.phase_label})"
+            )
+
+    log = run_experiment(schedule, plant, controller, profile, tick)
+    timings["experiment_s"] = time.perf_counter() - t3
+    timings["real_time_factor"] = schedule.n_steps * schedule.dt / timings["experiment_s"]
+    metrics = transition_metrics(log, schedule)
+    return RunResult(
+        params,
+        plant_params,
+        profile,
+        seed,
+        items,
+        schedule,
+        designs,
+        log,
+        metrics,
+        timings,
+        plant_kind,
+    )
+
+
+def gain_report(res: RunResult) -> list[dict]:
+    """Per transition: where the gains spike, and how far the discrete gains the controller
+    runs are from the continuous DRE gains (relative to the transition's largest |K_c|)."""
+    rows = []
+    for number, d in sorted(res.designs.items()):
+        row = {"number": number, **d.spikes()}
+        if d.K_c is not None:
+            # Relative to the transition's largest gain: near-zero gains make pointwise
+            # ratios meaningless.
+            rel = np.abs(d.K_c[:-1] - d.K_d).max(axis=1) / np.abs(d.K_c).max()
+            row.update(
+                {
+                    "discrete_vs_continuous_median_rel": float(np.median(rel)),
+                    "discrete_vs_continuous_max_rel": float(rel.max()),
+                }
+            )
+        rows.append(row)
+    return rows
+
+
+def summary_dict(res: RunResult) -> dict:
+    return {
+        "gains": gain_report(res),
+        "success": res.success,
+        "profile": res.profile.as_dict(),
+        "plant": res.plant_kind,
+        "seed": res.seed,
+        "fault": res.log.fault_reason,
+        "params_hash": res.params.content_hash(),
+        "plant_params_hash": res.plant_params.content_hash(),
+        "rdip_version": __version__,
+        "success_rule": "over the last second of each 5 s cycle |alpha - alpha_target| and "
+        "|beta - beta_target| (mod 2 pi) < 0.05 rad, and no fault",
+        "timings": res.timings,
+        "transitions": res.metrics,
+    }
+
+
+def summary_text(res: RunResult) -> str:
+    from rdip.core.textable import format_table
+
+    rows = [
+        (
+            m["number"],
+            "yes" if m["success"] else "NO",
+            f"{m['max_abs_alpha_error_rad']:.3f}",
+            f"{m['max_abs_beta_error_rad']:.3f}",
+            f"{m['last_second_max_error_rad']:.4f}",
+            f"{m['peak_abs_theta_rad']:.3f}",
+            f"{m['peak_abs_u']:.1f}",
+        )
+        for m in res.metrics
+    ]
+    head = (
+        f"65 s tour, plant {res.plant_kind}, profile '{res.profile.name}', seed {res.seed}: "
+        f"{sum(m['success'] for m in res.metrics)}/{len(res.metrics)} transitions succeeded"
+        + (f"; FAULT: {res.log.fault_reason}" if res.log.fault_reason else "")
+    )
+    table = format_table(
+        (
+            "#",
+            "success",
+            "max|a-a*| [rad]",
+            "max|b-b*| [rad]",
+            "last-1s err [rad]",
+            "peak|theta| [rad]",
+            "peak|u| [rad/s^2]",
+        ),
+        rows,
+    )
+    grows = [
+        (
+            g["number"],
+            f"{g['max_abs_K_d']:.0f}",
+            f"{g['t_max_abs_K_d']:.3f}",
+            f"{g['max_eig_P_d']:.3g}",
+            f"{100 * g['discrete_vs_continuous_median_rel']:.2f}"
+            if "discrete_vs_continuous_median_rel" in g
+            else "-",
+            f"{100 * g['discrete_vs_continuous_max_rel']:.1f}"
+            if "discrete_vs_continuous_max_rel" in g
+            else "-",
+        )
+        for g in gain_report(res)
+    ]
+    gains = format_table(
+        ("#", "max|K_d|", "at t [s]", "max eig P_d", "K_d vs K_c median %", "K_d vs K_c max %"),
+        grows,
+    )
+    table = (
+        table + "\n\nTVLQR gains (discrete = what the controller runs; continuous = DRE)\n" + gains
+    )
+    t = res.timings
+    tail = (
+        f"experiment: {t['experiment_s']:.1f} s for 65 s simulated "
+        f"({t['real_time_factor']:.1f}x real time); gain design {t['gain_design_s']:.2f} s"
+    )
+    return f"{head}\n{table}\n{tail}"
+
+
+def _csv(header: str, cols: list[np.ndarray], fmt: str = "%.17g") -> str:
+    buf = io.StringIO()
+    np.savetxt(buf, np.column_stack(cols), fmt=fmt, delimiter=",", header=header, comments="")
+    return buf.getvalue()
+
+
+def write_run(out: Path, res: RunResult) -> None:
+    """Write the whole run folder atomically (complete or absent)."""
+    from rdip.viz.experiment import figure_experiment, figure_gains
+    from rdip.viz.feedforward import save_figure
+
+    kheader = "t," + ",".join(f"K{i}" for i in range(1, 8))
+    with staged_directory(out) as stage:
+        write_items(stage, res.items)
+        for number, d in res.designs.items():
+            atomic_write_text(
+                stage / f"transition_{number:02d}_gains.csv", _csv(kheader, [d.t[:-1], d.K_d])
+            )
+            meta = {
+                "transition": number,
+                "sign_convention": "u = u* - K (x - x*)",
+                "state_order": list(STATE_NAMES),
+                "source": "discrete-time Riccati recursion on the exact 1 kHz ZOH "
+                "discretisation; row k applies over [t_k, t_k + 1 ms)",
+                "Q": np.diag(Q_TRACK).tolist(),
+                "R": R_TRACK.ravel().tolist(),
+                "H": "discrete hold-LQR Riccati matrix at the target equilibrium",
+                "dt_s": d.dt,
+                "spikes": d.spikes(),
+            }
+            atomic_write_text(
+                stage / f"transition_{number:02d}_gains.json", json.dumps(meta, indent=1) + "\n"
+            )
+            if d.K_c is not None:
+                atomic_write_text(
+                    stage / f"transition_{number:02d}_gains_continuous.csv",
+                    _csv(kheader, [d.t, d.K_c]),
+                )
+        res.params.to_toml(stage / "params.toml", {"role": "controller model"})
+        res.plant_params.to_toml(
+            stage / "plant_params.toml",
+            {"role": "simulated rig", "profile": res.profile.name, "seed": res.seed},
+        )
+        log = res.log
+        names = STATE_NAMES
+        header = ",".join(
+            ["t", "mode", "transition", "theta_meas", "alpha_meas", "beta_meas"]
+            + [f"{n}_est" for n in names]
+            + [f"{n}_ref" for n in names]
+            + [f"{n}_true" for n in names]
+            + ["u", "u_actual"]
+        )
+        cols = [
+            log.t,
+            log.mode,
+            log.transition,
+            log.y,
+            log.x_est,
+            log.x_ref,
+            log.x_true,
+            log.u,
+            log.u_actual,
+        ]
+        atomic_write_text(stage / "experiment.csv", _csv(header, cols, "%.10g"))
+        atomic_write_text(stage / "modes.json", json.dumps({"mode": list(MODES)}) + "\n")
+        atomic_write_text(stage / "summary.json", json.dumps(summary_dict(res), indent=1) + "\n")
+        atomic_write_text(stage / "summary.txt", summary_text(res) + "\n")
+        title = (
+            f"65 s tour on the simulated rig ({res.plant_kind}), profile '{res.profile.name}' "
+            f"(seed {res.seed}): {sum(m['success'] for m in res.metrics)}/12 succeeded"
+        )
+        save_figure(figure_experiment(log, res.schedule, title), stage / "figure11_tour.png")
+        number = 11 if 11 in res.designs else next(iter(res.designs))
+        save_figure(figure_gains(res.designs[number], number), stage / "figure10_gains.png")
+        from rdip.experiment.report import write_report
+
+        write_report(stage, stage / "report.html")

@@ -1,0 +1,230 @@
+"""The experiment's schedule as precomputed 1 kHz phase tables (docs/feedback.md).
+
+Hold EP0 until t = 5 s, transition 1, hold EP1 until t = 10 s, ..., transition 12 at t = 60 s,
+hold EP0 until 65 s. Each phase tiles a range of integer steps [start, start + n) and carries,
+for every local step j, the reference x*_j, u*_j, the discrete LQ gain K_j, the ZOH model
+(A_d,j, B_d,j) of the interval j -> j+1, and the Kalman update gain L_j. Everything a real-time
+target needs is in these tables; the runtime (rdip.feedback.controller) only indexes and multiplies.
+
+State estimation (why a Kalman filter): velocities must come from quantised angles; at 1 kHz the
+4,096 CPR encoder of pendulum 2 makes finite differences jump by 1.5 rad/s per count, and the
+hold gains on beta_dot reach ~100 s, so filtered differencing either lags or injects tens of
+rad/s^2. A Kalman filter on the error dynamics around the reference, using the same (A_d, B_d)
+as the LQ design, gives smooth, lag-free rate estimates and compensates the computation delay
+by prediction. Measurement noise: quantisation, (2 pi / CPR)^2 / 12; process noise on the rates
+covers model mismatch (W below).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from rdip.core.equilibria import Equilibrium
+from rdip.core.hardware import ENCODER_RESOLUTION, SAMPLE_PERIOD
+from rdip.core.params import Params
+from rdip.feedback.discretize import zoh
+from rdip.feedback.hold import design_hold
+from rdip.feedback.tracking import discrete_tracking
+from rdip.feedforward.catalogue import Catalogue, Transition
+from rdip.feedforward.trajectory import Trajectory
+
+NE = 6  # estimated states: angles and rates; int_theta is the controller's own integral
+C = np.zeros((3, NE))
+C[0, 0] = C[1, 1] = C[2, 2] = 1.0
+# Process noise per sample on (theta_dot, alpha_dot, beta_dot) [rad/s]: acceleration errors of
+# ~3, 30, 30 rad/s^2 over 1 ms (parameter mismatch, actuator lag, unmodelled friction).
+W_RATES = np.array([3e-3, 3e-2, 3e-2])
+
+
+def measurement_noise(quantised: bool, noise_std: float = 0.0) -> np.ndarray:
+    q = ENCODER_RESOLUTION
+    var = (q**2 / 12 if quantised else np.full(3, 1e-12)) + noise_std**2
+    return np.diag(var)
+
+
+def process_noise() -> np.ndarray:
+    W = np.zeros((NE, NE))
+    W[3:6, 3:6] = np.diag(W_RATES**2)
+    W[0:3, 0:3] = np.diag((W_RATES * SAMPLE_PERIOD / 2) ** 2)
+    return W
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One phase. Arrays have a leading axis of n (per step) or 1 (constant, holds).
+    x_ref: (n+1 | 1, 7); u_ref: (n+1 | 1,); K: (n | 1, 7); Ad: (n | 1, 7, 7); Bd: (n | 1, 7);
+    L: (n | 1, 6, 3) Kalman gains on the 6 estimated states."""
+
+    kind: str
+    start: int
+    n: int
+    equilibrium: Equilibrium
+    transition: int | None
+    x_ref: np.ndarray
+    u_ref: np.ndarray
+    K: np.ndarray
+    Ad: np.ndarray
+    Bd: np.ndarray
+    L: np.ndarray
+    u_max: float
+    theta_max: float
+
+    @property
+    def label(self) -> str:
+        if self.kind == "hold":
+            return f"hold {self.equilibrium.name}"
+        return f"transition {self.transition}"
+
+    def ref(self, j: int) -> tuple[np.ndarray, float]:
+        i = min(j, self.x_ref.shape[0] - 1)
+        return self.x_ref[i], float(self.u_ref[i])
+
+    def gains(self, j: int):
+        i = j if self.K.shape[0] > 1 else 0
+        return self.K[i], self.Ad[i], self.Bd[i], self.L[i]
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Phases tiling steps [0, n_steps); `dt` [s]."""
+
+    phases: tuple[Phase, ...]
+    n_steps: int
+    dt: float
+    _index: np.ndarray  # phase index of every step
+
+    def at(self, k: int) -> tuple[Phase, int]:
+        """(phase, local step) of global step k (clamped to the last step)."""
+        if k >= self.n_steps:
+            k = self.n_steps - 1
+        elif k < 0:
+            k = 0
+        ph = self._phase_list[self._index_list[k]]
+        return ph, k - ph.start
+
+    def __post_init__(self) -> None:
+        # Plain lists: indexing them from the 1 kHz loop is cheaper than NumPy scalars.
+        object.__setattr__(self, "_index_list", self._index.tolist())
+        object.__setattr__(self, "_phase_list", list(self.phases))
+
+
+def _hold_phase(
+    ep: Equilibrium, x_ref: np.ndarray, start: int, n: int, hold, V, W, u_max, theta_max
+) -> Phase:
+    Ad, Bd = zoh(hold.A, hold.B, SAMPLE_PERIOD)
+    L = steady_kalman(Ad[:NE, :NE], W, V)
+    return Phase(
+        "hold",
+        start,
+        n,
+        ep,
+        None,
+        x_ref[None, :],
+        np.zeros(1),
+        hold.K_d,
+        Ad[None],
+        Bd[:, 0][None],
+        L[None],
+        u_max,
+        theta_max,
+    )
+
+
+def steady_kalman(Ad: np.ndarray, W: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """Steady-state Kalman update gain (6, 3) of x+ = Ad x + w, y = C x + v (6 states)."""
+    S = solve_discrete_are(Ad.T, C.T, W, V)
+    return S @ C.T @ np.linalg.inv(C @ S @ C.T + V)
+
+
+def tracking_kalman(Ad: np.ndarray, W: np.ndarray, V: np.ndarray, S0: np.ndarray) -> np.ndarray:
+    """Time-varying Kalman update gains (n, 6, 3) along Ad (n, 6, 6); gain j updates the
+    prediction made with Ad[j-1] (j = 0 uses S0 as the predicted covariance)."""
+    n = Ad.shape[0]
+    L = np.empty((n, NE, 3))
+    S = S0
+    for j in range(n):
+        G = S @ C.T @ np.linalg.inv(C @ S @ C.T + V)
+        L[j] = G
+        S = (np.eye(NE) - G @ C) @ S
+        S = Ad[j] @ S @ Ad[j].T + W
+    return L
+
+
+def build_schedule(
+    catalogue: Catalogue,
+    trajectories: dict[int, Trajectory],
+    params: Params,
+    quantised: bool = True,
+    noise_std: float = 0.0,
+    first_start: float = 5.0,
+    cycle: float = 5.0,
+    dt: float = SAMPLE_PERIOD,
+    designs: dict | None = None,
+) -> Schedule:
+    """Phases for the whole tour; `trajectories[number]` is each transition's knot trajectory
+    (its transcription-consistent interpolant feeds the gain design). `designs`: precomputed
+    `TrackingDesign`s by transition number (else the discrete recursion runs here)."""
+    V, W = measurement_noise(quantised, noise_std), process_noise()
+    holds = {}
+
+    def hold_of(ep):
+        if ep.index not in holds:
+            holds[ep.index] = design_hold(ep, params, dt=dt)
+        return holds[ep.index]
+
+    trs: list[Transition] = list(catalogue)
+    n_total = int(round((first_start + cycle * len(trs)) / dt))
+    phases = []
+    k = 0
+    x_hold = trs[0].x0.copy()
+    ep = trs[0].start
+    u_max = trs[0].limits.u_max
+    for i, tr in enumerate(trs):
+        k_start = int(round((first_start + cycle * i) / dt))
+        phases.append(
+            _hold_phase(ep, x_hold, k, k_start - k, hold_of(ep), V, W, u_max, tr.limits.theta_max)
+        )
+        traj = trajectories[tr.number]
+        hd = hold_of(tr.end)
+        if designs is not None and tr.number in designs:
+            d = designs[tr.number]
+            t, K, Ad, Bd = d.t, d.K_d, d.Ad, d.Bd
+        else:
+            t, K, Ad, Bd, _ = discrete_tracking(traj, params, hd.P_d, dt)
+        n = K.shape[0]
+        Ad_h, _ = zoh(hold_of(tr.start).A, hold_of(tr.start).B, dt)
+        S0 = _steady_prior(Ad_h[:NE, :NE], W, V)
+        L = tracking_kalman(Ad[:, :NE, :NE], W, V, S0)
+        phases.append(
+            Phase(
+                "transition",
+                k_start,
+                n,
+                tr.end,
+                tr.number,
+                traj.state(t),
+                traj.input(t),
+                K,
+                Ad,
+                Bd,
+                L,
+                tr.limits.u_max,
+                tr.limits.theta_max,
+            )
+        )
+        k = k_start + n
+        ep, x_hold, u_max = tr.end, tr.xT.copy(), tr.limits.u_max
+    phases.append(
+        _hold_phase(ep, x_hold, k, n_total - k, hold_of(ep), V, W, u_max, trs[-1].limits.theta_max)
+    )
+    index = np.empty(n_total, dtype=np.int32)
+    for i, ph in enumerate(phases):
+        index[ph.start : ph.start + ph.n] = i
+    return Schedule(tuple(phases), n_total, dt, index)
+
+
+def _steady_prior(Ad: np.ndarray, W: np.ndarray, V: np.ndarray) -> np.ndarray:
+    return solve_discrete_are(Ad.T, C.T, W, V)
