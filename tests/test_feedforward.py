@@ -197,7 +197,9 @@ def test_a_pipeline_result_is_verified_and_within_its_limits(result7):
     assert np.max(np.abs(r.sampled.x[:, 3])) <= lim.theta_dot_max
     assert np.max(np.abs(r.sampled.u)) <= lim.u_max
     assert r.solution.success and r.solution.transcription == "hermite-simpson"
-    assert r.cost == r.solution.energy > 0
+    assert r.energy == r.solution.energy > 0
+    # Fixed duration: the objective is the energy itself (time weight 0, energy weight 1).
+    assert r.cost == pytest.approx(r.energy, rel=1e-12)
 
 
 def test_kept_explains_the_choice(result7):

@@ -16,6 +16,7 @@ from rdip.feedforward.problem import TransitionProblem
 from rdip.feedforward.trajectory import Trajectory
 from rdip.feedforward.transcription import HermiteSimpson
 from rdip.feedforward.verify import (
+    Check,
     Tolerances,
     knot_interval_errors,
     limit_use,
@@ -77,7 +78,7 @@ def test_theta_dot_overshoot_between_knots_is_caught(problem):
     assert use["theta_dot"] == pytest.approx(100 * 7.9 / 7.0, rel=1e-6)
     v = verify(traj, problem)
     assert not v.passed
-    limit_reasons = [r for r in v.reasons if r.startswith("limit on")]
+    limit_reasons = [f.message for f in v.failures if f.check is Check.LIMITS]
     assert len(limit_reasons) == 1, v.reasons
     assert limit_reasons[0].startswith("limit on theta_dot exceeded between knots")
     assert "112.857" in limit_reasons[0]
@@ -97,7 +98,7 @@ def test_theta_overshoot_between_knots_is_caught(problem):
     assert np.all(np.abs(traj.x[:, 0]) < problem.limits.theta_max)
     assert traj.state([0.05])[0, 0] == pytest.approx(1.6, abs=1e-12)
     v = verify(traj, problem)
-    limit_reasons = [r for r in v.reasons if r.startswith("limit on")]
+    limit_reasons = [f.message for f in v.failures if f.check is Check.LIMITS]
     assert limit_reasons == [
         f"limit on theta exceeded between knots: {100 * 1.6 / 1.5:.5f} % of the limit"
     ]
@@ -116,7 +117,8 @@ def test_a_perturbed_knot_fails_the_dynamics_check(genuine, problem, state, delt
     bad = rebuilt(traj, x, problem.params)
     v = verify(bad, problem)
     assert not v.passed
-    assert any(r.startswith("dynamics error") for r in v.reasons), v.reasons
+    assert any(f.check is Check.DYNAMICS for f in v.failures), v.reasons
+    assert v.mesh_fixable  # a finer mesh cures a dynamics error
     assert v.dynamics_error_angles > 5e-5
     # The error is located at the intervals next to the perturbed knot.
     per = v.dynamics_error_per_interval
@@ -124,7 +126,7 @@ def test_a_perturbed_knot_fails_the_dynamics_check(genuine, problem, state, delt
     others = np.delete(per, [k - 1, k])
     assert np.max(others) <= 5e-5
     # Boundaries untouched: no boundary complaint.
-    assert not any(r.startswith("boundary") for r in v.reasons)
+    assert not any(f.check is Check.BOUNDARY for f in v.failures)
 
 
 # ---- (c) boundary miss --------------------------------------------------------------------------
@@ -139,6 +141,9 @@ def test_a_boundary_miss_is_caught(genuine, problem, end, state, delta):
     assert v.bc_error == pytest.approx(abs(delta), rel=1e-6)
     assert not v.passed
     assert f"boundary conditions miss by {abs(delta):.2e}" in v.reasons[0]
+    assert v.failures[0].check is Check.BOUNDARY
+    # A missed boundary condition is no matter of the mesh: refinement must stop, not grow N.
+    assert not v.mesh_fixable
 
 
 def test_the_boundary_tolerance_is_honoured(genuine, problem):

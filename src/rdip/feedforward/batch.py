@@ -7,7 +7,7 @@ import os
 import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +23,32 @@ from rdip.feedforward.files import (
 )
 from rdip.feedforward.pipeline import SolveError, SolverSettings, solve_transition
 from rdip.feedforward.problem import TransitionProblem
+from rdip.feedforward.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class SolveJob:
+    """One transition to solve. `guesses`: extra (label, trajectory) starting points; a job
+    with guesses is a reverse-pass job (only those starts are tried)."""
+
+    transition: Transition
+    params: Params
+    settings: SolverSettings
+    key: str
+    verbose: bool = False
+    min_time: bool = False
+    guesses: tuple = ()
+
+
+@dataclass(frozen=True)
+class SolveOutcome:
+    """A finished job: the sidecar and 1 kHz samples of its solution (None when a reverse-pass
+    start led nowhere) and the seconds it took."""
+
+    number: int
+    sidecar: dict | None
+    sampled: Trajectory | None
+    seconds: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -38,46 +64,49 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)
 
 
-def _solve_one(args) -> tuple[int, dict, object]:
-    tr, params, settings, key, verbose, min_time, guesses = args
-    problem = TransitionProblem(tr, params)
-    if min_time:
+def _solve_one(job: SolveJob) -> SolveOutcome:
+    problem = TransitionProblem(job.transition, job.params)
+    if job.min_time:
         problem = problem.minimum_time()
-    run_settings = settings
-    if guesses:  # the reverse pass: only the given starting points
-        run_settings = dataclasses.replace(settings, explore=(), starts=0)
+    settings = job.settings
+    if job.guesses:  # the reverse pass: only the given starting points
+        settings = dataclasses.replace(settings, explore=(), starts=0)
     try:
         result = solve_transition(
-            problem, run_settings, progress=_log if verbose else (lambda _m: None), guesses=guesses
+            problem,
+            settings,
+            progress=_log if job.verbose else (lambda _m: None),
+            guesses=job.guesses,
         )
     except SolveError:
-        if guesses:  # a reverse-pass start that leads nowhere is no error: the first pass stands
-            return tr.number, None, None
+        if (
+            job.guesses
+        ):  # a reverse-pass start that leads nowhere is no error: the first pass stands
+            return SolveOutcome(job.transition.number, None, None)
         raise
-    return tr.number, build_sidecar(result, settings.as_dict(), key), result.sampled
+    sidecar = build_sidecar(result, job.settings.as_dict(), job.key)
+    return SolveOutcome(job.transition.number, sidecar, result.sampled)
 
 
 def _objective(meta: dict) -> float:
-    """What the solve minimised: J for fixed T, T (+ tiny energy term) in minimum-time mode."""
-    if meta.get("mode") == "minimum-time":
-        return float(meta["transition"]["T"])
+    """What the solve minimised (the sidecar's cost: J for fixed T, T + w_E J for free T)."""
     return float(meta["cost"])
 
 
-def _reverse_jobs(todo, items, params):
+def _reverse_jobs(todo: list[SolveJob], items, params) -> list[SolveJob]:
     """Jobs re-solving each transition from the time-reversed solution of its reverse
     transition (with little friction the reversal is nearly feasible): local optima found for
     one direction are offered to the other."""
-    by_edge = {(a[0].start.index, a[0].end.index): a[0] for a in todo}
+    by_edge = {(j.transition.start.index, j.transition.end.index): j.transition for j in todo}
     jobs = []
-    for args in todo:
-        tr = args[0]
+    for job in todo:
+        tr = job.transition
         partner = by_edge.get((tr.end.index, tr.start.index))
         if partner is None or partner.number not in items:
             continue
         rev = items[partner.number].stored.knots.time_reversed(params)
         label = f"time-reversed solution of transition {partner.number}"
-        jobs.append((*args[:6], ((label, rev),)))
+        jobs.append(dataclasses.replace(job, guesses=((label, rev),)))
     return jobs
 
 
@@ -103,20 +132,23 @@ def solve_transitions(
             items[tr.number] = BatchItem(hit, True, 0.0)
             progress(f"transition {tr.label}: from cache (key {key})")
         else:
-            todo.append((tr, params, settings, key, verbose, min_time, ()))
+            todo.append(SolveJob(tr, params, settings, key, verbose, min_time))
     with tempfile.TemporaryDirectory(prefix="rdip-solve-") as scratch:
         scratch = Path(scratch)
         first = {}
-        for number, sidecar, sampled, elapsed in _run(todo, workers, progress):
-            write_trajectory(scratch, number, sampled, sidecar)
-            first[number] = BatchItem(read_trajectory(scratch / csv_name(number)), False, elapsed)
+        for out in _run(todo, workers, progress):
+            write_trajectory(scratch, out.number, out.sampled, out.sidecar)
+            first[out.number] = BatchItem(
+                read_trajectory(scratch / csv_name(out.number)), False, out.seconds
+            )
         reverse = _reverse_jobs(todo, first, params)
         if reverse:
             progress(
                 f"reverse pass: {len(reverse)} transition(s) re-solved from the time-reversed "
                 f"solution of their reverse transition"
             )
-        for number, sidecar, sampled, elapsed in _run(reverse, workers, progress, quiet=True):
+        for out in _run(reverse, workers, progress, quiet=True):
+            number, sidecar, sampled, elapsed = out.number, out.sidecar, out.sampled, out.seconds
             if sidecar is None:
                 continue
             old = first[number].stored.meta
@@ -153,34 +185,33 @@ def write_items(directory: Path, items: list[BatchItem]) -> None:
         write_trajectory(directory, item.stored.number, item.stored.sampled, item.stored.meta)
 
 
-def _run(todo, workers: int, progress, quiet: bool = False):
-    """Yield (number, sidecar, sampled, seconds) as solves finish."""
+def _run(todo: list[SolveJob], workers: int, progress, quiet: bool = False):
+    """Yield a SolveOutcome as each solve finishes."""
     if quiet:
         progress = _quiet_progress
     if not todo:
         return
     if workers <= 1 or len(todo) == 1:
-        for args in todo:
+        for job in todo:
             t = time.perf_counter()
-            number, sidecar, sampled = _solve_one(args)
+            out = _solve_one(job)
             dt = time.perf_counter() - t
-            progress(_done_line(sidecar, dt))
-            yield number, sidecar, sampled, dt
+            progress(_done_line(out.sidecar, dt))
+            yield dataclasses.replace(out, seconds=dt)
         return
     # Most expensive first keeps both cores busy to the end (longer T, more work).
-    order = sorted(todo, key=lambda a: -a[0].T)
+    order = sorted(todo, key=lambda j: -j.transition.T)
     ctx = _mp_context()
     t_start = time.perf_counter()
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = {pool.submit(_solve_one, a): a for a in order}
-        from concurrent.futures import as_completed
-
+        futures = {pool.submit(_solve_one, j): j for j in order}
         try:
             for fut in as_completed(futures):
-                number, sidecar, sampled = fut.result()
+                out = fut.result()
                 dt = time.perf_counter() - t_start
-                progress(_done_line(sidecar, sidecar["pipeline_wall_time_s"] if sidecar else 0.0))
-                yield number, sidecar, sampled, dt
+                side = out.sidecar
+                progress(_done_line(side, side["pipeline_wall_time_s"] if side else 0.0))
+                yield dataclasses.replace(out, seconds=dt)
         except BaseException:
             for fut in futures:
                 fut.cancel()
@@ -197,7 +228,7 @@ def _done_line(sidecar: dict | None, seconds: float) -> str:
     v = sidecar["verification"]
     return (
         f"transition {sidecar['transition']['number']:>2}: solved and verified, "
-        f"J = {sidecar['cost']:.2f}, {sidecar['transcription']} N = {sidecar['n_segments']}, "
+        f"J = {sidecar['energy']:.2f}, {sidecar['transcription']} N = {sidecar['n_segments']}, "
         f"dynamics error {v['dynamics_error_angles_rad']:.1e} rad ({seconds:.1f} s)"
     )
 

@@ -31,7 +31,8 @@ from rdip.feedforward.trajectory import Trajectory
 
 HEADER = "t,theta,alpha,beta,theta_dot,alpha_dot,beta_dot,int_theta,u"
 FORMAT = "rdip-trajectory"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READABLE_VERSIONS = (1, 2)  # v1 sidecars have no 'energy': their 'cost' was the energy
 
 
 class TrajectoryFileError(RdipError):
@@ -50,7 +51,13 @@ class StoredTrajectory:
 
     @property
     def cost(self) -> float:
+        """The objective the solve minimised (see the sidecar's `cost_definition`)."""
         return float(self.meta["cost"])
+
+    @property
+    def energy(self) -> float:
+        """Integral of u^2 dt of the trajectory [rad^2/s^3]."""
+        return float(self.meta["energy"])
 
 
 def csv_name(number: int) -> str:
@@ -117,8 +124,13 @@ def build_sidecar(result, settings: dict, key: str) -> dict:
             "solve_time_s": sol.solve_time,
         },
         "pipeline_wall_time_s": result.wall_time,
-        "cost": sol.energy,
-        "cost_definition": "integral of u^2 dt [rad^2/s^3]",
+        "cost": sol.cost,
+        "cost_definition": (
+            f"T + {result.problem.energy_weight:g} * integral of u^2 dt [s]"
+            if result.problem.free_time
+            else "integral of u^2 dt [rad^2/s^3]"
+        ),
+        "energy": sol.energy,
         "sample_rate_hz": settings["sample_rate"],
         "verification": result.verification.as_dict(),
         "kept": result.kept,
@@ -173,8 +185,12 @@ def read_trajectory(
         raise TrajectoryFileError(f"{csv_path}: its sidecar {side.name} is missing") from None
     except json.JSONDecodeError as e:
         raise TrajectoryFileError(f"{side}: not valid JSON ({e})") from None
-    if meta.get("format") != FORMAT or meta.get("format_version") != FORMAT_VERSION:
-        raise TrajectoryFileError(f"{side}: not an {FORMAT} v{FORMAT_VERSION} sidecar")
+    if meta.get("format") != FORMAT or meta.get("format_version") not in READABLE_VERSIONS:
+        raise TrajectoryFileError(
+            f"{side}: not an {FORMAT} sidecar of version {' or '.join(map(str, READABLE_VERSIONS))}"
+        )
+    if meta["format_version"] == 1:
+        meta["energy"] = meta["cost"]
     if params is not None and meta["params"]["hash"] != params.content_hash():
         raise TrajectoryFileError(
             f"{csv_path}: solved for parameters {meta['params']['hash']}, but the active "

@@ -20,7 +20,7 @@ def solve_table(items: list[BatchItem]) -> str:
                 f"{m['transition']['start']} -> {m['transition']['end']}",
                 f"{m['transition']['T']:.3f}",
                 f"{m['transition']['T'] / m.get('catalogue_T', m['transition']['T']):.2f}",
-                f"{m['cost']:.2f}",
+                f"{m['energy']:.2f}",
                 iters,
                 "cached" if it.from_cache else f"{m['pipeline_wall_time_s']:.2f}",
                 m["n_segments"],

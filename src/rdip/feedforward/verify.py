@@ -15,6 +15,7 @@ Checks (each figure is recorded, each failure gives a reason):
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from enum import Enum
 
 import numpy as np
 
@@ -38,12 +39,35 @@ class Tolerances:
     window: float = 0.010
 
 
+class Check(Enum):
+    """What a failed verification check was about."""
+
+    BOUNDARY = "boundary"
+    LIMITS = "limits"
+    DYNAMICS = "dynamics"
+    WINDOW = "window"
+
+
+# Failures a finer mesh cures: the interpolant's error falls with N (limit overshoots between
+# the knots included); a missed boundary condition is no matter of the mesh.
+MESH_FIXABLE = frozenset({Check.LIMITS, Check.DYNAMICS, Check.WINDOW})
+
+
+@dataclass(frozen=True)
+class Failure:
+    """One failed check: its kind and the message for the user."""
+
+    check: Check
+    message: str
+
+
 @dataclass(frozen=True)
 class Verification:
-    """Figures of one verification. `limit_use`: {limit name: max use in % of the limit}."""
+    """Figures of one verification. `limit_use`: {limit name: max use in % of the limit};
+    `failures` the checks that failed (empty when `passed`)."""
 
     passed: bool
-    reasons: tuple[str, ...]
+    failures: tuple[Failure, ...]
     bc_error: float
     limit_use: dict[str, float]
     dynamics_error_angles: float
@@ -52,10 +76,21 @@ class Verification:
     collocation_error: float
     window_error: float | None = None
 
+    @property
+    def reasons(self) -> tuple[str, ...]:
+        """The failure messages, in the order the checks ran."""
+        return tuple(f.message for f in self.failures)
+
+    @property
+    def mesh_fixable(self) -> bool:
+        """True when every failure is one that a finer mesh cures."""
+        return all(f.check in MESH_FIXABLE for f in self.failures)
+
     def as_dict(self) -> dict:
         return {
             "passed": self.passed,
             "reasons": list(self.reasons),
+            "failed_checks": [f.check.value for f in self.failures],
             "bc_error": self.bc_error,
             "limit_use_percent": self.limit_use,
             "dynamics_error_angles_rad": self.dynamics_error_angles,
@@ -128,33 +163,44 @@ def verify(
 ) -> Verification:
     """Run every check on `traj` (and the window check on `sampled`, when given)."""
     tol = tol or Tolerances()
-    reasons = []
+    failures: list[Failure] = []
     bc = float(max(np.max(np.abs(traj.x[0] - problem.x0)), np.max(np.abs(traj.x[-1] - problem.xT))))
     if not bc <= tol.bc_tol:
-        reasons.append(f"boundary conditions miss by {bc:.2e} (> {tol.bc_tol:.0e})")
+        failures.append(
+            Failure(Check.BOUNDARY, f"boundary conditions miss by {bc:.2e} (> {tol.bc_tol:.0e})")
+        )
     use = limit_use(traj, problem)
     over = {k: v for k, v in use.items() if not v <= 100 * (1 + tol.limit_tol)}
     for k, v in over.items():
-        reasons.append(f"limit on {k} exceeded between knots: {v:.5f} % of the limit")
+        failures.append(
+            Failure(Check.LIMITS, f"limit on {k} exceeded between knots: {v:.5f} % of the limit")
+        )
     err = knot_interval_errors(traj, problem)
     err_angles = float(np.max(err[:, :3]))
     if not err_angles <= tol.dynamics_tol:
-        reasons.append(
-            f"dynamics error {err_angles:.2e} rad over a knot interval (> {tol.dynamics_tol:.0e})"
+        failures.append(
+            Failure(
+                Check.DYNAMICS,
+                f"dynamics error {err_angles:.2e} rad over a knot interval "
+                f"(> {tol.dynamics_tol:.0e})",
+            )
         )
     coll = float(np.max(collocation_errors(traj, problem)))
     win = None
     # The window check is the costliest; a trajectory already failing needs no more evidence.
-    if sampled is not None and not reasons:
+    if sampled is not None and not failures:
         win = window_error(sampled, problem, tol.window)
         if not win <= tol.window_tol:
-            reasons.append(
-                f"sampled file misses alpha/beta by {win:.2e} rad over "
-                f"{tol.window * 1e3:.0f} ms windows (> {tol.window_tol:.0e})"
+            failures.append(
+                Failure(
+                    Check.WINDOW,
+                    f"sampled file misses alpha/beta by {win:.2e} rad over "
+                    f"{tol.window * 1e3:.0f} ms windows (> {tol.window_tol:.0e})",
+                )
             )
     return Verification(
-        passed=not reasons,
-        reasons=tuple(reasons),
+        passed=not failures,
+        failures=tuple(failures),
         bc_error=bc,
         limit_use=use,
         dynamics_error_angles=err_angles,

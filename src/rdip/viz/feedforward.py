@@ -55,7 +55,7 @@ def figure_states(stored: StoredTrajectory):
         ax.set_xlabel("t [s]")
     fig.suptitle(
         f"Transition {tr['number']}: {tr['start']} -> {tr['end']}, "
-        f"T = {tr['T']:g} s, J = {stored.cost:.1f} "
+        f"T = {tr['T']:g} s, J = {stored.energy:.1f} "
         f"({stored.meta['transcription']}, N = {stored.meta['n_segments']})"
     )
     return fig
@@ -75,7 +75,7 @@ def figure_inputs(stored: list[StoredTrajectory]):
         for b in (-u_max, u_max):
             ax.axhline(b, ls="--", lw=0.8, color="tab:red")
         ax.set_title(
-            f"{tr['number']}: {tr['start']} -> {tr['end']}  (J = {st.cost:.0f})", fontsize=9
+            f"{tr['number']}: {tr['start']} -> {tr['end']}  (J = {st.energy:.0f})", fontsize=9
         )
         ax.set_ylim(-1.15 * u_max, 1.15 * u_max)
         ax.grid(alpha=0.3)
