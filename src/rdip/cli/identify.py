@@ -6,34 +6,13 @@ RdipError for anything the user can fix (the CLI prints it as one line, exit cod
 
 from __future__ import annotations
 
-import argparse
 import math
 from pathlib import Path
 
 import numpy as np
 
+from rdip.cli.common import load_params
 from rdip.core.errors import RdipError
-
-# Pendulum k's fields: measured (mass, CoM distance) and estimated by default.
-_MEASURED = {1: ("M1", "l1"), 2: ("M2", "l2")}
-_DEFAULT_FREE = {1: ("Ixx1", "c1"), 2: ("Ixx2", "c2")}
-
-
-def _prior(path: str | None):
-    from rdip.core.params import Params
-
-    return Params() if path is None else Params.from_toml(path)
-
-
-def _check_hanging(rec) -> None:
-    """Identification experiments swing about the hanging position, alpha = -pi (docs/model.md)."""
-    centre = float(np.mean(rec.alpha))
-    if abs(math.remainder(centre, 2 * math.pi)) < 1.0:
-        raise RdipError(
-            f"{rec.source}: alpha swings about {centre:.3g} rad, but rdip measures alpha from "
-            "the upward vertical (a hanging pendulum reads -pi); subtract pi from alpha (or "
-            "4096 counts at 8192 CPR)"
-        )
 
 
 def cmd_identify(args) -> int:
@@ -45,8 +24,8 @@ def cmd_identify(args) -> int:
     )
     from rdip.identify.experiments import read_commands
     from rdip.identify.figure import figure_fit
-    from rdip.identify.recording import parse_cpr, read_recording
-    from rdip.identify.reduced import get_model
+    from rdip.identify.recording import check_hanging, parse_cpr, read_recording
+    from rdip.identify.reduced import DEFAULT_FREE, MEASURED_FIELDS, get_model
     from rdip.identify.report import correlation_table, estimate_table, provenance
     from rdip.viz.feedforward import save_figure
 
@@ -57,8 +36,8 @@ def cmd_identify(args) -> int:
     for flag, v in (("--mass", args.mass), ("--com", args.com)):
         if not (v > 0 and math.isfinite(v)):
             raise RdipError(f"{flag} must be a positive number (kg, m), got {v}")
-    prior = _prior(args.params)
-    mass_name, com_name = _MEASURED[k]
+    prior = load_params(args.params)
+    mass_name, com_name = MEASURED_FIELDS[k]
     prior = prior.replace(**{mass_name: args.mass, com_name: args.com})
     if args.free:
         free = tuple(n.strip() for n in args.free.split(",") if n.strip())
@@ -69,7 +48,7 @@ def cmd_identify(args) -> int:
                 f"{', '.join(Params.names())})"
             )
     else:
-        free = _DEFAULT_FREE[k]
+        free = DEFAULT_FREE[k]
     rec = read_recording(args.data, parse_cpr(args.cpr))
     model = get_model(k)
     if k == 2 and rec.beta is None:
@@ -82,7 +61,7 @@ def cmd_identify(args) -> int:
             "note: the beta column is ignored; --pendulum 1 fits pendulum 1 alone (pendulum 2 "
             "removed, paper section 2.3)"
         )
-    _check_hanging(rec)
+    check_hanging(rec)
     if args.input:
         t_cmd, u_cmd = read_commands(args.input)
         arm = arm_input_from_commands(rec, t_cmd, u_cmd)
@@ -148,7 +127,7 @@ def cmd_excite(args) -> int:
     if exc.kind == "free-decay":
         print("hold the arm at rest, deflect pendulum 1 by 0.3-0.5 rad and release at t = 0")
         return 0
-    prior = _prior(args.params)
+    prior = load_params(args.params)
     x = simulate(SINGLE, [0.0, -math.pi, 0.0, 0.0], exc.t, exc.u[:-1], p=prior.vector())
     swing = float(np.abs(x[:, 1] + math.pi).max())
     print(
@@ -164,7 +143,12 @@ def cmd_excite(args) -> int:
 
 
 def register(subparsers) -> None:
-    """Add `identify` and `excite` to the `rdip` subcommands."""
+    """Add `identify`, `record` and `excite` to the `rdip` subcommands."""
+    from rdip.core.hardware import ENCODER_CPR
+    from rdip.identify.experiments import ArmLimits
+
+    cpr = ",".join(map(str, ENCODER_CPR))
+    arm = ArmLimits()
     p = subparsers.add_parser(
         "identify",
         help="estimate a pendulum's inertia and friction from a recording",
@@ -195,10 +179,10 @@ def register(subparsers) -> None:
     p.add_argument(
         "--cpr",
         nargs="?",
-        const="20000,8192,4096",
+        const=cpr,
         metavar="T,A,B",
         help="the angle columns are encoder counts with these counts per revolution "
-        "(default with no value: 20000,8192,4096)",
+        f"(default with no value: {cpr})",
     )
     p.add_argument(
         "--free", metavar="NAMES", help="comma-separated fields to estimate (default Ixx, c)"
@@ -211,7 +195,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "record",
         help="record an experiment on the simulated rig (a virtual rig to practise on)",
-        description="Drive the simulated rig (encoders quantised at 20,000 / 8,192 / 4,096 CPR) "
+        description="Drive the simulated rig (encoders quantised at "
+        f"{' / '.join(f'{c:,}' for c in ENCODER_CPR)} CPR) "
         "with a command file from `rdip excite`, from rest with pendulum 1 deflected by "
         "--alpha0 from hanging, and write the recording t,theta,alpha[,beta] that "
         "`rdip identify` reads. --pendulum 1 removes pendulum 2 (the paper's set-up).",
@@ -254,20 +239,13 @@ def register(subparsers) -> None:
     p.add_argument("--f1", type=float, default=3.0, metavar="HZ", help="chirp end frequency")
     p.add_argument("--ramp", type=float, default=1.0, metavar="S", help="fade in/out time")
     p.add_argument("--settle", type=float, default=5.0, metavar="S", help="rest after (decay)")
-    p.add_argument("--theta-max", type=float, default=1.5, metavar="RAD")
-    p.add_argument("--theta-dot-max", type=float, default=7.0, metavar="RAD_S")
-    p.add_argument("--u-max", type=float, default=50.0, metavar="RAD_S2")
+    p.add_argument("--theta-max", type=float, default=arm.theta_max, metavar="RAD")
+    p.add_argument("--theta-dot-max", type=float, default=arm.theta_dot_max, metavar="RAD_S")
+    p.add_argument("--u-max", type=float, default=arm.u_max, metavar="RAD_S2")
     p.add_argument("--params", metavar="FILE", help="parameters for the predicted swing")
     p.add_argument("--out", required=True, metavar="FILE")
     p.add_argument("--force", action="store_true")
     p.set_defaults(func=cmd_excite)
-
-
-def _parser() -> argparse.ArgumentParser:
-    """A stand-alone parser with only these commands (for tests and `python -m`)."""
-    parser = argparse.ArgumentParser(prog="rdip")
-    register(parser.add_subparsers(dest="command", required=True))
-    return parser
 
 
 def cmd_record(args) -> int:
@@ -276,7 +254,6 @@ def cmd_record(args) -> int:
 
     import numpy as np
 
-    from rdip.core.params import Params
     from rdip.identify.experiments import Excitation, read_commands
     from rdip.identify.recording import write_recording
     from rdip.identify.synthetic import synthesise
@@ -284,7 +261,7 @@ def cmd_record(args) -> int:
     out = Path(args.out)
     if out.exists() and not args.force:
         raise RdipError(f"{out}: exists (use --force to overwrite)")
-    params = Params() if args.params is None else Params.from_toml(args.params)
+    params = load_params(args.params)
     t, u = read_commands(args.commands)
     exc = Excitation("recorded", t, u, np.zeros_like(t), np.zeros_like(t))
     rec = synthesise(

@@ -92,27 +92,25 @@ class Trajectory:
             return quadratic(u0, self.u_mid[k], u1, s)
         return linear(u0, u1, s)
 
-    def state(self, tq) -> np.ndarray:
-        """x*(tq), tq: (M,) [s] -> (M, 7)."""
+    def _segments(self, tq):
+        """For query times tq (M,): s, h as (M, 1) and the segment end values x, f (M, 7)."""
         tq = np.atleast_1d(np.asarray(tq, float))
         k, h, s = self._locate(tq)
-        s2, h2 = s[:, None], h[:, None]
-        x0, x1 = self.x[k], self.x[k + 1]
-        f0, f1 = self.xdot[k], self.xdot[k + 1]
+        return s[:, None], h[:, None], self.x[k], self.x[k + 1], self.xdot[k], self.xdot[k + 1]
+
+    def state(self, tq) -> np.ndarray:
+        """x*(tq), tq: (M,) [s] -> (M, 7)."""
+        s, h, x0, x1, f0, f1 = self._segments(tq)
         if self.kind == "trapezoidal":
-            return trapezoid_state(x0, f0, f1, s2, h2)
-        return hermite_cubic(x0, x1, f0, f1, s2, h2)
+            return trapezoid_state(x0, f0, f1, s, h)
+        return hermite_cubic(x0, x1, f0, f1, s, h)
 
     def state_rate(self, tq) -> np.ndarray:
         """d/dt of the state interpolant at tq -> (M, 7) (for collocation-error checks)."""
-        tq = np.atleast_1d(np.asarray(tq, float))
-        k, h, s = self._locate(tq)
-        s2, h2 = s[:, None], h[:, None]
-        x0, x1 = self.x[k], self.x[k + 1]
-        f0, f1 = self.xdot[k], self.xdot[k + 1]
+        s, h, x0, x1, f0, f1 = self._segments(tq)
         if self.kind == "trapezoidal":
-            return trapezoid_rate(f0, f1, s2)
-        return hermite_cubic_rate(x0, x1, f0, f1, s2, h2)
+            return trapezoid_rate(f0, f1, s)
+        return hermite_cubic_rate(x0, x1, f0, f1, s, h)
 
     def time_reversed(self, params: Params) -> Trajectory:
         """The motion run backwards: x(T - t) with rates and int_theta negated, u kept. With no

@@ -217,6 +217,19 @@ def read_recording(path: str | Path, cpr: tuple[int, int, int] | None = None) ->
     )
 
 
+def check_hanging(rec: Recording) -> None:
+    """Identification experiments swing about the hanging position, alpha = -pi (alpha is
+    measured from the upward vertical, docs/model.md); a recording centred on 0 was zeroed
+    hanging and is refused with the fix."""
+    centre = float(np.mean(rec.alpha))
+    if abs(math.remainder(centre, 2 * math.pi)) < 1.0:
+        raise RecordingError(
+            f"{rec.source}: alpha swings about {centre:.3g} rad, but rdip measures alpha from "
+            "the upward vertical (a hanging pendulum reads -pi); subtract pi from alpha (or "
+            "4096 counts at 8192 CPR)"
+        )
+
+
 def write_recording(path: str | Path, rec: Recording, comment: str = "") -> None:
     """Write a recording in the format read_recording accepts (radians, atomically)."""
     from rdip.core.fileio import atomic_write_text

@@ -123,6 +123,12 @@ SINGLE = ReducedModel("single", 4, ("alpha",), (1,), (3,), (0, 2))
 DOUBLE = ReducedModel("double", 7, ("alpha", "beta"), (1, 2), (4, 5), (0, 3))
 
 
+# Identifying pendulum k: the fields measured on the bench (mass, pivot-to-CoM distance) and
+# those estimated from the recording by default (inertia about the arm axis, joint friction).
+MEASURED_FIELDS = {1: ("M1", "l1"), 2: ("M2", "l2")}
+DEFAULT_FREE = {1: ("Ixx1", "c1"), 2: ("Ixx2", "c2")}
+
+
 def get_model(pendulums: int) -> ReducedModel:
     """SINGLE for a recording of pendulum 1 alone, DOUBLE for both pendulums."""
     return {1: SINGLE, 2: DOUBLE}[pendulums]

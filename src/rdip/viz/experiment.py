@@ -6,15 +6,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from rdip.core.equilibria import wrap_angle
-
-_LABELS = (
-    r"$\theta$ [rad]",
-    r"$\alpha$ [rad]",
-    r"$\beta$ [rad]",
-    r"$\dot\theta$ [rad/s]",
-    r"$\dot\alpha$ [rad/s]",
-    r"$\dot\beta$ [rad/s]",
-)
+from rdip.viz.feedforward import STATE_LABELS
 
 
 def figure_experiment(log, schedule, title: str = "") -> Figure:
@@ -31,7 +23,7 @@ def figure_experiment(log, schedule, title: str = "") -> Figure:
     for i, ax in enumerate(axes):
         ax.plot(t, ref[:, i], "-", lw=1.2, color="tab:blue", label="reference (model)")
         ax.plot(t, true[:, i], ":", lw=1.4, color="tab:red", label="closed loop")
-        ax.set_ylabel(_LABELS[i])
+        ax.set_ylabel(STATE_LABELS[i])
         ax.grid(alpha=0.3)
         for ph in schedule.phases:
             if ph.kind == "transition":

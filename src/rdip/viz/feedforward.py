@@ -7,7 +7,8 @@ from matplotlib.figure import Figure
 
 from rdip.feedforward.files import StoredTrajectory
 
-_STATE_LABELS = (
+# Axis labels of the six plotted states (int_theta is not plotted), shared by every figure.
+STATE_LABELS = (
     r"$\theta$ [rad]",
     r"$\alpha$ [rad]",
     r"$\beta$ [rad]",
@@ -39,7 +40,7 @@ def figure_states(stored: StoredTrajectory):
         if bound:
             for b in (-bound, bound):
                 ax.axhline(b, ls="--", lw=0.8, color="tab:red")
-        ax.set_ylabel(_STATE_LABELS[i])
+        ax.set_ylabel(STATE_LABELS[i])
         ax.grid(alpha=0.3)
     ax = axes[3, 0]
     ax.plot(s.t, s.x[:, 6], lw=1.4)
