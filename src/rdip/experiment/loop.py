@@ -1,7 +1,8 @@
-"""The 65 s, 12-transition experiment on the simulated rig (the paper's Figure 11).
+"""The closed-loop experiment: the whole tour of a catalogue at 1 kHz on a plant (the paper's
+Figure 11 is its 65 s, 12-transition tour).
 
 The loop steps an integer index k (t = k dt): measure -> controller -> (delay) -> plant.
-A transition succeeds when, over the last second of its 5 s cycle, |alpha - alpha_target| and
+A transition succeeds when, over the last second of its cycle (`Schedule.cycle`), |alpha - alpha_target| and
 |beta - beta_target| (modulo 2 pi) stay below 0.05 rad and the supervisor never faulted.
 """
 
@@ -15,8 +16,7 @@ from rdip.core.equilibria import wrap_angle
 from rdip.core.model import NX
 from rdip.feedback.controller import TransitionController
 from rdip.feedback.schedule import Schedule
-from rdip.rig.plant import PlantProfile
-from rdip.rig.simulated import SimulatedRig
+from rdip.rig.plant import Plant, PlantProfile
 
 SUCCESS_TOL = 0.05  # rad
 MODES = ("hold", "transition", "fault")
@@ -42,7 +42,7 @@ class ExperimentLog:
 
 def run_experiment(
     schedule: Schedule,
-    plant: SimulatedRig,
+    plant: Plant,
     controller: TransitionController,
     profile: PlantProfile,
     progress=None,
@@ -80,10 +80,13 @@ def run_experiment(
     return ExperimentLog(t, y_log, xt, xe, xr, u_log, ua_log, mode, trn, controller.fault_reason)
 
 
-def transition_metrics(log: ExperimentLog, schedule: Schedule, cycle: float = 5.0) -> list[dict]:
-    """Per transition: tracking errors during it, the error at the end of its cycle, peaks, and
-    the success verdict over the last second of its cycle."""
+def transition_metrics(
+    log: ExperimentLog, schedule: Schedule, cycle: float | None = None
+) -> list[dict]:
+    """Per transition: tracking errors during it, the error at the end of its cycle (default
+    `schedule.cycle`), peaks, and the success verdict over the last second of its cycle."""
     dt = schedule.dt
+    cycle = schedule.cycle if cycle is None else cycle
     out = []
     fault_k = np.flatnonzero(log.mode == MODES.index("fault"))
     first_fault = int(fault_k[0]) if fault_k.size else None

@@ -1,7 +1,9 @@
 """The experiment's schedule as precomputed 1 kHz phase tables (docs/feedback.md).
 
-Hold EP0 until t = 5 s, transition 1, hold EP1 until t = 10 s, ..., transition 12 at t = 60 s,
-hold EP0 until 65 s. Each phase tiles a range of integer steps [start, start + n) and carries,
+The tour flies the catalogue in order, one transition per cycle: hold the first start until
+`FIRST_START` (5 s), transition 1, hold its end until the next cycle starts (`CYCLE` = 5 s
+later), ..., and hold the last end for one more cycle; the paper's 12 transitions make a 65 s
+tour (`tour_duration`). Each phase tiles a range of integer steps [start, start + n) and carries,
 for every local step j, the reference x*_j, u*_j, the discrete LQ gain K_j, the ZOH model
 (A_d,j, B_d,j) of the interval j -> j+1, and the Kalman update gain L_j. Everything a real-time
 target needs is in these tables; the runtime (rdip.feedback.controller) only indexes and multiplies.
@@ -30,6 +32,15 @@ from rdip.feedback.hold import design_hold
 from rdip.feedback.tracking import discrete_tracking
 from rdip.feedforward.catalogue import Catalogue, Transition
 from rdip.feedforward.trajectory import Trajectory
+
+FIRST_START = 5.0  # s: the hold before the first transition
+CYCLE = 5.0  # s: from one transition's start to the next
+
+
+def tour_duration(n_transitions: int, first_start: float = FIRST_START, cycle: float = CYCLE):
+    """Length of a tour of n transitions [s]: the first hold, then one cycle per transition."""
+    return first_start + cycle * n_transitions
+
 
 NE = 6  # estimated states: angles and rates; int_theta is the controller's own integral
 C = np.zeros((3, NE))
@@ -89,12 +100,19 @@ class Phase:
 
 @dataclass(frozen=True)
 class Schedule:
-    """Phases tiling steps [0, n_steps); `dt` [s]."""
+    """Phases tiling steps [0, n_steps); `dt` [s]; `cycle` [s] from one transition's start to
+    the next (the success of a transition is judged at the end of its cycle)."""
 
     phases: tuple[Phase, ...]
     n_steps: int
     dt: float
     _index: np.ndarray  # phase index of every step
+    cycle: float = CYCLE
+
+    @property
+    def duration(self) -> float:
+        """The tour's length [s]."""
+        return self.n_steps * self.dt
 
     def at(self, k: int) -> tuple[Phase, int]:
         """(phase, local step) of global step k (clamped to the last step)."""
@@ -159,8 +177,8 @@ def build_schedule(
     params: Params,
     quantised: bool = True,
     noise_std: float = 0.0,
-    first_start: float = 5.0,
-    cycle: float = 5.0,
+    first_start: float = FIRST_START,
+    cycle: float = CYCLE,
     dt: float = SAMPLE_PERIOD,
     designs: dict | None = None,
 ) -> Schedule:
@@ -176,7 +194,7 @@ def build_schedule(
         return holds[ep.index]
 
     trs: list[Transition] = list(catalogue)
-    n_total = int(round((first_start + cycle * len(trs)) / dt))
+    n_total = int(round(tour_duration(len(trs), first_start, cycle) / dt))
     phases = []
     k = 0
     x_hold = trs[0].x0.copy()
@@ -223,7 +241,7 @@ def build_schedule(
     index = np.empty(n_total, dtype=np.int32)
     for i, ph in enumerate(phases):
         index[ph.start : ph.start + ph.n] = i
-    return Schedule(tuple(phases), n_total, dt, index)
+    return Schedule(tuple(phases), n_total, dt, index, cycle)
 
 
 def _steady_prior(Ad: np.ndarray, W: np.ndarray, V: np.ndarray) -> np.ndarray:

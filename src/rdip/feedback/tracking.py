@@ -24,6 +24,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from rdip.core.hardware import SAMPLE_PERIOD
+from rdip.core.integrate import rk4
 from rdip.core.model import NX, linearize
 from rdip.core.params import Params
 from rdip.feedback.discretize import zoh
@@ -115,9 +116,9 @@ def continuous_tracking(
 ):
     """Integrate the DRE backwards from P(T) = H; returns (K (len(t_out), 7), max eig P).
 
-    method 'rk4': classical RK4 backwards on the 1 kHz grid with `substeps` steps per sample,
-    the Jacobians evaluated in one batch on the interpolant at every stage time (fast; the
-    tests check it against 'dop853'). method 'dop853': SciPy's adaptive DOP853 with `rtol`
+    method 'rk4': classical RK4 (`rdip.core.integrate.rk4`) backwards on the 1 kHz grid with
+    `substeps` steps per sample, the Jacobians evaluated in one batch on the interpolant at
+    every stage time (fast; the tests check it against 'dop853'). method 'dop853': SciPy's adaptive DOP853 with `rtol`
     (the reference; seconds per transition). `t_out` must be the uniform grid 0..T for 'rk4'."""
     Rinv = np.linalg.inv(R)
     if method == "dop853":
@@ -142,11 +143,15 @@ def continuous_tracking(
     Ps = np.empty((M + 1, NX, NX))
     Ps[M] = P
     for i in range(n):
-        k1 = f(P, A_i[i], S_i[i])
-        k2 = f(P + h / 2 * k1, A_h[i], S_h[i])
-        k3 = f(P + h / 2 * k2, A_h[i], S_h[i])
-        k4 = f(P + h * k3, A_i[i + 1], S_i[i + 1])
-        P = P + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        # Stage s = 0, 1/2, 1 of step i sits at t_i, t_i - h/2, t_i+1 (precomputed above).
+        def rhs(P, s, i=i):
+            if s == 0.0:
+                return f(P, A_i[i], S_i[i])
+            if s == 1.0:
+                return f(P, A_i[i + 1], S_i[i + 1])
+            return f(P, A_h[i], S_h[i])
+
+        P = rk4(rhs, P, h)
         P = 0.5 * (P + P.T)
         if (i + 1) % substeps == 0:
             Ps[M - (i + 1) // substeps] = P
