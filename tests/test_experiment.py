@@ -80,6 +80,9 @@ def test_run_folder_holds_every_documented_file(run):
         "summary.txt",
         "figure10_gains.png",
         "figure11_tour.png",
+        "holds.json",
+        "modes.json",
+        "report.html",
     }
     for tr in CAT:
         kk = f"{tr.number:02d}"
@@ -120,8 +123,11 @@ def test_summary_json_says_success_for_all_twelve(run):
         assert t["duration_s"] == pytest.approx(tr.T)
         assert t["last_second_max_error_rad"] < 0.05
         assert t["peak_abs_u"] <= tr.limits.u_max + 1e-9
+    assert summary["showcase_transition"] == CAT.showcase().number == 11
+    assert summary["tour_duration_s"] == pytest.approx(N_STEPS * DT)
     text = (out_dir / "summary.txt").read_text()
     assert "12/12 transitions succeeded" in text
+    assert text.startswith("65 s tour")
 
 
 def test_experiment_csv_has_the_documented_header_and_65000_rows(experiment):
@@ -193,6 +199,17 @@ def test_gain_files(run):
         assert meta["state_order"] == list(NAMES)
         assert meta["dt_s"] == DT
         assert meta["spikes"]["max_abs_K_d"] == pytest.approx(np.abs(g[:, 1:]).max(), rel=1e-12)
+
+
+def test_hold_gains_file(run):
+    """holds.json: the hold LQR the controller ran at every equilibrium of the tour."""
+    holds = json.loads((run[3] / "holds.json").read_text())["holds"]
+    assert [h["name"] for h in holds] == ["EP0", "EP1", "EP2", "EP3"]
+    for h in holds:
+        assert h["in_schedule"] is True  # the paper's tour holds at every equilibrium
+        assert h["dt_s"] == DT
+        K = design_hold(next(tr.end for tr in CAT if tr.end.name == h["name"])).K_d[0]
+        np.testing.assert_allclose(h["K_d"], K, rtol=0, atol=1e-12 * np.abs(K).max())
 
 
 def test_bad_profile_is_a_one_line_error(tmp_path, capsys):

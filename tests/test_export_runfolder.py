@@ -14,14 +14,17 @@ from rdip.core.params import Params
 from rdip.export.tables import RunFolderError, load_run_folder
 from rdip.feedback.discretize import zoh
 
+_RESULT: dict = {}
 
-def two_transition_run(tmp_path_factory) -> Path:
-    """A real run folder written by `runner.write_run`: transitions 11 and 12 of the paper's
-    catalogue (a closed tour, so `run_tour` accepts it), one quick solve each (~10 s in all). Built
-    once per test session and shared through pytest's base temp folder."""
+
+def two_transition_result(tmp_path_factory):
+    """(RunResult, folder): a real run folder written by `runner.write_run`, with the result the
+    runner held in memory: transitions 11 and 12 of the paper's catalogue (a closed tour, so
+    `run_tour` accepts it), one quick solve each (~10 s in all). Built once per test session and
+    shared through pytest's base temp folder."""
     root = tmp_path_factory.getbasetemp() / "rdip_two_transition_run"
-    if (root / "summary.json").exists():
-        return root
+    if "res" in _RESULT:
+        return _RESULT["res"], root
     from rdip.experiment import tour as runner
     from rdip.feedforward.catalogue import Catalogue, load_catalogue
     from rdip.feedforward.pipeline import SolverSettings
@@ -37,7 +40,13 @@ def two_transition_run(tmp_path_factory) -> Path:
         Params(), tour, get_profile("rig"), 1, settings, None, 1, False, progress=lambda m: None
     )
     runner.write_run(root, res)
-    return root
+    _RESULT["res"] = res
+    return res, root
+
+
+def two_transition_run(tmp_path_factory) -> Path:
+    """The folder of `two_transition_result`."""
+    return two_transition_result(tmp_path_factory)[1]
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +77,7 @@ def test_tables_are_the_run_folder_rows_at_the_control_rate(run_dir):
 
 
 def test_hold_gains_are_stabilising_and_continue_the_tvlqr_gains(run_dir):
-    """The hold gains recomputed from params.toml close a stable 1 kHz loop at their
+    """The hold gains the run stored close a stable 1 kHz loop at their
     equilibrium, and each transition's last TVLQR gain (Riccati recursion started from the
     target's hold Riccati matrix) equals the target's hold gain: the hand-over is seamless."""
     tables = load_run_folder(run_dir)
@@ -117,3 +126,14 @@ def test_refuses_inconsistent_folders(run_dir, tmp_path):
 
     with pytest.raises(RunFolderError, match="no such run folder"):
         load_run_folder(tmp_path / "nothing")
+
+
+def test_refuses_a_folder_without_stored_hold_gains(run_dir, tmp_path):
+    """An older rdip did not store the hold gains: the exporter says so instead of recomputing."""
+    from rdip.experiment.runfolder import HOLDS
+
+    old = tmp_path / "old"
+    shutil.copytree(run_dir, old)
+    (old / HOLDS).unlink()
+    with pytest.raises(RunFolderError, match=r"holds\.json: missing.*older rdip.*again"):
+        load_run_folder(old)

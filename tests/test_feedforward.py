@@ -212,8 +212,8 @@ def test_kept_explains_the_choice(result7):
     assert m, r.kept
     assert m["tr"] == r.solution.transcription
     assert int(m["N"]) == r.solution.n_segments
-    assert m["J"] == f"{r.cost:.2f}"
+    assert m["J"] == f"{r.energy:.2f}"
     refined = [a for a in r.attempts if a.stage == "refine" and a.verified]
     assert refined, r.attempts
     assert any(a.guess == m["origin"] for a in refined)
-    assert min(a.cost for a in refined) == pytest.approx(r.cost, rel=1e-12)
+    assert min(a.energy for a in refined) == pytest.approx(r.energy, rel=1e-12)

@@ -94,7 +94,7 @@ def test_report_has_every_figure_and_table(run_dir, tmp_path):
         head = rows[0]
         cell = dict(zip(head, row, strict=True))
         assert int(cell["#"]) == m["number"]
-        assert float(cell["J = ∫u² dt [rad²/s³]"]) == pytest.approx(side["cost"], abs=0.006)
+        assert float(cell["J = ∫u² dt [rad²/s³]"]) == pytest.approx(side["energy"], abs=0.006)
         assert float(cell["max |α−α*| [rad]"]) == pytest.approx(
             m["max_abs_alpha_error_rad"], abs=6e-4
         )

@@ -19,20 +19,21 @@ def register(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "animate",
         help="animation (.gif or .mp4) of a run folder",
-        description="Render the true motion recorded in a run folder (experiment.csv of "
+        description="Render the true motion recorded in a run folder (the experiment log of "
         "`rdip run`) as an animation: MuJoCo's offscreen renderer where an OpenGL "
         "backend works (EGL, OSMesa, GLFW; set MUJOCO_GL to choose), otherwise the "
-        "Matplotlib 3-D line drawing. Default: transition 11, the swing-up.",
+        "Matplotlib 3-D line drawing. Default: the run's showcase transition (the swing-up "
+        "from all links down to all up when its catalogue has one, transition 11 of the paper).",
     )
     p.add_argument("--run", metavar="DIR", required=True, help="run folder written by `rdip run`")
     p.add_argument("--out", metavar="FILE", required=True, help="output file, .gif or .mp4")
     p.add_argument(
         "--transition",
         type=int,
-        default=11,
+        default=None,
         metavar="K",
-        help="animate transition K with a little of the holds around it (default 11); "
-        "0 animates the whole run",
+        help="animate transition K with a little of the holds around it (default: the run's "
+        "showcase transition, 11 for the paper's catalogue); 0 animates the whole run",
     )
     p.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
     p.add_argument(
@@ -93,7 +94,9 @@ def cmd_animate(args) -> int:
     if args.width < 16 or args.height < 16:
         raise RdipError("--width and --height must be >= 16 pixels")
     run = load_run(args.run)
-    number = None if args.transition == 0 else args.transition
+    number = run.showcase if args.transition is None else args.transition
+    if number == 0:
+        number = None
     t0, t1 = window(run, number)
     times, angles = frame_angles(run, t0, t1, args.fps, args.speed)
     kind = _choose_renderer(args.renderer)

@@ -39,8 +39,8 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
         help="export a run folder's controller tables (MATLAB, C, CSV, NumPy)",
         description="Write everything a real-time controller needs from a run folder of "
         "`rdip run`, sampled at the control rate: per transition t, x*, u* and the TVLQR "
-        "gains K(t); the hold LQR gain of each equilibrium (recomputed from the run's "
-        "params.toml); the schedule; the limits; the sign convention u = u* - K (x - x*) and "
+        "gains K(t); the hold LQR gain of each equilibrium (as the run stored it; a run "
+        "folder of an older rdip without them must be re-run); the schedule; the limits; the sign convention u = u* - K (x - x*) and "
         "the parameter hash. mat and npz write one file, c and csv a folder; the output is "
         "complete or absent. docs/deployment.md describes the layouts.",
     )

@@ -20,6 +20,7 @@ from rdip.core.errors import RdipError
 
 
 def cmd_run(args) -> int:
+    from rdip.experiment import runfolder as rf
     from rdip.experiment.tour import run_tour, summary_text, write_run
     from rdip.feedforward.batch import default_workers
     from rdip.feedforward.catalogue import load_catalogue
@@ -49,10 +50,8 @@ def cmd_run(args) -> int:
     out = Path(args.out)
     write_run(out, res)
     print(summary_text(res))
-    print(
-        f"wrote the run record to {out} (experiment.csv, summary.json, figure11_tour.png, "
-        f"figure10_gains.png, trajectories, gains, parameters)"
-    )
+    names = (rf.EXPERIMENT, rf.SUMMARY, rf.FIGURE_TOUR, rf.FIGURE_GAINS, rf.HOLDS, rf.REPORT)
+    print(f"wrote the run record to {out} ({', '.join(names)}, trajectories, gains, parameters)")
     return 0 if res.success else 1
 
 
@@ -106,11 +105,8 @@ def cmd_montecarlo(args) -> int:
     print(table)
     print(study.verdict())
     if args.out:
-        write_montecarlo(Path(args.out), study, results, params, profile)
-        print(
-            f"wrote montecarlo.txt, montecarlo.json, trials.csv, figure_montecarlo.png to "
-            f"{args.out}"
-        )
+        written = write_montecarlo(Path(args.out), study, results, params, profile)
+        print(f"wrote {', '.join(written)} to {args.out}")
     return 0
 
 
@@ -124,16 +120,17 @@ def register(sub) -> None:
         description="Solve (or take from the cache) the catalogue's trajectories, design "
         "the hold LQR and TVLQR gains, fly the whole tour at 1 kHz on "
         "the simulated rig and write the complete run record to --out "
-        "(experiment.csv, summary.json, figures 10 and 11, trajectories, "
-        "gains, parameters, report.html). Exit code 1 if a transition fails.",
+        "(the 1 kHz experiment log, summary, figures 10 and 11, trajectories, "
+        "gains, hold gains, parameters, the HTML report). Exit code 1 if a transition fails.",
     )
     add_params(p)
     add_catalogue(p)
     p.add_argument("--out", metavar="DIR", required=True, help="run folder (complete or absent)")
+    # No argparse `choices`: an unknown profile is the one-line error of get_profile.
     p.add_argument(
         "--profile",
         default="rig",
-        choices=profiles,
+        metavar="{" + ",".join(profiles) + "}",
         help="plant profile (default rig: quantised encoders, delay, lag, mismatch)",
     )
     p.add_argument("--seed", type=int, default=1, help="seed of the plant's parameter mismatch")
@@ -153,7 +150,8 @@ def register(sub) -> None:
         "physical parameter of the simulated rig drawn uniformly "
         "within +-P %, rig sensors and delay on; print and write the "
         "success rate per transition (table, JSON, per-trial CSV, "
-        "heat map).",
+        "heat map). --out may be a run folder of the same parameters: the study is added "
+        "to it and its HTML report rebuilt.",
     )
     add_params(p)
     add_catalogue(p)
@@ -167,7 +165,7 @@ def register(sub) -> None:
         help="perturbation level(s) in percent (default 5)",
     )
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", metavar="DIR", help="output folder")
+    p.add_argument("--out", metavar="DIR", help="output folder (or a run folder to add to)")
     add_solver_options(p, hidden=True)
     add_plant(p)
     p.set_defaults(func=cmd_montecarlo)

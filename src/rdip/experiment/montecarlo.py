@@ -169,36 +169,13 @@ def montecarlo_table(study: MonteCarloStudy) -> str:
     )
 
 
-def write_montecarlo(out, study: MonteCarloStudy, results: list[TrialResult], params, profile):
-    """The study's folder: montecarlo.txt, montecarlo.json, trials.csv, figure_montecarlo.png."""
-    import json
-    from pathlib import Path
+def write_montecarlo(
+    out, study: MonteCarloStudy, results: list[TrialResult], params, profile
+) -> list[str]:
+    """Write the study (table, JSON, per-trial CSV, heat map) to the folder `out`, or beside the
+    files of a run folder (its report is rebuilt); returns the names written. The files and
+    their format: rdip.experiment.runfolder."""
+    from rdip.experiment.runfolder_write import write_montecarlo as write
 
-    from rdip.core.fileio import atomic_write_text, staged_directory
-    from rdip.viz.experiment import figure_montecarlo
-    from rdip.viz.feedforward import save_figure
-
-    with staged_directory(Path(out)) as stage:
-        atomic_write_text(
-            stage / "montecarlo.txt", montecarlo_table(study) + "\n" + study.verdict() + "\n"
-        )
-        doc = {
-            "trials": study.trials,
-            "levels_percent": study.levels,
-            "seed": study.seed,
-            "transitions": study.transitions,
-            "success_rate": study.rates.tolist(),
-            "tour_success_rate": study.tour_rates.tolist(),
-            "first_level_below_95_percent": study.first_level_below,
-            "params_hash": params.content_hash(),
-            "profile": profile.as_dict(),
-        }
-        atomic_write_text(stage / "montecarlo.json", json.dumps(doc, indent=1) + "\n")
-        lines = ["level,trial,fault," + ",".join(f"ok_{n}" for n in study.transitions)]
-        for r in results:
-            lines.append(
-                f"{r.level:g},{r.trial},{json.dumps(r.fault or '')},"
-                + ",".join(str(int(v)) for v in r.success)
-            )
-        atomic_write_text(stage / "trials.csv", "\n".join(lines) + "\n")
-        save_figure(figure_montecarlo(study.levels, study.rates), stage / "figure_montecarlo.png")
+    text = montecarlo_table(study) + "\n" + study.verdict() + "\n"
+    return write(out, study, results, params, profile, text)

@@ -1,23 +1,10 @@
-"""`rdip run`: solve or load the 12 trajectories, design all gains, fly the 65 s tour on the
-simulated rig, and write a complete record of the run into one folder.
-
-Run folder contents:
-  transition_KK.csv / .json              feedforward (see rdip.feedforward.files)
-  transition_KK_gains.csv / .json        discrete 1 kHz TVLQR gains the controller runs
-                                         (header t,K1..K7; u = u* - K (x - x*))
-  transition_KK_gains_continuous.csv     continuous DRE gains at the same times (comparison)
-  params.toml, plant_params.toml         the controller's model and the simulated rig's
-  experiment.csv                         every 1 ms: measured, estimated, reference, true states,
-                                         u command and actual, mode, active transition
-  summary.json, summary.txt              per-transition metrics and success
-  figure10_gains.png, figure11_tour.png  the paper's Figures 10 and 11 from this run
-  report.html                            one self-contained page of the whole run (rdip.experiment.report)
+"""`rdip run`: solve or load the catalogue's trajectories, design all gains, fly the tour on the
+simulated rig, and write a complete record of the run into one folder (its layout:
+rdip.experiment.runfolder).
 """
 
 from __future__ import annotations
 
-import io
-import json
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -26,16 +13,20 @@ from pathlib import Path
 import numpy as np
 
 from rdip import __version__
+from rdip.core.equilibria import equilibria
 from rdip.core.errors import RdipError
-from rdip.core.fileio import atomic_write_text, staged_directory
-from rdip.core.model import STATE_NAMES
 from rdip.core.params import Params
-from rdip.experiment.loop import MODES, ExperimentLog, run_experiment, transition_metrics
+from rdip.experiment.loop import (
+    SUCCESS_TOL,
+    ExperimentLog,
+    run_experiment,
+    transition_metrics,
+)
 from rdip.feedback.controller import TransitionController
-from rdip.feedback.hold import design_hold
+from rdip.feedback.hold import HoldDesign, design_hold
 from rdip.feedback.schedule import Schedule, build_schedule
-from rdip.feedback.tracking import Q_TRACK, R_TRACK, TrackingDesign, design_tracking
-from rdip.feedforward.batch import BatchItem, solve_transitions, write_items
+from rdip.feedback.tracking import TrackingDesign, design_tracking
+from rdip.feedforward.batch import BatchItem, solve_transitions
 from rdip.feedforward.catalogue import Catalogue
 from rdip.feedforward.pipeline import SolverSettings
 from rdip.rig.kinds import make_plant
@@ -44,6 +35,10 @@ from rdip.rig.plant import PlantProfile, perturbed_params
 
 @dataclass(frozen=True)
 class RunResult:
+    """Everything of one run in memory. `holds[name]`: the hold LQR design at every equilibrium
+    (the schedule's holds run these gains); `showcase`: the transition the single-transition
+    figures show (`Catalogue.showcase`)."""
+
     params: Params
     plant_params: Params
     profile: PlantProfile
@@ -54,7 +49,17 @@ class RunResult:
     log: ExperimentLog
     metrics: list[dict]
     timings: dict
+    holds: dict[str, HoldDesign]
+    showcase: int
     plant_kind: str = "builtin"
+
+    @property
+    def tour_duration_s(self) -> float:
+        return self.schedule.duration
+
+    @property
+    def n_succeeded(self) -> int:
+        return sum(bool(m["success"]) for m in self.metrics)
 
     @property
     def success(self) -> bool:
@@ -91,9 +96,10 @@ def run_tour(
     timings["feedforward_s"] = time.perf_counter() - t0
     trajs = {it.stored.number: it.stored.knots for it in items}
     t1 = time.perf_counter()
+    holds = {ep.name: design_hold(ep, params) for ep in equilibria(2)}
     jobs = []
     for tr in catalogue:
-        hd = design_hold(tr.end, params)
+        hd = holds[tr.end.name]
         jobs.append((trajs[tr.number], params, hd.P_c, hd.P_d, continuous_gains))
     if continuous_gains and workers > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -110,7 +116,7 @@ def run_tour(
     )
     timings["gain_design_s"] = time.perf_counter() - t1
     progress(
-        f"designed hold LQR at 4 equilibria, TVLQR gains (discrete"
+        f"designed hold LQR at {len(holds)} equilibria, TVLQR gains (discrete"
         f"{' and continuous' if continuous_gains else ''}) and Kalman tables for "
         f"{len(catalogue)} transitions in {timings['gain_design_s']:.2f} s"
     )
@@ -129,20 +135,22 @@ def run_tour(
 
     log = run_experiment(schedule, plant, controller, profile, tick)
     timings["experiment_s"] = time.perf_counter() - t3
-    timings["real_time_factor"] = schedule.n_steps * schedule.dt / timings["experiment_s"]
+    timings["real_time_factor"] = schedule.duration / timings["experiment_s"]
     metrics = transition_metrics(log, schedule)
     return RunResult(
-        params,
-        plant_params,
-        profile,
-        seed,
-        items,
-        schedule,
-        designs,
-        log,
-        metrics,
-        timings,
-        plant_kind,
+        params=params,
+        plant_params=plant_params,
+        profile=profile,
+        seed=seed,
+        items=items,
+        schedule=schedule,
+        designs=designs,
+        log=log,
+        metrics=metrics,
+        timings=timings,
+        holds=holds,
+        showcase=catalogue.showcase().number,
+        plant_kind=plant_kind,
     )
 
 
@@ -177,10 +185,13 @@ def summary_dict(res: RunResult) -> dict:
         "params_hash": res.params.content_hash(),
         "plant_params_hash": res.plant_params.content_hash(),
         "rdip_version": __version__,
-        "success_rule": "over the last second of each 5 s cycle |alpha - alpha_target| and "
-        "|beta - beta_target| (mod 2 pi) < 0.05 rad, and no fault",
+        "success_rule": f"over the last second of each {res.schedule.cycle:g} s cycle "
+        f"|alpha - alpha_target| and |beta - beta_target| (mod 2 pi) < {SUCCESS_TOL:g} rad, "
+        "and no fault",
         "timings": res.timings,
         "transitions": res.metrics,
+        "showcase_transition": res.showcase,
+        "tour_duration_s": res.tour_duration_s,
     }
 
 
@@ -200,8 +211,8 @@ def summary_text(res: RunResult) -> str:
         for m in res.metrics
     ]
     head = (
-        f"65 s tour, plant {res.plant_kind}, profile '{res.profile.name}', seed {res.seed}: "
-        f"{sum(m['success'] for m in res.metrics)}/{len(res.metrics)} transitions succeeded"
+        f"{res.tour_duration_s:g} s tour, plant {res.plant_kind}, profile '{res.profile.name}', "
+        f"seed {res.seed}: {res.n_succeeded}/{len(res.metrics)} transitions succeeded"
         + (f"; FAULT: {res.log.fault_reason}" if res.log.fault_reason else "")
     )
     table = format_table(
@@ -240,86 +251,27 @@ def summary_text(res: RunResult) -> str:
     )
     t = res.timings
     tail = (
-        f"experiment: {t['experiment_s']:.1f} s for 65 s simulated "
+        f"experiment: {t['experiment_s']:.1f} s for {res.tour_duration_s:g} s simulated "
         f"({t['real_time_factor']:.1f}x real time); gain design {t['gain_design_s']:.2f} s"
     )
     return f"{head}\n{table}\n{tail}"
 
 
-def _csv(header: str, cols: list[np.ndarray], fmt: str = "%.17g") -> str:
-    buf = io.StringIO()
-    np.savetxt(buf, np.column_stack(cols), fmt=fmt, delimiter=",", header=header, comments="")
-    return buf.getvalue()
-
-
 def write_run(out: Path, res: RunResult) -> None:
-    """Write the whole run folder atomically (complete or absent)."""
+    """Write the whole run folder atomically (complete or absent); layout: rdip.experiment.runfolder."""
+    from rdip.experiment.runfolder_write import write_run_folder
     from rdip.viz.experiment import figure_experiment, figure_gains
-    from rdip.viz.feedforward import save_figure
 
-    kheader = "t," + ",".join(f"K{i}" for i in range(1, 8))
-    with staged_directory(out) as stage:
-        write_items(stage, res.items)
-        for number, d in res.designs.items():
-            atomic_write_text(
-                stage / f"transition_{number:02d}_gains.csv", _csv(kheader, [d.t[:-1], d.K_d])
-            )
-            meta = {
-                "transition": number,
-                "sign_convention": "u = u* - K (x - x*)",
-                "state_order": list(STATE_NAMES),
-                "source": "discrete-time Riccati recursion on the exact 1 kHz ZOH "
-                "discretisation; row k applies over [t_k, t_k + 1 ms)",
-                "Q": np.diag(Q_TRACK).tolist(),
-                "R": R_TRACK.ravel().tolist(),
-                "H": "discrete hold-LQR Riccati matrix at the target equilibrium",
-                "dt_s": d.dt,
-                "spikes": d.spikes(),
-            }
-            atomic_write_text(
-                stage / f"transition_{number:02d}_gains.json", json.dumps(meta, indent=1) + "\n"
-            )
-            if d.K_c is not None:
-                atomic_write_text(
-                    stage / f"transition_{number:02d}_gains_continuous.csv",
-                    _csv(kheader, [d.t, d.K_c]),
-                )
-        res.params.to_toml(stage / "params.toml", {"role": "controller model"})
-        res.plant_params.to_toml(
-            stage / "plant_params.toml",
-            {"role": "simulated rig", "profile": res.profile.name, "seed": res.seed},
-        )
-        log = res.log
-        names = STATE_NAMES
-        header = ",".join(
-            ["t", "mode", "transition", "theta_meas", "alpha_meas", "beta_meas"]
-            + [f"{n}_est" for n in names]
-            + [f"{n}_ref" for n in names]
-            + [f"{n}_true" for n in names]
-            + ["u", "u_actual"]
-        )
-        cols = [
-            log.t,
-            log.mode,
-            log.transition,
-            log.y,
-            log.x_est,
-            log.x_ref,
-            log.x_true,
-            log.u,
-            log.u_actual,
-        ]
-        atomic_write_text(stage / "experiment.csv", _csv(header, cols, "%.10g"))
-        atomic_write_text(stage / "modes.json", json.dumps({"mode": list(MODES)}) + "\n")
-        atomic_write_text(stage / "summary.json", json.dumps(summary_dict(res), indent=1) + "\n")
-        atomic_write_text(stage / "summary.txt", summary_text(res) + "\n")
-        title = (
-            f"65 s tour on the simulated rig ({res.plant_kind}), profile '{res.profile.name}' "
-            f"(seed {res.seed}): {sum(m['success'] for m in res.metrics)}/12 succeeded"
-        )
-        save_figure(figure_experiment(log, res.schedule, title), stage / "figure11_tour.png")
-        number = 11 if 11 in res.designs else next(iter(res.designs))
-        save_figure(figure_gains(res.designs[number], number), stage / "figure10_gains.png")
-        from rdip.experiment.report import write_report
-
-        write_report(stage, stage / "report.html")
+    title = (
+        f"{res.tour_duration_s:g} s tour on the simulated rig ({res.plant_kind}), profile "
+        f"'{res.profile.name}' (seed {res.seed}): {res.n_succeeded}/{len(res.metrics)} succeeded"
+    )
+    number = res.showcase if res.showcase in res.designs else next(iter(res.designs))
+    write_run_folder(
+        out,
+        res,
+        summary_dict(res),
+        summary_text(res),
+        tour_figure=figure_experiment(res.log, res.schedule, title),
+        gains_figure=figure_gains(res.designs[number], number),
+    )

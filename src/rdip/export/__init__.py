@@ -2,8 +2,8 @@
 rate (x*, u*, K(t) per transition, the hold LQR gain of each equilibrium, the schedule, the
 limits, the sign convention `u = u* - K (x - x*)` and the parameter hash).
 
-One module per format, each with `write(tables, out)`; `runfolder` reads the run folder once
-into `RunTables`. Every output is complete or absent: single files go through an atomic rename,
+One module per format, each with `write(tables, out)`; `tables.load_run_folder` reads the run
+folder once (through rdip.experiment.runfolder, the owner of its layout) into `RunTables`. Every output is complete or absent: single files go through an atomic rename,
 folders (csv, c) are staged and renamed into place (`rdip.export._folder`). docs/deployment.md
 shows how to use the MATLAB file and the C tables.
 

@@ -3,7 +3,7 @@
 transition_KK.csv   k,t,theta,alpha,beta,theta_dot,alpha_dot,beta_dot,int_theta,u,K1..K7
                     one row per control step k = 0..n-1 (t = k dt); u = u*, K = K_k
 transitions.csv     flight order: order,number,start,end,start_s,T,n_steps,theta_max,
-                    theta_dot_max,u_max,cost, the end state x_end (7 columns)
+                    theta_dot_max,u_max,energy, the end state x_end (7 columns)
 hold_gains.csv      ep,label,K1..K7 (discrete 1 kHz, what the controller runs),
                     Kc1..Kc7 (continuous LQR, for comparison)
 schedule.csv        every phase of the tour: kind,transition,ep,start_s,duration_s,n_steps,
@@ -54,14 +54,14 @@ def transitions_csv(tables: RunTables) -> str:
         "theta_max",
         "theta_dot_max",
         "u_max",
-        "cost",
+        "energy",
     ] + [f"{n}_end" for n in STATE_NAMES]
     lines = [",".join(head)]
     for i, tr in enumerate(tables.transitions):
         lim = tr.limits
         row = [str(i + 1), str(tr.number), tr.start, tr.end, _g(tr.start_s), _g(tr.T)]
         row += [str(tr.n_steps), _g(lim["theta_max"]), _g(lim["theta_dot_max"]), _g(lim["u_max"])]
-        row += [_g(tr.cost)] + [_g(v) for v in tr.x_end]
+        row += [_g(tr.energy)] + [_g(v) for v in tr.x_end]
         lines.append(",".join(row))
     return "\n".join(lines) + "\n"
 

@@ -1,10 +1,10 @@
 """Read a finished run folder (written by `rdip run --out DIR`) into the tables a real-time
 controller runs; every export format writes these same tables.
 
-Sources: `params.toml` (the controller's model; the hold LQR gains are recomputed from it with
-`rdip.feedback.hold.design_hold`), `transition_KK.csv` + `.json` (feedforward x*, u*),
-`transition_KK_gains.csv` + `.json` (discrete 1 kHz TVLQR gains) and `summary.json` (flight
-order and start times).
+Sources, read through rdip.experiment.runfolder (which owns the layout): the controller's
+parameters, each transition's feedforward x*, u* and discrete 1 kHz TVLQR gains, the hold LQR
+gains the run designed and ran (a folder of an older rdip without them is refused: re-run), and
+the summary (flight order and start times).
 
 Sampling (what the controller of `rdip.feedback.controller` does): transition step k = 0..n-1 runs over
 [t_k, t_k + dt), t_k = k dt, with x*_k, u*_k from the trajectory CSV row k and K_k from the gains
@@ -16,29 +16,23 @@ target's hold gain. The law is `u = u* - K (x - x*)` with the alpha and beta err
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from rdip import __version__
-from rdip.core.equilibria import Equilibrium, equilibria, equilibrium_by_name
-from rdip.core.errors import RdipError
+from rdip.core.equilibria import equilibrium_by_name
 from rdip.core.hardware import SAMPLE_PERIOD
 from rdip.core.model import STATE_NAMES, STATE_UNITS
 from rdip.core.params import Params
-from rdip.feedback.hold import Q_HOLD, R_HOLD, design_hold
-from rdip.feedforward.files import TrajectoryFileError, read_numeric_csv, read_trajectory
+from rdip.experiment import runfolder as rf
+from rdip.experiment.runfolder import GAINS_HEADER, SIGN_CONVENTION, RunFolderError
 
-SIGN_CONVENTION = "u = u* - K (x - x*)"
+__all__ = ["GAINS_HEADER", "SIGN_CONVENTION", "RunFolderError", "RunTables", "load_run_folder"]
+
 EXPORT_FORMAT = "rdip-export"
 EXPORT_FORMAT_VERSION = 1
-GAINS_HEADER = "t," + ",".join(f"K{i}" for i in range(1, 8))
-
-
-class RunFolderError(RdipError):
-    """A run folder is missing a file, or its files disagree with each other."""
 
 
 @dataclass(frozen=True)
@@ -47,7 +41,8 @@ class TransitionTable:
     `STATE_NAMES` order; u_ref: (n,) [rad/s^2]; K: (n, 7).
     x_start, x_end: (7,) the exact boundary states of the catalogue (the CSV's first and last
     rows equal them to the solver's boundary tolerance). `limits`: theta_max [rad],
-    theta_dot_max [rad/s], u_max [rad/s^2] (+ optional alpha/beta bounds, None when unset)."""
+    theta_dot_max [rad/s], u_max [rad/s^2] (+ optional alpha/beta bounds, None when unset);
+    `energy` the feedforward's integral of u^2 dt [rad^2/s^3]."""
 
     number: int
     start: str
@@ -61,7 +56,7 @@ class TransitionTable:
     x_end: np.ndarray
     x_start: np.ndarray
     limits: dict
-    cost: float
+    energy: float
 
     @property
     def n_steps(self) -> int:
@@ -70,14 +65,17 @@ class TransitionTable:
 
 @dataclass(frozen=True)
 class HoldTable:
-    """LQ hold at one equilibrium: K_d (7,) discrete 1 kHz gain (what the controller runs), K_c
-    (7,) the continuous LQR gain; x_ep (7,) the equilibrium with wrapped angles."""
+    """LQ hold at one equilibrium as the run stored it: K_d (7,) discrete 1 kHz gain (what the
+    controller runs), K_c (7,) the continuous LQR gain; x_ep (7,) the equilibrium with wrapped
+    angles; Q (7, 7), R (1, 1) the weights."""
 
     name: str
     label: str
     x_ep: np.ndarray
     K_d: np.ndarray
     K_c: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -146,71 +144,32 @@ class RunTables:
             "order": self.order,
             "tracking_Q_diag": np.diag(self.tracking_Q).tolist(),
             "tracking_R": self.tracking_R.ravel().tolist(),
-            "hold_Q_diag": np.diag(Q_HOLD).tolist(),
-            "hold_R": R_HOLD.ravel().tolist(),
+            "hold_Q_diag": np.diag(self.holds[0].Q).tolist(),
+            "hold_R": self.holds[0].R.ravel().tolist(),
         }
-
-
-def _read_json(path: Path) -> dict:
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise RunFolderError(f"{path}: missing (is this a folder written by `rdip run`?)") from None
-    except json.JSONDecodeError as e:
-        raise RunFolderError(f"{path}: not valid JSON ({e})") from None
-
-
-def _read_gains(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    header, data = read_numeric_csv(path, RunFolderError)
-    if header != GAINS_HEADER or data.shape[1] != 8:
-        raise RunFolderError(f"{path}: header must be '{GAINS_HEADER}'")
-    if not np.all(np.isfinite(data)):
-        raise RunFolderError(f"{path}: contains NaN or inf")
-    return data[:, 0], data[:, 1:]
 
 
 def load_run_folder(run_dir: Path) -> RunTables:
     """Read and cross-check a run folder; raises RunFolderError (an RdipError) on any gap."""
-    run_dir = Path(run_dir)
-    if not run_dir.is_dir():
-        raise RunFolderError(f"{run_dir}: no such run folder")
-    if not (run_dir / "params.toml").exists():
-        raise RunFolderError(f"{run_dir / 'params.toml'}: missing (not a run folder?)")
-    params = Params.from_toml(run_dir / "params.toml")
-    summary = _read_json(run_dir / "summary.json")
-    phash = params.content_hash()
-    if summary.get("params_hash") not in (None, phash):
-        raise RunFolderError(
-            f"{run_dir}: summary.json was written for parameters {summary['params_hash']} but "
-            f"params.toml has {phash}"
-        )
-    entries = summary.get("transitions") or []
-    if not entries:
-        raise RunFolderError(f"{run_dir / 'summary.json'}: lists no transitions")
+    run = rf.open_run(Path(run_dir))
+    params = run.params
     transitions = []
     tracking_Q = tracking_R = None
-    for m in entries:
+    dt = SAMPLE_PERIOD
+    for m in run.summary["transitions"]:
         number = int(m["number"])
-        csv_path = run_dir / f"transition_{number:02d}.csv"
-        try:
-            stored = read_trajectory(csv_path, params)
-        except TrajectoryFileError as e:
-            raise RunFolderError(str(e)) from None
-        gpath = run_dir / f"transition_{number:02d}_gains.csv"
-        tk, K = _read_gains(gpath)
-        gmeta = _read_json(gpath.with_suffix(".json"))
-        if gmeta.get("sign_convention") != SIGN_CONVENTION:
-            raise RunFolderError(
-                f"{gpath.with_suffix('.json')}: sign convention {gmeta.get('sign_convention')!r}, "
-                f"expected {SIGN_CONVENTION!r}"
-            )
-        dt = float(gmeta.get("dt_s", SAMPLE_PERIOD))
+        stored = rf.read_trajectory(run.path, number, params)
+        gains = rf.read_gains(run.path, number)
+        gpath = run.path / rf.gains_name(number)
+        tk, K = gains.t, gains.K
+        dt = float(gains.meta.get("dt_s", SAMPLE_PERIOD))
         s = stored.sampled
         n = K.shape[0]
         if s.t.size != n + 1 or np.max(np.abs(s.t[:n] - tk)) > 1e-9:
             raise RunFolderError(
                 f"{gpath}: {n} gain rows do not match the {s.t.size} samples of "
-                f"{csv_path.name} (expected one gain row per control step, T / dt = n)"
+                f"{rf.trajectory_name(number)} (expected one gain row per control step, "
+                "T / dt = n)"
             )
         if np.max(np.abs(np.diff(tk) - dt)) > 1e-9:
             raise RunFolderError(f"{gpath}: times are not spaced by dt = {dt} s")
@@ -229,18 +188,18 @@ def load_run_folder(run_dir: Path) -> RunTables:
                 x_end=np.array(tr["xT"], dtype=float),
                 x_start=np.array(tr["x0"], dtype=float),
                 limits=dict(tr["limits"]),
-                cost=stored.cost,
+                energy=stored.energy,
             )
         )
-        tracking_Q = np.diag(gmeta.get("Q", [np.nan] * 7))
-        tracking_R = np.atleast_2d(gmeta.get("R", [np.nan]))
-    holds = tuple(_hold_table(ep, params, dt) for ep in equilibria(2))
-    phases = _phases(transitions, dt)
+        tracking_Q = np.diag(gains.meta.get("Q", [np.nan] * 7))
+        tracking_R = np.atleast_2d(gains.meta.get("R", [np.nan]))
+    holds = tuple(_hold_table(h, dt, run.path) for h in rf.read_holds(run.path, params))
+    phases = _phases(transitions, run.tour_duration_s, dt)
     return RunTables(
-        run_dir,
+        run.path,
         params,
-        phash,
-        str(summary.get("rdip_version", "unknown")),
+        params.content_hash(),
+        run.rdip_version,
         dt,
         tuple(transitions),
         holds,
@@ -250,18 +209,18 @@ def load_run_folder(run_dir: Path) -> RunTables:
     )
 
 
-def _hold_table(ep: Equilibrium, params: Params, dt: float) -> HoldTable:
-    d = design_hold(ep, params, dt=dt)
-    return HoldTable(ep.name, ep.label, ep.state.copy(), d.K_d[0].copy(), d.K_c[0].copy())
+def _hold_table(h: rf.StoredHold, dt: float, run_dir: Path) -> HoldTable:
+    if abs(h.dt - dt) > 1e-12:
+        raise RunFolderError(
+            f"{run_dir / rf.HOLDS}: {h.name} designed for dt = {h.dt} s, the gains run at {dt} s"
+        )
+    return HoldTable(h.name, h.label, h.x_ep.copy(), h.K_d.copy(), h.K_c.copy(), h.Q, h.R)
 
 
-def _phases(trs: list[TransitionTable], dt: float) -> tuple[PhaseEntry, ...]:
-    """hold, transition, hold, ... as `rdip.feedback.schedule.build_schedule` lays them out: the first
-    hold at the first transition's start state, each later hold at the previous end state, the
-    tour ending one cycle after the last transition started."""
-    starts = [tr.start_s for tr in trs]
-    cycle = starts[1] - starts[0] if len(starts) > 1 else starts[0]
-    end_s = starts[-1] + cycle
+def _phases(trs: list[TransitionTable], end_s: float, dt: float) -> tuple[PhaseEntry, ...]:
+    """hold, transition, hold, ... as `rdip.feedback.schedule.build_schedule` lays them out: the
+    first hold at the first transition's start state, each later hold at the previous end state,
+    the last one until the tour's end `end_s` [s]."""
     phases = []
     t = 0.0
     first = trs[0]

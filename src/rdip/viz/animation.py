@@ -1,7 +1,7 @@
 """An animation of a run folder: which frames, drawn by whom, written to .gif or .mp4.
 
-Frames sample the true angles (theta_true, alpha_true, beta_true of experiment.csv) at `fps`
-frames per second of simulated time (times `speed`). A transition's window runs from `before`
+Frames sample the true angles (theta_true, alpha_true, beta_true of the run's experiment log,
+read through rdip.experiment.runfolder) at `fps` frames per second of simulated time (times `speed`). A transition's window runs from `before`
 seconds ahead of its start to `after` seconds past its end, so the first frame shows the
 equilibrium it leaves and the last the one it reaches.
 
@@ -28,29 +28,32 @@ FORMATS = (".gif", ".mp4")
 @dataclass(frozen=True)
 class RunAngles:
     """t (K,) [s]; transition (K,) active transition number (0 in holds); angles (K, 3) true
-    (theta, alpha, beta) [rad]; params the simulated rig's parameters (plant_params.toml)."""
+    (theta, alpha, beta) [rad]; params the simulated rig's parameters (Params() when the folder
+    has none); showcase: the transition the run's single-transition figures show (from its
+    summary; else the first transition flown; None when none is)."""
 
     t: np.ndarray
     transition: np.ndarray
     angles: np.ndarray
     params: Params
+    showcase: int | None = None
 
 
 def load_run(run_dir: str | Path) -> RunAngles:
+    from rdip.experiment import runfolder as rf
+
     run_dir = Path(run_dir)
-    csv = run_dir / "experiment.csv"
-    if not csv.is_file():
-        raise RdipError(f"{run_dir}: no experiment.csv (is it a run folder written by `rdip run`?)")
-    header = csv.open().readline().strip().split(",")
-    want = ["t", "transition", "theta_true", "alpha_true", "beta_true"]
-    missing = [c for c in want if c not in header]
-    if missing:
-        raise RdipError(f"{csv}: missing column(s) {', '.join(missing)}")
-    cols = [header.index(c) for c in want]
-    data = np.loadtxt(csv, delimiter=",", skiprows=1, usecols=cols, ndmin=2)
-    pfile = run_dir / "plant_params.toml"
-    params = Params.from_toml(pfile) if pfile.is_file() else Params()
-    return RunAngles(data[:, 0], data[:, 1].astype(int), data[:, 2:5], params)
+    names = ("t", "transition", "theta_true", "alpha_true", "beta_true")
+    c = rf.read_experiment_columns(run_dir, names)
+    params = rf.read_plant_params(run_dir) or Params()
+    transition = c["transition"].astype(int)
+    try:
+        showcase = rf.open_run(run_dir).showcase_transition
+    except rf.RunFolderError:  # no (readable) summary: the first transition flown
+        flown = transition[transition != 0]
+        showcase = int(flown[0]) if flown.size else None
+    angles = np.column_stack([c["theta_true"], c["alpha_true"], c["beta_true"]])
+    return RunAngles(c["t"], transition, angles, params, showcase)
 
 
 def window(

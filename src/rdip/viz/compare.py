@@ -1,4 +1,4 @@
-"""The 65 s tour flown on both plants, and how far their trajectories drift apart.
+"""The tour flown on both plants, and how far their trajectories drift apart.
 
 Both plants get the same perturbed parameters (the profile's mismatch drawn from the same seed,
 exactly as `rdip.experiment.tour.run_tour` draws them), the same schedule and a fresh controller each;
@@ -34,10 +34,12 @@ class TourComparison:
     diff: np.ndarray
     first_exceed: dict[float, float | None]
 
-    def per_transition(self, schedule: Schedule, cycle: float = 5.0) -> list[dict]:
-        """Per transition cycle (start to start + 5 s): max |difference| of each state."""
+    def per_transition(self, schedule: Schedule, cycle: float | None = None) -> list[dict]:
+        """Per transition cycle (start to start + `cycle` [s], default `schedule.cycle`): max
+        |difference| of each state."""
         rows = []
         dt = schedule.dt
+        cycle = schedule.cycle if cycle is None else cycle
         for ph in schedule.phases:
             if ph.kind != "transition":
                 continue

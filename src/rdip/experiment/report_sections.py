@@ -1,0 +1,196 @@
+"""The sections of `report.html` (rdip.experiment.report): each a function of the run folder's
+data (already read by rdip.experiment.runfolder) returning HTML."""
+
+from __future__ import annotations
+
+import json
+import platform
+
+from rdip import __version__
+from rdip.core.params import Params
+from rdip.experiment import report_html as H
+
+
+def transition_table(summary: dict, sidecars: dict[int, dict]) -> str:
+    rows = []
+    for m in summary["transitions"]:
+        s = sidecars.get(m["number"], {})
+        tr = s.get("transition", {})
+        use = s.get("verification", {}).get("limit_use_percent", {})
+        T = tr.get("T", m["duration_s"])
+        rows.append(
+            [
+                m["number"],
+                f"{tr.get('start', '?')} → {tr.get('end', '?')}",
+                f"{m['start_s']:.3f}",
+                f"{T:.3f}",
+                H.num(s.get("catalogue_T"), ".3f"),
+                H.num(s.get("energy"), ".2f"),
+                f"{s.get('transcription', '-')} / {s.get('n_segments', '-')}",
+                H.num(use.get("theta"), ".1f"),
+                H.num(use.get("theta_dot"), ".1f"),
+                H.num(use.get("u"), ".1f"),
+                f"{m['max_abs_alpha_error_rad']:.3f}",
+                f"{m['max_abs_beta_error_rad']:.3f}",
+                f"{m['last_second_max_error_rad']:.4f}",
+                f"{m['peak_abs_theta_rad']:.3f}",
+                f"{m['peak_abs_u']:.1f}",
+                H.ok_cell(m["success"]),
+            ]
+        )
+    head = [
+        "#",
+        "from → to",
+        "start [s]",
+        "T [s]",
+        "T catalogue [s]",
+        "J = ∫u² dt [rad²/s³]",
+        "transcription / N",
+        "|θ| use [%]",
+        "|θ̇| use [%]",
+        "|u| use [%]",
+        "max |α−α*| [rad]",
+        "max |β−β*| [rad]",
+        "last-1 s error [rad]",
+        "peak |θ| [rad]",
+        "peak |u| [rad/s²]",
+        "success",
+    ]
+    note = (
+        '<p class="note">Limit use: peak of the feedforward over its limit. Tracking errors: '
+        "simulated rig (true state) against the reference during the transition. Success rule: "
+        f"{H.esc(summary.get('success_rule', '-'))}.</p>"
+    )
+    return H.table(head, rows, left=(1, 6), tid="transitions") + note
+
+
+def gains_table(summary: dict) -> str:
+    rows = [
+        [
+            g["number"],
+            f"{g['max_abs_K_d']:.0f}",
+            f"{g['t_max_abs_K_d']:.3f}",
+            f"{g['max_eig_P_d']:.3g}",
+            H.percent(g.get("discrete_vs_continuous_median_rel"), ".2f"),
+            H.percent(g.get("discrete_vs_continuous_max_rel"), ".1f"),
+        ]
+        for g in summary.get("gains", [])
+    ]
+    head = ["#", "max |K_d|", "at t [s]", "max eig P_d", "K_d vs K_c median [%]", "max [%]"]
+    return H.table(head, rows, tid="gains")
+
+
+def params_table(params: Params, plant: Params | None) -> str:
+    rows = []
+    for name, unit, doc in Params.fields():
+        v = getattr(params, name)
+        row = [name, f"{v:.6g}", unit]
+        if plant is not None:
+            pv = getattr(plant, name)
+            rel = f"{100 * (pv / v - 1):+.2f}" if v else "-"
+            row += [f"{pv:.6g}", rel]
+        rows.append([*row, doc])
+    head = ["field", "controller model", "unit"]
+    if plant is not None:
+        head += ["simulated rig", "rig vs model [%]"]
+    return H.table([*head, "meaning"], rows, left=(0, 2, len(head)), tid="parameters")
+
+
+def montecarlo_section(mc: dict | None, png: bytes | None) -> str:
+    """The robustness study of montecarlo.json; `png` its figure (drawn here when None)."""
+    if mc is None:
+        return (
+            '<p class="note" id="robustness-absent">No robustness study in this folder '
+            "(<code>rdip montecarlo --out DIR</code> with DIR the run folder adds one and "
+            "rebuilds this page).</p>"
+        )
+    levels = mc["levels_percent"]
+    numbers = mc["transitions"]
+    rows = [
+        [f"±{p:g} %"] + [f"{100 * r:.0f}" for r in mc["success_rate"][i]]
+        for i, p in enumerate(levels)
+    ]
+    rates = H.table(["perturbation"] + [str(n) for n in numbers], rows, tid="montecarlo")
+    below = mc.get("first_level_below_95_percent")
+    verdict = (
+        f"first level where a transition drops below 95 %: ±{below:g} %"
+        if below is not None
+        else "no transition dropped below 95 % at the levels tried"
+    )
+    if png is None:
+        import numpy as np
+
+        from rdip.viz.experiment import figure_montecarlo
+
+        png = H.fig_png(figure_montecarlo(levels, np.asarray(mc["success_rate"])))
+    text = (
+        f"<p>{mc['trials']} seeded tours per level (seed {mc.get('seed', '-')}), every physical "
+        "parameter of the simulated rig drawn uniformly within ±P % of nominal; the controller "
+        f"is designed once for the nominal model (parameters {H.esc(mc.get('params_hash', '-'))}). "
+        f"Success rate [%] per transition; {H.esc(verdict)}.</p>"
+    )
+    return text + rates + H.figure("figure-montecarlo", png, "Success rate per transition")
+
+
+def provenance(summary: dict, sidecars: dict[int, dict], gains_meta: dict | None) -> str:
+    import casadi
+    import matplotlib
+    import numpy as np
+    import scipy
+
+    t = summary.get("timings", {})
+    facts = [
+        ["rdip version of the run", summary.get("rdip_version", "-")],
+        ["rdip version of this report", __version__],
+        ["parameter hash (controller model)", summary.get("params_hash", "-")],
+        ["parameter hash (simulated rig)", summary.get("plant_params_hash", "-")],
+        ["plant profile", json.dumps(summary.get("profile", {}))],
+        ["seed of the rig's mismatch", summary.get("seed", "-")],
+        ["fault", summary.get("fault") or "none"],
+        [
+            "timings",
+            ", ".join(f"{k} {v:.2f}" for k, v in t.items() if isinstance(v, int | float)) or "-",
+        ],
+        ["TVLQR gains", (gains_meta or {}).get("source", "-")],
+        [
+            "report built with",
+            f"Python {platform.python_version()}, NumPy {np.__version__}, SciPy "
+            f"{scipy.__version__}, Matplotlib {matplotlib.__version__}, CasADi "
+            f"{casadi.__version__}",
+        ],
+    ]
+    rows = []
+    for n in sorted(sidecars):
+        s = sidecars[n]
+        sol = s.get("solver", {})
+        rows.append(
+            [
+                n,
+                f"{sol.get('name', '-')} {sol.get('version', '(version not recorded)')}",
+                sol.get("linear_solver", "-"),
+                sol.get("via", "-"),
+                sol.get("status", "-"),
+                sol.get("iterations", "-"),
+                H.num(sol.get("solve_time_s"), ".3f"),
+                s.get("rdip_version", "-"),
+                s.get("params", {}).get("hash", "-"),
+                s.get("cache_key", "-"),
+            ]
+        )
+    head = [
+        "#",
+        "NLP solver",
+        "linear solver",
+        "via",
+        "status",
+        "iterations",
+        "final solve [s]",
+        "rdip",
+        "parameter hash",
+        "cache key",
+    ]
+    return (
+        H.table(["item", "value"], facts, left=(0, 1), tid="provenance")
+        + "<p>Feedforward solves (from the trajectory sidecars):</p>"
+        + H.table(head, rows, left=(1, 2, 3, 4), tid="solvers")
+    )

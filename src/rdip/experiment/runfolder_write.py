@@ -1,0 +1,179 @@
+"""The writers of the run folder (its layout and readers: rdip.experiment.runfolder, whose
+names every file here is written under).
+
+`write_run_folder`: everything `rdip run --out DIR` records, staged and renamed into place
+(complete or absent), report.html last, built from the staged files. `write_montecarlo`: a
+robustness study, into its own folder or beside a run's files.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from rdip.core.equilibria import equilibria
+from rdip.core.fileio import atomic_write_text, staged_directory
+from rdip.core.model import STATE_NAMES
+from rdip.core.params import Params
+from rdip.experiment import runfolder as rf
+
+if TYPE_CHECKING:
+    from rdip.experiment.montecarlo import MonteCarloStudy, TrialResult
+    from rdip.experiment.tour import RunResult
+
+
+def _csv(header: str, cols: list[np.ndarray], fmt: str = "%.17g") -> str:
+    buf = io.StringIO()
+    np.savetxt(buf, np.column_stack(cols), fmt=fmt, delimiter=",", header=header, comments="")
+    return buf.getvalue()
+
+
+def _json(doc) -> str:
+    return json.dumps(doc, indent=1) + "\n"
+
+
+def hold_records(res: RunResult) -> list[dict]:
+    """holds.json's entries: every equilibrium, K_d from the schedule's hold phase where the tour
+    holds there (what the controller ran), K_c from the run's hold design (`res.holds`, made
+    with the weights Q_HOLD, R_HOLD that `build_schedule` uses too)."""
+    from rdip.feedback.hold import Q_HOLD, R_HOLD
+
+    ran = {ph.equilibrium.name: ph.K[0] for ph in res.schedule.phases if ph.kind == "hold"}
+    out = []
+    for ep in equilibria(2):
+        d = res.holds[ep.name]
+        out.append(
+            {
+                "name": ep.name,
+                "label": ep.label,
+                "index": ep.index,
+                "in_schedule": ep.name in ran,
+                "x_ep": ep.state.tolist(),
+                "K_d": np.asarray(ran.get(ep.name, d.K_d[0]), dtype=float).tolist(),
+                "K_c": d.K_c[0].tolist(),
+                "Q": Q_HOLD.tolist(),
+                "R": R_HOLD.tolist(),
+                "dt_s": d.dt,
+            }
+        )
+    return out
+
+
+def _gains_meta(number: int, d) -> dict:
+    from rdip.feedback.tracking import Q_TRACK, R_TRACK
+
+    return {
+        "transition": number,
+        "sign_convention": rf.SIGN_CONVENTION,
+        "state_order": list(STATE_NAMES),
+        "source": "discrete-time Riccati recursion on the exact 1 kHz ZOH "
+        "discretisation; row k applies over [t_k, t_k + 1 ms)",
+        "Q": np.diag(Q_TRACK).tolist(),
+        "R": R_TRACK.ravel().tolist(),
+        "H": "discrete hold-LQR Riccati matrix at the target equilibrium",
+        "dt_s": d.dt,
+        "spikes": d.spikes(),
+    }
+
+
+def write_run_folder(
+    out: Path, res: RunResult, summary: dict, summary_text: str, tour_figure, gains_figure
+) -> None:
+    """Write the whole run folder atomically (complete or absent), report.html last (built from
+    the staged files). `summary` / `summary_text`: summary.json / summary.txt; the figures are
+    Matplotlib figures of Figure 11 (the tour) and Figure 10 (the showcase's gains)."""
+    from rdip.experiment.loop import MODES
+    from rdip.experiment.report import write_report
+    from rdip.feedforward.batch import write_items
+    from rdip.viz.feedforward import save_figure
+
+    with staged_directory(Path(out)) as stage:
+        write_items(stage, res.items)
+        for number, d in res.designs.items():
+            atomic_write_text(
+                stage / rf.gains_name(number), _csv(rf.GAINS_HEADER, [d.t[:-1], d.K_d])
+            )
+            atomic_write_text(stage / rf.gains_sidecar_name(number), _json(_gains_meta(number, d)))
+            if d.K_c is not None:
+                text = _csv(rf.GAINS_HEADER, [d.t, d.K_c])
+                atomic_write_text(stage / rf.gains_continuous_name(number), text)
+        holds = {
+            "format": rf.HOLDS_FORMAT,
+            "format_version": rf.HOLDS_FORMAT_VERSION,
+            "sign_convention": rf.HOLD_SIGN_CONVENTION,
+            "state_order": list(STATE_NAMES),
+            "params_hash": res.params.content_hash(),
+            "holds": hold_records(res),
+        }
+        atomic_write_text(stage / rf.HOLDS, _json(holds))
+        res.params.to_toml(stage / rf.PARAMS, {"role": "controller model"})
+        res.plant_params.to_toml(
+            stage / rf.PLANT_PARAMS,
+            {"role": "simulated rig", "profile": res.profile.name, "seed": res.seed},
+        )
+        log = res.log
+        cols = [log.t, log.mode, log.transition, log.y, log.x_est, log.x_ref, log.x_true]
+        text = _csv(rf.EXPERIMENT_HEADER, [*cols, log.u, log.u_actual], rf.EXPERIMENT_FMT)
+        atomic_write_text(stage / rf.EXPERIMENT, text)
+        atomic_write_text(stage / rf.MODES_JSON, json.dumps({"mode": list(MODES)}) + "\n")
+        atomic_write_text(stage / rf.SUMMARY, _json(summary))
+        atomic_write_text(stage / rf.SUMMARY_TEXT, summary_text + "\n")
+        save_figure(tour_figure, stage / rf.FIGURE_TOUR)
+        save_figure(gains_figure, stage / rf.FIGURE_GAINS)
+        write_report(stage, stage / rf.REPORT)
+
+
+def montecarlo_doc(study: MonteCarloStudy, params: Params, profile) -> dict:
+    return {
+        "trials": study.trials,
+        "levels_percent": study.levels,
+        "seed": study.seed,
+        "transitions": study.transitions,
+        "success_rate": study.rates.tolist(),
+        "tour_success_rate": study.tour_rates.tolist(),
+        "first_level_below_95_percent": study.first_level_below,
+        "params_hash": params.content_hash(),
+        "profile": profile.as_dict(),
+    }
+
+
+def write_montecarlo(
+    out: Path, study: MonteCarloStudy, results: list[TrialResult], params, profile, text: str
+) -> list[str]:
+    """A robustness study's files (`runfolder.MONTECARLO_FILES`; `text`: the table). Into a new or
+    earlier study folder: staged, complete or absent. Into a run folder (it has summary.json):
+    each file atomically beside the run's files, and report.html rebuilt to show the study."""
+    from rdip.experiment.report import write_report
+    from rdip.viz.experiment import figure_montecarlo
+    from rdip.viz.feedforward import save_figure
+
+    out = Path(out)
+    lines = ["level,trial,fault," + ",".join(f"ok_{n}" for n in study.transitions)]
+    for r in results:
+        ok = ",".join(str(int(v)) for v in r.success)
+        lines.append(f"{r.level:g},{r.trial},{json.dumps(r.fault or '')},{ok}")
+
+    def write(folder: Path) -> None:
+        atomic_write_text(folder / rf.MONTECARLO_TEXT, text)
+        atomic_write_text(folder / rf.MONTECARLO, _json(montecarlo_doc(study, params, profile)))
+        atomic_write_text(folder / rf.TRIALS, "\n".join(lines) + "\n")
+        fig = figure_montecarlo(study.levels, study.rates)
+        save_figure(fig, folder / rf.FIGURE_MONTECARLO)
+
+    if (out / rf.SUMMARY).is_file():
+        run_hash = rf.read_params(out).content_hash()
+        if run_hash != params.content_hash():
+            raise rf.RunFolderError(
+                f"{out}: a run folder for parameters {run_hash}; this study is for "
+                f"{params.content_hash()}: write it to a folder of its own"
+            )
+        write(out)
+        write_report(out, out / rf.REPORT)
+        return [*rf.MONTECARLO_FILES, rf.REPORT]
+    with staged_directory(out) as stage:
+        write(stage)
+    return list(rf.MONTECARLO_FILES)
