@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from PIL import Image, ImageSequence
 
-from rdip.cli.animate import main
+from rdip.cli import main
 from rdip.core.params import Params
 from rdip.viz.animation import frame_angles, load_run, window
 from rdip.viz.linedraw import LineRenderer, rig_points
@@ -128,7 +128,7 @@ def test_mujoco_render_swing_up(tmp_path):
     out = tmp_path / "m.gif"
     env = dict(os.environ, MUJOCO_GL=name)
     code = (
-        "import sys; from rdip.cli.animate import main; "
+        "import sys; from rdip.cli import main; "
         f"sys.exit(main(['animate', '--run', {str(run)!r}, '--out', {str(out)!r}, "
         "'--renderer', 'mujoco', '--fps', '10']))"
     )

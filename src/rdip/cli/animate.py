@@ -1,8 +1,7 @@
 """`rdip animate`: an animation of a run folder, rendered by MuJoCo where an OpenGL backend is
 available, else by the Matplotlib line drawing of the rig (every user gets an animation).
 
-Hook into the main parser with `register(subparsers)`; `python -m rdip.cli.animate ...` runs it
-on its own.
+Wired into the main parser by `rdip.cli.main.build_parser` through `register(subparsers)`.
 """
 
 from __future__ import annotations
@@ -114,18 +113,3 @@ def cmd_animate(args) -> int:
         f"(t = {t0:.2f} .. {times[-1]:.2f} s), renderer {kind}, {1e3 * el / max(n, 1):.0f} ms/frame"
     )
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="rdip")
-    register(parser.add_subparsers(dest="command", required=True, metavar="COMMAND"))
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except RdipError as e:
-        print(f"rdip: error: {e}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

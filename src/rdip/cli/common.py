@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -119,6 +120,32 @@ def settings_from_args(args, seed: int = 0):
         seed=seed,
         sample_rate=args.sample_rate,
         tol=Tolerances(dynamics_tol=args.tol),
+    )
+
+
+@dataclass(frozen=True)
+class SolveInputs:
+    """What every command that solves (or looks up) trajectories starts from."""
+
+    params: object  # rdip.core.params.Params
+    catalogue: object  # rdip.feedforward.catalogue.Catalogue
+    settings: object  # rdip.feedforward.pipeline.SolverSettings
+    cache: Path | None
+    workers: int
+
+
+def solve_inputs(args, seed: int = 0, default_workers=None) -> SolveInputs:
+    """Parameters, catalogue, solver settings, cache folder and worker count from the options;
+    `default_workers()` (default: the solver's) when --workers is not given."""
+    from rdip.feedforward.batch import default_workers as solver_workers
+    from rdip.feedforward.catalogue import load_catalogue
+
+    return SolveInputs(
+        load_params(args.params),
+        load_catalogue(args.catalogue),
+        settings_from_args(args, seed),
+        cache_from_args(args),
+        args.workers or (default_workers or solver_workers)(),
     )
 
 

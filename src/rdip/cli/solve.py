@@ -8,10 +8,9 @@ from rdip.cli.common import (
     add_catalogue,
     add_params,
     add_solver_options,
-    cache_from_args,
     load_params,
     say,
-    settings_from_args,
+    solve_inputs,
 )
 from rdip.core.errors import RdipError
 
@@ -24,23 +23,25 @@ def _select(cat, args):
 
 def cmd_solve(args) -> int:
     from rdip.core.fileio import atomic_write_text, staged_directory
-    from rdip.feedforward.batch import default_workers, solve_transitions, write_items
-    from rdip.feedforward.catalogue import load_catalogue
+    from rdip.feedforward.batch import solve_transitions, write_items
     from rdip.feedforward.table import solve_table
     from rdip.viz.feedforward import figure_inputs, figure_states, save_figure
 
-    params = load_params(args.params)
-    cat = load_catalogue(args.catalogue)
+    inp = solve_inputs(args, seed=args.seed)
+    params, cat = inp.params, inp.catalogue
     transitions = _select(cat, args)
-    settings = settings_from_args(args, seed=args.seed)
-    cache = cache_from_args(args)
-    workers = args.workers or default_workers()
     say(
         f"solving {len(transitions)} transition(s) for parameters {params.content_hash()} "
-        f"({workers} worker(s), cache {cache or 'off'})"
+        f"({inp.workers} worker(s), cache {inp.cache or 'off'})"
     )
     items = solve_transitions(
-        transitions, params, settings, cache, workers, args.verbose, min_time=args.min_time
+        transitions,
+        params,
+        inp.settings,
+        inp.cache,
+        inp.workers,
+        args.verbose,
+        min_time=args.min_time,
     )
     table = solve_table(items)
     print(table)

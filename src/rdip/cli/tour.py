@@ -11,10 +11,8 @@ from rdip.cli.common import (
     add_params,
     add_plant,
     add_solver_options,
-    cache_from_args,
-    load_params,
     say,
-    settings_from_args,
+    solve_inputs,
 )
 from rdip.core.errors import RdipError
 
@@ -22,15 +20,11 @@ from rdip.core.errors import RdipError
 def cmd_run(args) -> int:
     from rdip.experiment import runfolder as rf
     from rdip.experiment.tour import run_tour, summary_text, write_run
-    from rdip.feedforward.batch import default_workers
-    from rdip.feedforward.catalogue import load_catalogue
     from rdip.rig.plant import get_profile
 
-    params = load_params(args.params)
-    cat = load_catalogue(args.catalogue)
     profile = get_profile(args.profile)
-    settings = settings_from_args(args)
-    workers = args.workers or default_workers()
+    inp = solve_inputs(args)
+    params, cat = inp.params, inp.catalogue
     say(
         f"rdip run: {len(cat)} transitions, profile '{profile.name}', seed {args.seed}, "
         f"parameters {params.content_hash()}"
@@ -40,9 +34,9 @@ def cmd_run(args) -> int:
         cat,
         profile,
         args.seed,
-        settings,
-        cache_from_args(args),
-        workers,
+        inp.settings,
+        inp.cache,
+        inp.workers,
         continuous_gains=not args.no_continuous_gains,
         progress=say,
         plant_kind=args.plant,
@@ -65,21 +59,16 @@ def cmd_montecarlo(args) -> int:
     )
     from rdip.feedback.schedule import build_schedule
     from rdip.feedforward.batch import solve_transitions
-    from rdip.feedforward.catalogue import load_catalogue
     from rdip.rig.plant import get_profile
 
     if args.trials < 1:
         raise RdipError(f"--trials must be >= 1, got {args.trials}")
     if any(not (math.isfinite(p) and 0 <= p < 100) for p in args.perturb):
         raise RdipError("--perturb values must be percentages in [0, 100)")
-    params = load_params(args.params)
-    cat = load_catalogue(args.catalogue)
     profile = get_profile("rig")
-    settings = settings_from_args(args)
-    workers = args.workers or default_workers()
-    items = solve_transitions(
-        list(cat), params, settings, cache_from_args(args), workers, progress=say
-    )
+    inp = solve_inputs(args, default_workers=default_workers)
+    params, cat, workers = inp.params, inp.catalogue, inp.workers
+    items = solve_transitions(list(cat), params, inp.settings, inp.cache, workers, progress=say)
     trajs = {it.stored.number: it.stored.knots for it in items}
     schedule = build_schedule(cat, trajs, params, quantised=True)
     levels = sorted(set(args.perturb))

@@ -13,3 +13,15 @@ class ParamsError(RdipError, ValueError):
 
 class CatalogueError(RdipError, ValueError):
     """A transition catalogue is invalid; the message names the transition and field."""
+
+
+class ChoiceError(RdipError, ValueError):
+    """A name that is not one of the choices (a profile, a transcription, a format...)."""
+
+
+def choose(table: dict, name: str, what: str):
+    """`table[name]`, or a ChoiceError naming `what` and the choices."""
+    try:
+        return table[name]
+    except KeyError:
+        raise ChoiceError(f"unknown {what} {name!r} (expected one of {', '.join(table)})") from None

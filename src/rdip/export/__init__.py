@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from rdip.core.errors import RdipError
+from rdip.core.errors import RdipError, choose
 from rdip.export import c, csv, mat, npz
 from rdip.export.tables import RunFolderError, RunTables, load_run_folder
 
@@ -29,8 +29,7 @@ __all__ = ["WRITERS", "RunFolderError", "RunTables", "export_run", "load_run_fol
 
 def export_run(run_dir: Path, fmt: str, out: Path) -> RunTables:
     """Read `run_dir` and write it as `fmt` to `out` (a file for mat/npz, a folder for c/csv)."""
-    if fmt not in WRITERS:
-        raise RdipError(f"unknown export format {fmt!r} (expected one of {', '.join(WRITERS)})")
+    writer = choose(WRITERS, fmt, "export format")
     out = Path(out)
     tables = load_run_folder(Path(run_dir))
     single_file = fmt in ("mat", "npz")
@@ -38,5 +37,5 @@ def export_run(run_dir: Path, fmt: str, out: Path) -> RunTables:
         raise RdipError(f"{out}: is a folder; the {fmt} export is one file")
     if not single_file and out.exists() and not out.is_dir():
         raise RdipError(f"{out}: exists and is not a folder; the {fmt} export is a folder")
-    WRITERS[fmt](tables, out)
+    writer(tables, out)
     return tables

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from rdip.core.errors import choose
 from rdip.core.interpolants import hermite_cubic, quadratic, trapezoid_midpoint
 from rdip.core.model import NX, STATE_NAMES, symbolic
 from rdip.feedforward.problem import TransitionProblem
@@ -215,12 +216,7 @@ TRANSCRIPTIONS: dict[str, Transcription] = {t.name: t for t in (Trapezoidal(), H
 
 
 def get_transcription(name: str) -> Transcription:
-    try:
-        return TRANSCRIPTIONS[name]
-    except KeyError:
-        raise ValueError(
-            f"unknown transcription {name!r} (expected one of {', '.join(TRANSCRIPTIONS)})"
-        ) from None
+    return choose(TRANSCRIPTIONS, name, "transcription")
 
 
 @dataclass

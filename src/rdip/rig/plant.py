@@ -22,7 +22,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from rdip.core.errors import ParamsError, RdipError
+from rdip.core.errors import ParamsError, RdipError, choose
 from rdip.core.hardware import ENCODER_RESOLUTION
 from rdip.core.params import Params
 
@@ -76,12 +76,7 @@ PROFILES = {
 
 
 def get_profile(name: str) -> PlantProfile:
-    try:
-        return PROFILES[name]
-    except KeyError:
-        raise RdipError(
-            f"unknown profile {name!r} (expected one of {', '.join(PROFILES)})"
-        ) from None
+    return choose(PROFILES, name, "profile")
 
 
 def perturbed_params(params: Params, fraction: float, rng: np.random.Generator) -> Params:
