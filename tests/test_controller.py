@@ -1,11 +1,10 @@
 """The 1 kHz controller (rdip.feedback.controller) on the simulated rig (rdip.rig.simulated): holding every EP,
 TVLQR tracking against the bare feedforward, angle wrapping after the 2 pi transition, the safety
-stop, determinism, and the cost of one `step`."""
+stop, determinism, and the step against the estimator and law written out from the tables."""
 
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 import pytest
@@ -399,23 +398,86 @@ def test_unknown_profile_is_rejected():
         get_profile("bench")
 
 
-# ---- call time ----------------------------------------------------------------------------------
+# ---- the step against the documented estimator and law ------------------------------------
 
 
-def test_controller_step_time_is_measured(short_swing_up):
-    """Median wall time of TransitionController.step over hold and transition steps (reported,
-    not asserted: it depends on the machine)."""
+def _phase_of(schedule: Schedule, k: int):
+    """(phase, local step) of step k, found from the phases' own [start, start + n) ranges."""
+    k = min(max(k, 0), schedule.n_steps - 1)
+    (ph,) = [p for p in schedule.phases if p.start <= k < p.start + p.n]
+    return ph, k - ph.start
+
+
+def _tables(ph, j):
+    """x*_j, u*_j, K_j, A_d,j, B_d,j, L_j of a phase (constant tables have one row)."""
+    i = min(j, ph.x_ref.shape[0] - 1)
+    g = j if ph.K.shape[0] > 1 else 0
+    return ph.x_ref[i], float(ph.u_ref[i]), ph.K[g], ph.Ad[g], ph.Bd[g], ph.L[g]
+
+
+def reference_commands(schedule: Schedule, ys: np.ndarray, delay_steps: int):
+    """The controller written out from docs/feedback.md with the schedule's tables: a Kalman
+    filter on the error e = x - x* (angles wrapped), the integral of theta restarted at every
+    phase, u = sat(u* - K e_hat); with a one-sample delay the command computed at k applies over
+    [k+1, k+2), so e_hat is first predicted one step with (A_d, B_d) and the previous command.
+    Returns the commands (K,) and the estimated states x* + e_hat (K, 7)."""
+    u_out, x_est = np.empty(len(ys)), np.empty((len(ys), 7))
+    e_pred = np.zeros(7)  # predicted error (6 estimated states; [6] the theta integral)
+    u_prev, ph_prev = 0.0, None
+    for k, y in enumerate(ys):
+        ph, j = _phase_of(schedule, k)
+        x_ref, u_ref, K, Ad, Bd, L = _tables(ph, j)
+        if ph is not ph_prev:
+            e_pred[6] = 0.0
+        meas = np.array([y[0] - x_ref[0], *wrap_angle(y[1:3] - x_ref[1:3])])
+        e_hat = e_pred.copy()
+        e_hat[:6] += L @ (meas - e_pred[:3])
+        x_est[k] = x_ref + e_hat
+        if delay_steps == 0:
+            u = float(np.clip(u_ref - K @ e_hat, -ph.u_max, ph.u_max))
+            e_pred = Ad @ e_hat + Bd * (u - u_ref)
+        else:
+            e_next = Ad @ e_hat + Bd * (u_prev - u_ref)
+            ph_n, j_n = _phase_of(schedule, k + 1)
+            if ph_n is not ph:
+                e_next[6] = 0.0
+            _, un_ref, Kn, *_ = _tables(ph_n, j_n)
+            u = float(np.clip(un_ref - Kn @ e_next, -ph_n.u_max, ph_n.u_max))
+            e_pred, u_prev = e_next, u
+        u_out[k] = u
+        ph_prev = ph
+    return u_out, x_est
+
+
+@pytest.mark.parametrize("delay_steps", [0, 1])
+def test_controller_step_is_the_documented_estimator_and_law(short_swing_up, delay_steps):
+    """Replay measured angles of a hold -> swing-up run (with a jolt that saturates u) through
+    the controller and through the estimator and law written out from the tables: the
+    commands and estimates agree to rounding, over the hold, the hand-over and the transition."""
     s, tr, prof = short_swing_up
-    log, _ = fly(s, prof, tr.x0, seed=7)
-    ctl = TransitionController(s, delay_steps=1)
-    times = np.empty(s.n_steps)
-    u = np.empty(s.n_steps)
-    for k, y in enumerate(log.y):
-        t0 = time.perf_counter_ns()
+    x0 = tr.x0 + np.array([0.0, 0.03, -0.03, 0.0, 0.0, 0.0, 0.0])
+    log, _ = fly(s, prof, x0, seed=7)
+    ys = log.y.copy()
+    ys[150:170, 1] += 0.1  # a 20 ms, 0.1 rad jolt of pendulum 1: drives u to its limit
+    ctl = TransitionController(s, delay_steps=delay_steps)
+    u, x_est = np.empty(s.n_steps), np.empty((s.n_steps, 7))
+    for k, y in enumerate(ys):
         u[k] = ctl.step(k, y)
-        times[k] = time.perf_counter_ns() - t0
-    np.testing.assert_array_equal(u, log.u)
-    med = np.median(times) / 1e3
-    p99 = np.percentile(times, 99) / 1e3
-    print(f"\nTransitionController.step: median {med:.1f} us, 99th percentile {p99:.1f} us")
-    assert med > 0
+        x_est[k] = ctl.x_est
+    u_ref, x_est_ref = reference_commands(s, ys, delay_steps)
+    assert ctl.mode == "transition" and ctl.fault_reason is None
+    np.testing.assert_allclose(u, u_ref, rtol=1e-9, atol=1e-9 * np.abs(u_ref).max())
+    np.testing.assert_allclose(x_est, x_est_ref, rtol=0, atol=1e-12)
+    # The replay exercised what it claims to: the saturation, both phases, the hand-over.
+    assert np.sum(np.abs(u_ref[:300]) == s.phases[0].u_max) >= 5  # measured 14
+    k_tr = s.phases[1].start
+    assert 0 < k_tr < s.n_steps - 1000
+    assert np.abs(u_ref[k_tr:]).max() > 10.0  # the swing-up's feedforward is in the command
+    # The law is u = u* - K (x_hat - x*): with no delay, recomputed from the logged estimate.
+    if delay_steps == 0:
+        law = np.empty(s.n_steps)
+        for k in range(s.n_steps):
+            ph, j = _phase_of(s, k)
+            x_ref, u_star, K, *_ = _tables(ph, j)
+            law[k] = np.clip(u_star - K @ (x_est[k] - x_ref), -ph.u_max, ph.u_max)
+        np.testing.assert_allclose(u, law, rtol=1e-9, atol=1e-9 * np.abs(u_ref).max())

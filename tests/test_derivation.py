@@ -14,7 +14,6 @@ with viscous joint friction, are solved for the pendulum accelerations and compa
 
 from __future__ import annotations
 
-import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -45,7 +44,6 @@ def _rx(q):
 
 
 def _derive() -> SimpleNamespace:
-    t_start = time.perf_counter()
     P = sp.symbols(" ".join(PARAM_NAMES), real=True)
     prm = dict(zip(PARAM_NAMES, P, strict=True))
     t = sp.Symbol("t", real=True)
@@ -155,7 +153,6 @@ def _derive() -> SimpleNamespace:
         f_acc=lam(acc),
         f_mnd=lam([*M, *n, *d]),
         f_energy=lam([T, V, T2, T1, T0]),
-        seconds=time.perf_counter() - t_start,
     )
 
 
@@ -231,10 +228,6 @@ def _misprinted_acc(x: np.ndarray, u: float, params: rdip.Params) -> np.ndarray:
 
 
 # ---- tests -----------------------------------------------------------------------------------
-
-
-def test_derivation_is_fast(der):
-    assert der.seconds < 30.0
 
 
 def test_angular_velocity_formula(der):

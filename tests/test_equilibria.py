@@ -215,10 +215,21 @@ def test_ep0_is_stable():
 
 @pytest.mark.parametrize("index", [1, 2, 3])
 def test_ep1_to_ep3_are_unstable(index):
-    an = analyse_equilibrium(equilibria(2)[index])
+    """One unstable real mode per upright link: at theta_dot = 0 the linearised pendulums are
+    M q'' + C q' + K q = 0 with K the Hessian of V = h5 cos a + h7 cos(a + b), which has one
+    negative eigenvalue per Up link (det K = -h5 h7 < 0 at Down-Up and Up-Down, K < 0 at
+    Up-Up), and light damping keeps that count (Thomson-Tait)."""
+    ep = equilibria(2)[index]
+    an = analyse_equilibrium(ep)
     assert an.unstable
-    assert np.max(an.eigenvalues.real) > 1.0
-    np.testing.assert_allclose(np.sort(np.linalg.eigvals(an.A)), np.sort(an.eigenvalues))
+    assert np.sum(an.eigenvalues.real > 1.0) == sum(ep.ups)
+    assert np.all(np.abs(an.eigenvalues[an.eigenvalues.real > 1.0].imag) < 1e-9)
+    # The eigenvalues are those of the finite-difference Jacobian (independent of the symbolic
+    # one): each within 1e-8 relative (measured <= 8e-11).
+    A_fd, _ = fd_jacobians(ep.state, 0.0, Params())
+    eig_fd = np.linalg.eigvals(A_fd)
+    for lam in an.eigenvalues:
+        assert np.abs(eig_fd - lam).min() < 1e-8 * max(abs(lam), 1.0), lam
 
 
 def test_ep3_eigenvalues():

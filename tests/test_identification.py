@@ -1,6 +1,7 @@
 """Parameter estimation (issue 6, paper section 2.3): recordings synthesised by the package's
 own simulated rig from known parameters, with encoder quantisation and noise, are identified back;
-(Ixx, c, m, l) are not identifiable jointly; `rdip identify` / `rdip excite` end to end."""
+so are recordings made by MuJoCo (independent physics); (Ixx, c, m, l) are not identifiable
+jointly; `rdip identify` / `rdip excite` end to end."""
 
 from __future__ import annotations
 
@@ -12,10 +13,12 @@ import numpy as np
 import pytest
 
 from rdip.core.errors import RdipError
+from rdip.core.hardware import SAMPLE_PERIOD
 from rdip.core.params import Params
 from rdip.identify import (
     DOUBLE,
     SINGLE,
+    Recording,
     arm_input_from_commands,
     arm_input_from_recording,
     chirp,
@@ -26,7 +29,9 @@ from rdip.identify import (
     write_recording,
 )
 from rdip.identify.experiments import write_commands
-from rdip.identify.synthetic import synthesise
+from rdip.identify.synthetic import pendulum2_removed, synthesise
+from rdip.rig.kinds import make_plant
+from rdip.rig.plant import PlantProfile
 
 # "A user's rig": not the paper's values, which serve as the prior.
 TRUE = Params().replace(Ixx1=1.1e-3, c1=3.0e-6, Ixx2=9.3e-4, c2=1.5e-6)
@@ -141,6 +146,84 @@ def test_standard_errors_agree_with_the_scatter_over_noise_seeds():
     assert np.all((ratio > 0.35) & (ratio < 1.9)), ratio
 
 
+# ---- a recording from independent physics -------------------------------------------------------
+
+
+def _record_on_mujoco(params, exc, alpha0, beta0=0.0, single=False) -> Recording:
+    """Record `exc` on the MuJoCo plant (rdip.rig.mujoco) with quantised encoders, from rest at
+    (0, alpha0, beta0); sample k is read before u_k is applied (as `synthesise` does)."""
+    rig_params = pendulum2_removed(params) if single else params
+    profile = PlantProfile("identification", quantise=True)
+    x0 = np.array([0.0, alpha0, beta0, 0.0, 0.0, 0.0, 0.0])
+    rig = make_plant("mujoco", rig_params, profile, x0, np.random.default_rng(0))
+    assert type(rig).__name__ == "MujocoRig"
+    y = np.empty((exc.t.size, 3))
+    for k in range(exc.t.size):
+        y[k] = rig.measure()
+        rig.step(float(exc.u[k]))
+    return Recording(
+        t=np.arange(exc.t.size) * SAMPLE_PERIOD,
+        theta=y[:, 0],
+        alpha=y[:, 1],
+        beta=None if single else y[:, 2],
+        source=f"MuJoCo {exc.kind}",
+    )
+
+
+MUJOCO_EXPERIMENTS = {
+    # name: (excitation, alpha0, beta0, single, free, input from the commands)
+    "pendulum1-free-decay": (free_decay(20.0), -math.pi + 0.4, 0.0, True, ("Ixx1", "c1"), False),
+    "pendulum1-arm-chirp": (
+        chirp(0.04, 0.5, 2.0, 12.0, settle=4.0),
+        -math.pi,
+        0.0,
+        True,
+        ("Ixx1", "c1"),
+        True,
+    ),
+    "pendulum2-free-decay": (free_decay(10.0), -math.pi + 0.3, 0.4, False, ("Ixx2", "c2"), False),
+}
+
+
+@pytest.mark.parametrize("name", list(MUJOCO_EXPERIMENTS))
+def test_identification_recovers_the_parameters_of_a_mujoco_recording(name):
+    """The record comes from MuJoCo integrating the MJCF rig (not from the model being fitted),
+    read through 20,000 / 8,192 / 4,096 CPR encoders; the estimator fits the package's reduced
+    model with the masses and CoM distances given (the paper's procedure). Free decays of
+    pendulum 1 alone and of the double pendulum, and pendulum 1 driven by an arm chirp (MuJoCo's
+    arm follows the commands through its own inverse dynamics). The estimates land within 4
+    standard errors of the truth; the standard errors are set by encoder quantisation (measured
+    6e-7 .. 3.4e-6 relative for Ixx, 0.12 .. 0.8 % for c), the errors measured <= 2.7e-6 (Ixx)
+    and <= 0.44 % (c, the arm chirp): within 2e-5 and 2 %. The fit residual is the
+    quantisation noise q / sqrt(12) of each fitted encoder: the model explains MuJoCo's motion
+    to below one count."""
+    pytest.importorskip("mujoco")
+    exc, alpha0, beta0, single, free, from_commands = MUJOCO_EXPERIMENTS[name]
+    rec = _record_on_mujoco(TRUE, exc, alpha0, beta0, single=single)
+    if single:
+        model, prior = SINGLE, PRIOR
+    else:  # pendulum 1 known (identified first), pendulum 2 from the paper's values
+        model, prior = DOUBLE, TRUE.replace(Ixx2=PRIOR.Ixx2, c2=PRIOR.c2)
+    assert all(getattr(prior, n) != getattr(TRUE, n) for n in free)  # the prior is off
+    arm = (
+        arm_input_from_commands(rec, exc.t, exc.u)
+        if from_commands
+        else arm_input_from_recording(rec)
+    )
+    est = identify(rec, model, prior, free, arm)
+    assert est.identifiable and not est.statements, est.statements
+    inertia, friction = free
+    for n, rel in ((inertia, 2e-5), (friction, 0.02)):
+        truth = getattr(TRUE, n)
+        assert abs(est.value(n) - truth) < 4 * est.std_error(n), (n, est.value(n), truth)
+        assert est.value(n) == pytest.approx(truth, rel=rel), n
+    for channel in model.outputs:
+        q = 2 * math.pi / {"alpha": 8192, "beta": 4096}[channel]
+        assert est.rms[channel] == pytest.approx(q / math.sqrt(12), rel=0.2), channel
+    if from_commands:
+        assert np.ptp(rec.theta) > 0.05 and np.ptp(rec.alpha) > 0.3  # the arm swung it
+
+
 # ---- command line -------------------------------------------------------------------------------
 
 
@@ -212,7 +295,11 @@ def test_cli_identify_writes_a_usable_parameter_file(chirp_files, capsys):
     assert params.replace(Ixx1=PRIOR.Ixx1, c1=PRIOR.c1) == PRIOR
     prov = tomllib.loads(out.read_text())["provenance"]
     assert prov["estimated"][:2] == ["Ixx1", "c1"] and prov["fixed"] == ["M1", "l1"]
-    assert prov["estimate_Ixx1"] == params.Ixx1 and prov["std_error_Ixx1"] > 0
+    assert prov["estimate_Ixx1"] == params.Ixx1
+    # The recorded standard error is the quantisation-limited one (measured 1.3e-6 relative)
+    # and covers the actual error (measured 2.1 standard errors).
+    assert 0 < prov["std_error_Ixx1"] < 1e-4 * params.Ixx1
+    assert abs(params.Ixx1 - TRUE.Ixx1) < 4 * prov["std_error_Ixx1"]
     corr = np.array(prov["correlation"])
     assert corr.shape == (4, 4) and np.allclose(np.diag(corr), 1.0)
     assert 0 < prov["fit_rms_alpha_rad"] < Q_ALPHA and prov["identifiable"] is True

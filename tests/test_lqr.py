@@ -1,9 +1,10 @@
 """LQ hold at the equilibria (rdip.feedback.hold) and time-varying LQ tracking (rdip.feedback.tracking).
 
-Checked against SciPy's Riccati solvers, an independent ZOH (series expansion and fine-step
-integration), the LQR return-difference guarantee, the convergence of the finite-horizon
-recursions to the algebraic solution, and the O(dt) agreement of the discrete and continuous
-TVLQR gains along a real transition.
+Checked against SciPy's DARE solver, the stabilising CARE solution from the Hamiltonian's
+stable invariant subspace (ordered real Schur form), an independent ZOH (series expansion and
+fine-step integration), the LQR return-difference guarantee, the convergence of the
+finite-horizon recursions to the algebraic solution, and the O(dt) agreement of the discrete
+and continuous TVLQR gains along a real transition.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import math
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-from scipy.linalg import solve_continuous_are, solve_discrete_are
+from scipy.linalg import schur, solve_discrete_are
 
 from rdip.core.equilibria import equilibria
 from rdip.core.hardware import SAMPLE_PERIOD
@@ -145,16 +146,49 @@ def test_discrete_hold_gain_equals_scipy_dare_on_the_zoh_pair(hold):
     assert np.abs(res).max() < 1e-8 * np.abs(Pd).max()
 
 
-def test_continuous_hold_gain_equals_scipy_care(hold):
-    P = solve_continuous_are(hold.A, hold.B, Q_HOLD, R_HOLD)
-    K = np.linalg.solve(R_HOLD, hold.B.T @ P)
-    np.testing.assert_allclose(hold.P_c, P, rtol=1e-8, atol=1e-10 * np.abs(P).max())
-    np.testing.assert_allclose(hold.K_c, K, rtol=1e-8, atol=1e-10 * np.abs(K).max())
-    Pc = hold.P_c
-    res = hold.A.T @ Pc + Pc @ hold.A - Pc @ hold.B @ hold.B.T @ Pc / R_HOLD[0, 0] + Q_HOLD
-    assert np.abs(res).max() < 1e-7 * np.abs(Pc).max()
-    np.testing.assert_allclose(Pc, Pc.T, atol=1e-9 * np.abs(Pc).max())
-    assert np.linalg.eigvalsh(Pc)[0] > 0  # (A, Q^1/2) observable: P positive definite
+def stabilising_care_solution(A, B, Q, R):
+    """The stabilising CARE solution from the Hamiltonian's stable invariant subspace (Laub's
+    method with a real Schur form ordered by SciPy's `schur(sort="lhp")`; independent of the
+    QZ-based `solve_continuous_are`): H = [[A, -B R^-1 B'], [-Q, -A']], P = U21 U11^-1.
+    Returns P and the n stable eigenvalues of H."""
+    n = A.shape[0]
+    H = np.block([[A, -B @ np.linalg.solve(R, B.T)], [-Q, -A.T]])
+    T, U, sdim = schur(H, output="real", sort="lhp")
+    assert sdim == n  # no eigenvalue on the imaginary axis: exactly n stable ones
+    P = np.linalg.solve(U[:n, :n].T, U[n:, :n].T).T
+    return (P + P.T) / 2, np.linalg.eigvals(T[:n, :n])
+
+
+def test_continuous_hold_riccati_is_the_stabilising_care_solution(hold):
+    """P_c solves the CARE A'P + PA - PBR^-1B'P + Q = 0, is symmetric positive definite, equals
+    the stabilising solution of the Hamiltonian's stable subspace, and K_c = R^-1 B'P_c places
+    the closed loop on exactly the Hamiltonian's stable eigenvalues."""
+    A, B, Pc = hold.A, hold.B, hold.P_c
+    scale = np.abs(Pc).max()
+    res = A.T @ Pc + Pc @ A - Pc @ B @ np.linalg.solve(R_HOLD, B.T @ Pc) + Q_HOLD
+    # The residual's terms are as large as |A| |P|: compare with that, not with |P| alone.
+    assert np.abs(res).max() < 1e-12 * np.abs(A).max() * scale  # measured <= 3.1e-14
+    np.testing.assert_allclose(Pc, Pc.T, rtol=0, atol=1e-12 * scale)
+    eig_P = np.linalg.eigvalsh(Pc)
+    # (A, Q^1/2) observable: P positive definite (measured lambda_min 0.92 .. 1.39, cond <= 5e4).
+    assert eig_P[0] > 1e-6 * eig_P[-1]
+    P_ham, stable = stabilising_care_solution(A, B, Q_HOLD, R_HOLD)
+    # Measured agreement 2e-14 .. 4.3e-12 of max |P| over the four EPs (EP3 worst).
+    np.testing.assert_allclose(Pc, P_ham, rtol=0, atol=1e-10 * scale)
+    K_ham = B.T @ P_ham / R_HOLD[0, 0]
+    np.testing.assert_allclose(hold.K_c, K_ham, rtol=0, atol=1e-10 * np.abs(K_ham).max())
+    poles = np.linalg.eigvals(A - B @ hold.K_c)
+    assert poles.real.max() < 0
+    np.testing.assert_allclose(
+        np.sort_complex(poles), np.sort_complex(stable), rtol=0, atol=1e-10 * np.abs(stable).max()
+    )
+    # The residual alone does not single out P_c: the anti-stabilising solution -X (X the
+    # stabilising solution for -A) solves the same CARE, is negative definite and destabilises.
+    P_anti = -stabilising_care_solution(-A, B, Q_HOLD, R_HOLD)[0]
+    res_anti = A.T @ P_anti + P_anti @ A - P_anti @ B @ B.T @ P_anti / R_HOLD[0, 0] + Q_HOLD
+    assert np.abs(res_anti).max() < 1e-12 * np.abs(A).max() * np.abs(P_anti).max()
+    assert np.linalg.eigvalsh(P_anti)[-1] < 0
+    assert np.linalg.eigvals(A - B @ B.T @ P_anti / R_HOLD[0, 0]).real.min() > 0
 
 
 @pytest.mark.parametrize("ep", EPS, ids=EP_IDS)

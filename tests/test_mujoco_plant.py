@@ -7,14 +7,15 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
+from rdip.core.equilibria import equilibrium_by_name  # noqa: E402
 from rdip.core.errors import RdipError  # noqa: E402
-from rdip.core.hardware import SAMPLE_PERIOD  # noqa: E402
+from rdip.core.hardware import ENCODER_RESOLUTION, SAMPLE_PERIOD  # noqa: E402
 from rdip.core.params import Params  # noqa: E402
-from rdip.rig.kinds import make_plant  # noqa: E402
+from rdip.rig.kinds import PLANT_KINDS, make_plant  # noqa: E402
 from rdip.rig.mujoco.drive import arm_torque  # noqa: E402
 from rdip.rig.mujoco.mjcf import compile_model  # noqa: E402
 from rdip.rig.mujoco.plant import MujocoRig  # noqa: E402
-from rdip.rig.plant import PlantProfile, get_profile  # noqa: E402
+from rdip.rig.plant import PlantProfile, get_profile, perturbed_params  # noqa: E402
 from rdip.rig.simulated import SimulatedRig  # noqa: E402
 
 X0 = np.array([0.1, -np.pi + 0.3, 0.2, 0.5, -1.0, 2.0, 0.01])
@@ -100,12 +101,45 @@ def test_encoders_quantise_like_the_builtin_plant():
     np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)
 
 
-def test_make_plant():
-    prof = get_profile("ideal")
-    assert isinstance(make_plant("builtin", Params(), prof, X0, None), SimulatedRig)
-    assert isinstance(make_plant("mujoco", Params(), prof, X0, None), MujocoRig)
+def test_make_plant_mujoco_swings_like_the_builtin_plant_and_reads_the_same_encoders():
+    """make_plant('mujoco' | 'builtin') with a perturbed rig, a lagged actuator and noisy
+    quantised encoders: one second from EP0 with alpha 0.1 rad off, the arm rocked by
+    u = 20 cos(4 pi t). Both plants run classical RK4 at the profile's 0.25 ms step on the same
+    equations (MuJoCo's from the MJCF geometry, the built-in from the Lagrangian), so their
+    states differ by rounding only (measured <= 2e-13), and with equal seeds every encoder
+    reading, noise and quantisation included, is identical."""
+    prof = PlantProfile("noisy rig", quantise=True, lag=0.003, accel_limit=120.0, noise_std=2e-4)
+    params = perturbed_params(Params(), 0.03, np.random.default_rng(11))
+    x0 = equilibrium_by_name("EP0").state.copy()
+    x0[1] += 0.1
+    u = 20.0 * np.cos(4 * np.pi * np.arange(1000) * SAMPLE_PERIOD)
+    plants = {k: make_plant(k, params, prof, x0, np.random.default_rng(5)) for k in PLANT_KINDS}
+    assert type(plants["mujoco"]) is MujocoRig and type(plants["builtin"]) is SimulatedRig
+    nominal = make_plant("builtin", Params(), prof, x0, np.random.default_rng(5))
+    y = {k: np.empty((u.size, 3)) for k in plants}
+    x = {k: np.empty((u.size, 7)) for k in plants}
+    x_nominal = np.empty((u.size, 7))
+    for k, uk in enumerate(u):
+        for kind, plant in plants.items():
+            y[kind][k] = plant.measure()
+            plant.step(uk)
+            x[kind][k] = plant.state
+        nominal.step(uk)
+        x_nominal[k] = nominal.state
+    np.testing.assert_allclose(x["mujoco"], x["builtin"], rtol=0, atol=1e-10)
+    assert abs(plants["mujoco"].u_actual - plants["builtin"].u_actual) < 1e-12
+    np.testing.assert_array_equal(y["mujoco"], y["builtin"])
+    counts = y["mujoco"] / ENCODER_RESOLUTION
+    np.testing.assert_allclose(counts, np.round(counts), rtol=0, atol=1e-6)
+    # The readings are the true angles quantised after the seeded noise: within noise + 1/2 count.
+    err = np.abs(y["builtin"][1:] - x["builtin"][:-1, :3])
+    assert np.all(err < 5 * prof.noise_std + ENCODER_RESOLUTION / 2)
+    # The comparison says something: both links swing, and the plant uses the parameters it is
+    # given (the nominal rig ends up 0.04 .. 0.6 rad or rad/s away).
+    assert np.ptp(x["builtin"][:, 1]) > 0.1 and np.ptp(x["builtin"][:, 2]) > 0.1
+    assert np.abs(x_nominal - x["builtin"])[:, 1:3].max() > 0.01
     with pytest.raises(RdipError, match="unknown plant"):
-        make_plant("bullet", Params(), prof, X0, None)
+        make_plant("bullet", Params(), prof, x0, None)
 
 
 def test_callback_is_restored():

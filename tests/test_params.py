@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -141,8 +142,7 @@ def test_toml_round_trip_awkward_values(tmp_path):
 def test_default_hash_is_pinned():
     assert Params().content_hash() == DEFAULT_HASH
     assert Params(**TABLE_1).content_hash() == DEFAULT_HASH
-    h = Params().content_hash()
-    assert len(h) == 16 and int(h, 16) >= 0
+    assert re.fullmatch("[0-9a-f]{16}", Params().replace(M1=0.2).content_hash())  # 64-bit hex
 
 
 @pytest.mark.parametrize("name", list(TABLE_1))

@@ -265,7 +265,8 @@ def test_the_sidecar_records_the_provenance(cli_runs, tr11):
     assert solver["name"] == "ipopt"
     assert casadi.__version__ in solver["via"]
     assert solver["status"] == "Solve_Succeeded"
-    assert isinstance(solver["iterations"], int) and solver["iterations"] >= 0
+    # A real IPOPT run: even the warm-started refinement takes a few iterations (measured 4).
+    assert isinstance(solver["iterations"], int) and solver["iterations"] >= 1
     assert solver["solve_time_s"] > 0
     assert meta["pipeline_wall_time_s"] >= solver["solve_time_s"]
     assert 100 < meta["cost"] < 10_000

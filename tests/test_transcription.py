@@ -330,12 +330,18 @@ def test_the_decision_vector_layout_is_the_documented_one(double_integrator, tr)
 
 @pytest.mark.xfail(
     strict=True,
-    reason="src bug: Transcription.solve leaves IPOPT's fixed_variable_treatment at "
-    "make_parameter, so the fixed boundary values drop out of the NLP; a state with zero "
-    "dynamics and both ends fixed then has N defect rows on N-1 free values (one linearly "
-    "dependent row per such state), and IPOPT stops at iteration 1 (Restoration_Failed; "
-    "Infeasible_Problem_Detected at HS N=3) on this feasible convex QP. "
-    "ipopt.fixed_variable_treatment=relax_bounds solves it",
+    reason="src bug (rdip.feedforward.transcription): the frozen states alpha, beta, alpha_dot, "
+    "beta_dot (f = 0, zero at both ends) make 4 equality rows linearly dependent on every mesh: "
+    "IPOPT's default fixed_variable_treatment=make_parameter drops the fixed end values, leaving "
+    "each frozen state N (trapezoidal) or 2N (HS) defect rows on N-1 or 2N-1 free values "
+    "(Jacobian rank = rows - 4, measured on failing and solving meshes alike). On HS N in "
+    "{3, 5, 6, 7} and trapezoidal N in 11..17, MUMPS with its default scaling "
+    "(mumps_scaling=77, mumps_permuting_scaling=7) reports the regularised KKT matrix singular "
+    "(INFO(1) = -10) for every correction IPOPT tries (delta_c 5.6e-9, delta_x up to 1e20; a "
+    "1e4 times larger delta_c does not help), so no step is computed and the restoration phase "
+    "fails at iteration 1 (Restoration_Failed; HS N=3 Infeasible_Problem_Detected). The QP is "
+    "feasible and convex: fixed_variable_treatment=relax_bounds, mumps_scaling=0 or "
+    "mumps_permuting_scaling=0 each solve these meshes in 5-7 iterations",
 )
 @pytest.mark.parametrize(
     ("tr", "N"), [(HermiteSimpson(), 5), (Trapezoidal(), 12)], ids=["hs5", "trap12"]
