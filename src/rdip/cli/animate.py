@@ -11,19 +11,12 @@ import sys
 import time
 from pathlib import Path
 
+from rdip.cli.common import command
 from rdip.core.errors import RdipError
 
 
 def register(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser(
-        "animate",
-        help="animation (.gif or .mp4) of a run folder",
-        description="Render the true motion recorded in a run folder (the experiment log of "
-        "`rdip run`) as an animation: MuJoCo's offscreen renderer where an OpenGL "
-        "backend works (EGL, OSMesa, GLFW; set MUJOCO_GL to choose), otherwise the "
-        "Matplotlib 3-D line drawing. Default: the run's showcase transition (the swing-up "
-        "from all links down to all up when its catalogue has one, transition 11 of the paper).",
-    )
+    p = command(subparsers, "animate", cmd_animate)
     p.add_argument("--run", metavar="DIR", required=True, help="run folder written by `rdip run`")
     p.add_argument("--out", metavar="FILE", required=True, help="output file, .gif or .mp4")
     p.add_argument(
@@ -46,7 +39,6 @@ def register(subparsers) -> argparse.ArgumentParser:
         default="auto",
         help="auto (default): MuJoCo if it can render here, else the line drawing",
     )
-    p.set_defaults(func=cmd_animate)
     return p
 
 
@@ -85,6 +77,14 @@ def _choose_renderer(kind: str) -> str:
 
 
 def cmd_animate(args) -> int:
+    """animation (.gif or .mp4) of a run folder
+
+    Render the true motion recorded in a run folder (the experiment log of `rdip run`) as an
+    animation: MuJoCo's offscreen renderer where an OpenGL backend works (EGL, OSMesa, GLFW;
+    set MUJOCO_GL to choose), otherwise the Matplotlib 3-D line drawing. Default: the run's
+    showcase transition (the swing-up from all links down to all up when its catalogue has
+    one, transition 11 of the paper).
+    """
     from rdip.viz.animation import FORMATS, frame_angles, load_run, window, write_frames
 
     out = Path(args.out)

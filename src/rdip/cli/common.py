@@ -4,6 +4,7 @@ options (defaults taken from the library), and number formatting for the termina
 from __future__ import annotations
 
 import argparse
+import inspect
 import math
 import sys
 from dataclasses import dataclass
@@ -17,6 +18,17 @@ from rdip.core.errors import RdipError
 def say(msg: str) -> None:
     """Progress for the user: on stderr, so stdout stays the command's result."""
     print(msg, file=sys.stderr, flush=True)
+
+
+def command(sub, name: str, func) -> argparse.ArgumentParser:
+    """Add subcommand `name` that runs `func(args) -> exit code`. Its one-line help is the
+    first line of func's docstring and its description the paragraph after it, so a command's
+    texts live with the command."""
+    doc = inspect.getdoc(func) or ""
+    help_, _, description = doc.partition("\n\n")
+    p = sub.add_parser(name, help=help_, description=description or help_)
+    p.set_defaults(func=func)
+    return p
 
 
 def load_params(path: str | None):

@@ -9,12 +9,22 @@ import argparse
 import sys
 from pathlib import Path
 
+from rdip.cli.common import command
 from rdip.core.errors import RdipError
 
 FORMATS = ("mat", "c", "csv", "npz")
 
 
 def cmd_export(args) -> int:
+    """export a run folder's controller tables (MATLAB, C, CSV, NumPy)
+
+    Write everything a real-time controller needs from a run folder of `rdip run`, sampled at
+    the control rate: per transition t, x*, u* and the TVLQR gains K(t); the hold LQR gain
+    of each equilibrium (as the run stored it; a run folder of an older rdip without them
+    must be re-run); the schedule; the limits; the sign convention u = u* - K (x - x*) and
+    the parameter hash. mat and npz write one file, c and csv a folder; the output is
+    complete or absent. docs/deployment.md describes the layouts.
+    """
     from rdip.export import export_run
 
     run_dir, out = Path(args.run), Path(args.out)
@@ -34,20 +44,10 @@ def cmd_export(args) -> int:
 
 
 def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
-    p = sub.add_parser(
-        "export",
-        help="export a run folder's controller tables (MATLAB, C, CSV, NumPy)",
-        description="Write everything a real-time controller needs from a run folder of "
-        "`rdip run`, sampled at the control rate: per transition t, x*, u* and the TVLQR "
-        "gains K(t); the hold LQR gain of each equilibrium (as the run stored it; a run "
-        "folder of an older rdip without them must be re-run); the schedule; the limits; the sign convention u = u* - K (x - x*) and "
-        "the parameter hash. mat and npz write one file, c and csv a folder; the output is "
-        "complete or absent. docs/deployment.md describes the layouts.",
-    )
+    p = command(sub, "export", cmd_export)
     p.add_argument("--run", metavar="DIR", required=True, help="run folder of `rdip run --out`")
     p.add_argument("--format", required=True, choices=FORMATS, help="output format")
     p.add_argument(
         "--out", metavar="PATH", required=True, help="output file (mat, npz) or folder (c, csv)"
     )
-    p.set_defaults(func=cmd_export)
     return p

@@ -11,11 +11,18 @@ from pathlib import Path
 
 import numpy as np
 
-from rdip.cli.common import load_params
+from rdip.cli.common import command, load_params
 from rdip.core.errors import RdipError
 
 
 def cmd_identify(args) -> int:
+    """estimate a pendulum's inertia and friction from a recording
+
+    Fit the reduced model (pendulum 1 alone, or the double pendulum for pendulum 2) to recorded
+    encoder angles by output-error least squares, with the measured mass and CoM distance
+    fixed, and write a full parameter file with the estimates, standard errors, correlations
+    and fit RMS in [provenance] (docs/identification.md).
+    """
     from rdip.core.params import Params
     from rdip.identify.estimate import (
         arm_input_from_commands,
@@ -103,6 +110,11 @@ def cmd_identify(args) -> int:
 
 
 def cmd_excite(args) -> int:
+    """an arm command sequence (1 kHz) for an identification experiment
+
+    Write a CSV t,u of arm accelerations held per 1 ms sample: free decay (arm at rest), or a
+    sine / chirp of the arm angle with smooth ramps, checked against the rig's limits.
+    """
     from rdip.identify import experiments as ex
     from rdip.identify.reduced import SINGLE
     from rdip.identify.simulate import simulate
@@ -149,15 +161,7 @@ def register(subparsers) -> None:
 
     cpr = ",".join(map(str, ENCODER_CPR))
     arm = ArmLimits()
-    p = subparsers.add_parser(
-        "identify",
-        help="estimate a pendulum's inertia and friction from a recording",
-        description="Fit the reduced model (pendulum 1 alone, or the double pendulum for "
-        "pendulum 2) to recorded encoder angles by output-error least squares, "
-        "with the measured mass and CoM distance fixed, and write a full parameter file "
-        "with the estimates, standard errors, correlations and fit RMS in [provenance] "
-        "(docs/identification.md).",
-    )
+    p = command(subparsers, "identify", cmd_identify)
     p.add_argument("data", metavar="DATA.csv", help="recording: t,theta,alpha[,beta]")
     p.add_argument("--pendulum", type=int, choices=(1, 2), required=True)
     p.add_argument("--mass", type=float, required=True, metavar="KG", help="measured mass")
@@ -190,17 +194,8 @@ def register(subparsers) -> None:
     p.add_argument("--figure", metavar="PNG", help="write the fit figure")
     p.add_argument("--out", required=True, metavar="FILE", help="parameter TOML file to write")
     p.add_argument("--force", action="store_true", help="overwrite --out")
-    p.set_defaults(func=cmd_identify)
 
-    p = subparsers.add_parser(
-        "record",
-        help="record an experiment on the simulated rig (a virtual rig to practise on)",
-        description="Drive the simulated rig (encoders quantised at "
-        f"{' / '.join(f'{c:,}' for c in ENCODER_CPR)} CPR) "
-        "with a command file from `rdip excite`, from rest with pendulum 1 deflected by "
-        "--alpha0 from hanging, and write the recording t,theta,alpha[,beta] that "
-        "`rdip identify` reads. --pendulum 1 removes pendulum 2 (the paper's set-up).",
-    )
+    p = command(subparsers, "record", cmd_record)
     p.add_argument("commands", metavar="COMMANDS.csv", help="command file of `rdip excite`")
     p.add_argument("--pendulum", type=int, choices=(1, 2), required=True)
     p.add_argument("--params", metavar="FILE", help="the simulated rig's true parameters")
@@ -222,15 +217,8 @@ def register(subparsers) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, metavar="FILE")
     p.add_argument("--force", action="store_true")
-    p.set_defaults(func=cmd_record)
 
-    p = subparsers.add_parser(
-        "excite",
-        help="an arm command sequence (1 kHz) for an identification experiment",
-        description="Write a CSV t,u of arm accelerations held per 1 ms sample: free decay "
-        "(arm at rest), or a sine / chirp of the arm angle with smooth ramps, checked "
-        "against the rig's limits.",
-    )
+    p = command(subparsers, "excite", cmd_excite)
     p.add_argument("kind", choices=("free-decay", "sine", "chirp"))
     p.add_argument("--duration", type=float, default=20.0, metavar="S", help="excitation length")
     p.add_argument("--amplitude", type=float, default=0.05, metavar="RAD", help="arm amplitude")
@@ -245,11 +233,16 @@ def register(subparsers) -> None:
     p.add_argument("--params", metavar="FILE", help="parameters for the predicted swing")
     p.add_argument("--out", required=True, metavar="FILE")
     p.add_argument("--force", action="store_true")
-    p.set_defaults(func=cmd_excite)
 
 
 def cmd_record(args) -> int:
-    """`rdip record`: a synthetic recording from the package's simulated rig."""
+    """record an experiment on the simulated rig (a virtual rig to practise on)
+
+    Drive the simulated rig (encoders quantised at the rig's counts per revolution,
+    rdip.core.hardware) with a command file from `rdip excite`, from rest with pendulum 1
+    deflected by --alpha0 from hanging, and write the recording t,theta,alpha[,beta] that
+    `rdip identify` reads. --pendulum 1 removes pendulum 2 (the paper's set-up).
+    """
     import math
 
     import numpy as np

@@ -7,12 +7,17 @@ from pathlib import Path
 
 import numpy as np
 
-from rdip.cli.common import add_catalogue, add_params, eig_str, load_params, pi_str
+from rdip.cli.common import add_catalogue, add_params, command, eig_str, load_params, pi_str
 from rdip.core.errors import RdipError
 from rdip.core.hardware import SAMPLE_PERIOD
 
 
 def cmd_params(args) -> int:
+    """show the active rig parameters or write a template TOML
+
+    Print the active parameters with units and the lumped h-terms, or write them as an editable
+    TOML template (--write-template).
+    """
     from rdip.core.model import h_terms
     from rdip.core.params import Params
     from rdip.core.textable import format_table
@@ -43,6 +48,11 @@ def cmd_params(args) -> int:
 
 
 def cmd_equilibria(args) -> int:
+    """the equilibria, their eigenvalues and controllability
+
+    Linearise the model at every equilibrium and print eigenvalues, stability and the rank of
+    the controllability matrix (integral state included).
+    """
     from rdip.core.equilibria import analyse_equilibrium, equilibria
     from rdip.core.model import dynamics
 
@@ -71,6 +81,11 @@ def cmd_equilibria(args) -> int:
 
 
 def cmd_hold(args) -> int:
+    """the LQ hold design at each equilibrium
+
+    Print the hold LQR at every equilibrium: closed-loop poles, damping, return difference,
+    phase and delay margins, discrete gains.
+    """
     from rdip.core.equilibria import equilibria
     from rdip.feedback.hold import Q_HOLD, R_HOLD, design_hold, loop_margins
 
@@ -100,6 +115,11 @@ def cmd_hold(args) -> int:
 
 
 def cmd_transitions(args) -> int:
+    """the table of the transition catalogue
+
+    Print the transitions (boundary states, durations, limits) and check that their order is an
+    Eulerian circuit.
+    """
     from rdip.core.textable import format_table
     from rdip.feedforward.catalogue import load_catalogue
 
@@ -162,41 +182,17 @@ def cmd_transitions(args) -> int:
 
 
 def register(sub) -> None:
-    p = sub.add_parser(
-        "params",
-        help="show the active rig parameters or write a template TOML",
-        description="Print the active parameters with units and the lumped h-terms, "
-        "or write them as an editable TOML template (--write-template).",
-    )
+    p = command(sub, "params", cmd_params)
     add_params(p)
     p.add_argument("--write-template", metavar="FILE", help="write the parameters as TOML to FILE")
     p.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
-    p.set_defaults(func=cmd_params)
 
-    p = sub.add_parser(
-        "equilibria",
-        help="the equilibria, their eigenvalues and controllability",
-        description="Linearise the model at every equilibrium and print eigenvalues, "
-        "stability and the rank of the controllability matrix (integral state included).",
-    )
+    p = command(sub, "equilibria", cmd_equilibria)
     add_params(p)
-    p.set_defaults(func=cmd_equilibria)
 
-    p = sub.add_parser(
-        "transitions",
-        help="the table of the transition catalogue",
-        description="Print the transitions (boundary states, durations, limits) and "
-        "check that their order is an Eulerian circuit.",
-    )
+    p = command(sub, "transitions", cmd_transitions)
     add_params(p)
     add_catalogue(p)
-    p.set_defaults(func=cmd_transitions)
 
-    p = sub.add_parser(
-        "hold",
-        help="the LQ hold design at each equilibrium",
-        description="Print the hold LQR at every equilibrium: closed-loop poles, damping, "
-        "return difference, phase and delay margins, discrete gains.",
-    )
+    p = command(sub, "hold", cmd_hold)
     add_params(p)
-    p.set_defaults(func=cmd_hold)

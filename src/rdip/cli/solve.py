@@ -8,6 +8,7 @@ from rdip.cli.common import (
     add_catalogue,
     add_params,
     add_solver_options,
+    command,
     load_params,
     say,
     solve_inputs,
@@ -22,6 +23,13 @@ def _select(cat, args):
 
 
 def cmd_solve(args) -> int:
+    """optimal feedforward trajectories by direct collocation
+
+    Solve the minimum-energy transitions (docs/feedforward.md), verify every solution
+    independently, refine the mesh until the dynamics error is below --tol, and write
+    transition_KK.csv + .json sidecars, solve_summary.txt and figures 8 and 9 to --out.
+    Solutions are cached by provenance.
+    """
     from rdip.core.fileio import atomic_write_text, staged_directory
     from rdip.feedforward.batch import solve_transitions, write_items
     from rdip.feedforward.table import solve_table
@@ -63,6 +71,12 @@ def cmd_solve(args) -> int:
 
 
 def cmd_mesh_study(args) -> int:
+    """cost and error of one transition versus N
+
+    Solve one transition from the straight-line guess on several meshes and print a Markdown
+    table of cost, dynamics error, collocation error and 10 ms window error
+    (docs/feedforward.md).
+    """
     from rdip.feedforward.catalogue import load_catalogue
     from rdip.feedforward.mesh_study import MARKDOWN_HEADER, mesh_study
     from rdip.feedforward.problem import TransitionProblem
@@ -96,15 +110,7 @@ def register(sub) -> None:
     from rdip.feedforward.problem import MIN_TIME_ENERGY_WEIGHT
     from rdip.feedforward.transcription import TRANSCRIPTIONS
 
-    p = sub.add_parser(
-        "solve",
-        help="optimal feedforward trajectories by direct collocation",
-        description="Solve the minimum-energy transitions (docs/feedforward.md), "
-        "verify every solution independently, refine the mesh until "
-        "the dynamics error is below --tol, and write "
-        "transition_KK.csv + .json sidecars, solve_summary.txt and "
-        "figures 8 and 9 to --out. Solutions are cached by provenance.",
-    )
+    p = command(sub, "solve", cmd_solve)
     add_params(p)
     add_catalogue(p)
     p.add_argument("--all", action="store_true", help="every transition of the catalogue")
@@ -119,15 +125,8 @@ def register(sub) -> None:
         "limits; the table compares the shortest T with the catalogue's",
     )
     p.add_argument("--verbose", action="store_true", help="log every solver step")
-    p.set_defaults(func=cmd_solve)
 
-    p = sub.add_parser(
-        "mesh-study",
-        help="cost and error of one transition versus N",
-        description="Solve one transition from the straight-line guess on several "
-        "meshes and print a Markdown table of cost, dynamics error, "
-        "collocation error and 10 ms window error (docs/feedforward.md).",
-    )
+    p = command(sub, "mesh-study", cmd_mesh_study)
     add_params(p)
     add_catalogue(p)
     p.add_argument(
@@ -138,4 +137,3 @@ def register(sub) -> None:
     )
     p.add_argument("--N", default="25,50,100,200,400", help="comma-separated segment counts")
     p.add_argument("--transcription", action="append", choices=tuple(TRANSCRIPTIONS))
-    p.set_defaults(func=cmd_mesh_study)

@@ -11,6 +11,7 @@ from rdip.cli.common import (
     add_params,
     add_plant,
     add_solver_options,
+    command,
     say,
     solve_inputs,
 )
@@ -18,6 +19,13 @@ from rdip.core.errors import RdipError
 
 
 def cmd_run(args) -> int:
+    """the full experiment: every transition of the catalogue on the simulated rig
+
+    Solve (or take from the cache) the catalogue's trajectories, design the hold LQR and TVLQR
+    gains, fly the whole tour at 1 kHz on the simulated rig and write the complete run
+    record to --out (the 1 kHz experiment log, summary, figures 10 and 11, trajectories,
+    gains, hold gains, parameters, the HTML report). Exit code 1 if a transition fails.
+    """
     from rdip.experiment import runfolder as rf
     from rdip.experiment.tour import run_tour, summary_text, write_run
     from rdip.rig.plant import get_profile
@@ -50,6 +58,13 @@ def cmd_run(args) -> int:
 
 
 def cmd_montecarlo(args) -> int:
+    """robustness: seeded tours with perturbed parameters
+
+    Run N seeded tours per perturbation level with every physical parameter of the simulated rig
+    drawn uniformly within +-P %, rig sensors and delay on; print and write the success rate
+    per transition (table, JSON, per-trial CSV, heat map). --out may be a run folder of the
+    same parameters: the study is added to it and its HTML report rebuilt.
+    """
     from rdip.experiment.montecarlo import (
         default_workers,
         montecarlo_table,
@@ -103,15 +118,7 @@ def register(sub) -> None:
     from rdip.rig.plant import PROFILES
 
     profiles = tuple(PROFILES)
-    p = sub.add_parser(
-        "run",
-        help="the full experiment: every transition of the catalogue on the simulated rig",
-        description="Solve (or take from the cache) the catalogue's trajectories, design "
-        "the hold LQR and TVLQR gains, fly the whole tour at 1 kHz on "
-        "the simulated rig and write the complete run record to --out "
-        "(the 1 kHz experiment log, summary, figures 10 and 11, trajectories, "
-        "gains, hold gains, parameters, the HTML report). Exit code 1 if a transition fails.",
-    )
+    p = command(sub, "run", cmd_run)
     add_params(p)
     add_catalogue(p)
     p.add_argument("--out", metavar="DIR", required=True, help="run folder (complete or absent)")
@@ -130,18 +137,8 @@ def register(sub) -> None:
     )
     add_solver_options(p, hidden=True)
     add_plant(p)
-    p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser(
-        "montecarlo",
-        help="robustness: seeded tours with perturbed parameters",
-        description="Run N seeded tours per perturbation level with every "
-        "physical parameter of the simulated rig drawn uniformly "
-        "within +-P %, rig sensors and delay on; print and write the "
-        "success rate per transition (table, JSON, per-trial CSV, "
-        "heat map). --out may be a run folder of the same parameters: the study is added "
-        "to it and its HTML report rebuilt.",
-    )
+    p = command(sub, "montecarlo", cmd_montecarlo)
     add_params(p)
     add_catalogue(p)
     p.add_argument("--trials", type=int, default=100, help="tours per level (default 100)")
@@ -157,4 +154,3 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="DIR", help="output folder (or a run folder to add to)")
     add_solver_options(p, hidden=True)
     add_plant(p)
-    p.set_defaults(func=cmd_montecarlo)
