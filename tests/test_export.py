@@ -336,7 +336,7 @@ def test_folder_export_replaces_only_its_own_folder(run_dir, tmp_path, monkeypat
     export_run(run_dir, fmt, out)
     first = sorted(p.name for p in out.iterdir())
     # interrupted at the very last step (the rename into place): the old export stays whole
-    import rdip.export._folder as folder
+    import rdip.core.outputs as folder
 
     real = folder.os.rename
     hit = []
@@ -354,20 +354,26 @@ def test_folder_export_replaces_only_its_own_folder(run_dir, tmp_path, monkeypat
     assert hit, "the final rename was not reached"
     assert sorted(p.name for p in out.iterdir()) == first
     assert _no_leftovers(tmp_path) == []
-    # a re-export replaces the whole folder: nothing stale survives
-    (out / "rdip_tables.c" if fmt == "c" else out / "transition_99.csv").write_text("stale")
-    if fmt == "csv":
+    # an unchanged earlier export is replaced whole
+    export_run(run_dir, fmt, out)
+    assert sorted(p.name for p in out.iterdir()) == first
+    # a file the user added, or edited, makes the folder theirs: refused, kept, unless --force
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(RdipError, match=r"notes\.txt: was added after rdip wrote"):
         export_run(run_dir, fmt, out)
-        assert sorted(p.name for p in out.iterdir()) == first
-    else:  # a C folder with a foreign file is not ours any more
-        (out / "notes.txt").write_text("mine")
-        with pytest.raises(RdipError, match="does not hold an earlier export"):
-            export_run(run_dir, fmt, out)
-        assert (out / "notes.txt").read_text() == "mine"
+    assert (out / "notes.txt").read_text() == "mine"
+    (out / "notes.txt").unlink()
+    edited = out / ("rdip_tables.c" if fmt == "c" else "transitions.csv")
+    edited.write_text("my edit")
+    with pytest.raises(RdipError, match="changed since rdip wrote it"):
+        export_run(run_dir, fmt, out)
+    assert edited.read_text() == "my edit"
+    export_run(run_dir, fmt, out, force=True)
+    assert sorted(p.name for p in out.iterdir()) == first and edited.read_text() != "my edit"
     # a folder of other files is never replaced
     other = tmp_path / "mine"
     other.mkdir()
     (other / "thesis.tex").write_text("x")
-    with pytest.raises(RdipError, match="does not hold an earlier export"):
+    with pytest.raises(RdipError, match="was not written by rdip"):
         export_run(run_dir, fmt, other)
     assert (other / "thesis.tex").exists()

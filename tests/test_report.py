@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from rdip.core.fileio import staged_directory
+from rdip.core.outputs import output_folder
 from rdip.experiment.report import PNG_SIGNATURE, write_report
 from test_export_runfolder import two_transition_run
 
@@ -156,14 +156,14 @@ def test_report_inside_a_staged_run_folder(run_dir, tmp_path):
     """How `runner.write_run` calls it: built from the staged files, inside the staging
     folder, so an interrupted run leaves neither a run folder nor a report."""
     final = tmp_path / "run"
-    with pytest.raises(KeyboardInterrupt), staged_directory(final) as stage:
+    with pytest.raises(KeyboardInterrupt), output_folder(final, "run") as stage:
         for p in run_dir.iterdir():
             shutil.copy(p, stage / p.name)
         write_report(stage, stage / "report.html")
         assert (stage / "report.html").exists()
         raise KeyboardInterrupt  # Ctrl-C after the report, before the folder is complete
     assert not final.exists() and list(tmp_path.iterdir()) == []
-    with staged_directory(final) as stage:
+    with output_folder(final, "run") as stage:
         for p in run_dir.iterdir():
             shutil.copy(p, stage / p.name)
         write_report(stage, stage / "report.html")

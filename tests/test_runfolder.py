@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from rdip.core.equilibria import equilibria
+from rdip.core.outputs import MARKER, folder_problems, read_marker
 from rdip.experiment import runfolder as rf
 from rdip.experiment.montecarlo import MonteCarloStudy, TrialResult, write_montecarlo
 from rdip.export.tables import load_run_folder
@@ -48,6 +49,7 @@ def test_the_folder_holds_exactly_the_layout(run):
         rf.FIGURE_GAINS,
         rf.FIGURE_TOUR,
         rf.REPORT,
+        MARKER,
     }
     for n in (11, 12):
         expected |= {
@@ -222,7 +224,8 @@ def test_montecarlo_into_its_own_folder_and_into_the_run_folder(run, tmp_path):
     own = tmp_path / "mc"
     written = write_montecarlo(own, study, results, res.params, get_profile("rig"))
     assert sorted(written) == sorted(rf.MONTECARLO_FILES)
-    assert sorted(p.name for p in own.iterdir()) == sorted(rf.MONTECARLO_FILES)
+    assert sorted(p.name for p in own.iterdir()) == sorted([*rf.MONTECARLO_FILES, MARKER])
+    assert folder_problems(own, rf.MONTECARLO_KIND) == []
     doc = rf.read_montecarlo(own)
     assert doc["success_rate"] == [[1.0, 0.5]] and doc["transitions"] == [11, 12]
     assert doc["params_hash"] == res.params.content_hash()
@@ -231,13 +234,16 @@ def test_montecarlo_into_its_own_folder_and_into_the_run_folder(run, tmp_path):
     # into a copy of the run folder: the run's files stay, the report shows the study
     folder = tmp_path / "run"
     shutil.copytree(run_dir, folder)
-    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.name != rf.REPORT}
+    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.name not in (rf.REPORT, MARKER)}
     assert 'id="robustness-absent"' in (folder / rf.REPORT).read_text()
     written = write_montecarlo(folder, study, results, res.params, get_profile("rig"))
     assert rf.REPORT in written
     after = {p.name: p.read_bytes() for p in folder.iterdir()}
     assert all(after[k] == v for k, v in before.items())
-    assert set(after) == set(before) | set(rf.MONTECARLO_FILES) | {rf.REPORT}
+    assert set(after) == set(before) | set(rf.MONTECARLO_FILES) | {rf.REPORT, MARKER}
+    # the run folder's manifest now vouches for the study's files too
+    assert folder_problems(folder, rf.KIND) == []
+    assert set(rf.MONTECARLO_FILES) <= set(read_marker(folder)["files"])
     page = (folder / rf.REPORT).read_text()
     assert 'id="montecarlo"' in page and "robustness-absent" not in page
 

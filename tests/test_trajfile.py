@@ -234,6 +234,7 @@ def test_the_output_folder(cli_runs):
     for d in (root / "D1", root / "D2"):
         assert sorted(p.name for p in d.iterdir()) == sorted(
             [
+                ".rdip-output.json",
                 "transition_11.csv",
                 "transition_11.json",
                 "solve_summary.txt",

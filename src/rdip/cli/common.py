@@ -31,6 +31,15 @@ def command(sub, name: str, func) -> argparse.ArgumentParser:
     return p
 
 
+def add_force(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing --out that rdip did not write (never the current, home or "
+        "cache folder)",
+    )
+
+
 def load_params(path: str | None):
     from rdip.core.params import Params
 

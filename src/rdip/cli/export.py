@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from rdip.cli.common import command
+from rdip.cli.common import add_force, command
 from rdip.core.errors import RdipError
 
 FORMATS = ("mat", "c", "csv", "npz")
@@ -31,7 +31,7 @@ def cmd_export(args) -> int:
     if out.resolve() == run_dir.resolve():
         raise RdipError(f"--out {out}: must not be the run folder itself")
     print(f"exporting {run_dir} as {args.format} ...", file=sys.stderr)
-    tables = export_run(run_dir, args.format, out)
+    tables = export_run(run_dir, args.format, out, args.force)
     steps = sum(tr.n_steps for tr in tables.transitions)
     what = "file" if args.format in ("mat", "npz") else "folder"
     print(
@@ -50,4 +50,5 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument(
         "--out", metavar="PATH", required=True, help="output file (mat, npz) or folder (c, csv)"
     )
+    add_force(p)
     return p

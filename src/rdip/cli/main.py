@@ -38,6 +38,10 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:
         sys.stderr.close()  # the reader (e.g. `head`) went away; that is not an error
         return 0
+    except OSError as e:  # a file the command had to read or write: say which and why
+        where = e.filename if e.filename is not None else "a file"
+        print(f"rdip: error: {where}: {e.strerror or e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("rdip: interrupted; no partial output was kept", file=sys.stderr)
         return 130

@@ -6,6 +6,7 @@ from pathlib import Path
 
 from rdip.cli.common import (
     add_catalogue,
+    add_force,
     add_params,
     add_solver_options,
     command,
@@ -30,7 +31,8 @@ def cmd_solve(args) -> int:
     transition_KK.csv + .json sidecars, solve_summary.txt and figures 8 and 9 to --out.
     Solutions are cached by provenance.
     """
-    from rdip.core.fileio import atomic_write_text, staged_directory
+    from rdip.core.fileio import atomic_write_text
+    from rdip.core.outputs import output_folder
     from rdip.feedforward.batch import solve_transitions, write_items
     from rdip.feedforward.table import solve_table
     from rdip.viz.feedforward import figure_inputs, figure_states, save_figure
@@ -58,7 +60,7 @@ def cmd_solve(args) -> int:
         stored = [i.stored for i in items]
         showcase = cat.showcase().number
         fig_state = next((s for s in stored if s.number == showcase), stored[0])
-        with staged_directory(out) as stage:
+        with output_folder(out, "solve", args.force, inp.cache) as stage:
             write_items(stage, items)
             atomic_write_text(stage / "solve_summary.txt", table + "\n")
             save_figure(figure_states(fig_state), stage / "figure8_states.png")
@@ -116,6 +118,7 @@ def register(sub) -> None:
     p.add_argument("--all", action="store_true", help="every transition of the catalogue")
     p.add_argument("--transition", type=int, metavar="K", help="only transition K")
     p.add_argument("--out", metavar="DIR", help="output folder (written completely or not at all)")
+    add_force(p)
     add_solver_options(p)
     p.add_argument("--seed", type=int, default=0, help="seed of the extra starts")
     p.add_argument(

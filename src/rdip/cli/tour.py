@@ -8,6 +8,7 @@ from pathlib import Path
 
 from rdip.cli.common import (
     add_catalogue,
+    add_force,
     add_params,
     add_plant,
     add_solver_options,
@@ -50,7 +51,7 @@ def cmd_run(args) -> int:
         plant_kind=args.plant,
     )
     out = Path(args.out)
-    write_run(out, res)
+    write_run(out, res, args.force, inp.cache)
     print(summary_text(res))
     names = (rf.EXPERIMENT, rf.SUMMARY, rf.FIGURE_TOUR, rf.FIGURE_GAINS, rf.HOLDS, rf.REPORT)
     print(f"wrote the run record to {out} ({', '.join(names)}, trajectories, gains, parameters)")
@@ -109,7 +110,7 @@ def cmd_montecarlo(args) -> int:
     print(table)
     print(study.verdict())
     if args.out:
-        written = write_montecarlo(Path(args.out), study, results, params, profile)
+        written = write_montecarlo(Path(args.out), study, results, params, profile, args.force)
         print(f"wrote {', '.join(written)} to {args.out}")
     return 0
 
@@ -122,6 +123,7 @@ def register(sub) -> None:
     add_params(p)
     add_catalogue(p)
     p.add_argument("--out", metavar="DIR", required=True, help="run folder (complete or absent)")
+    add_force(p)
     # No argparse `choices`: an unknown profile is the one-line error of get_profile.
     p.add_argument(
         "--profile",
@@ -152,5 +154,6 @@ def register(sub) -> None:
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", metavar="DIR", help="output folder (or a run folder to add to)")
+    add_force(p)
     add_solver_options(p, hidden=True)
     add_plant(p)

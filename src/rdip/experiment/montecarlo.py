@@ -170,7 +170,7 @@ def montecarlo_table(study: MonteCarloStudy) -> str:
 
 
 def write_montecarlo(
-    out, study: MonteCarloStudy, results: list[TrialResult], params, profile
+    out, study: MonteCarloStudy, results: list[TrialResult], params, profile, force: bool = False
 ) -> list[str]:
     """Write the study (table, JSON, per-trial CSV, heat map) to the folder `out`, or beside the
     files of a run folder (its report is rebuilt); returns the names written. The files and
@@ -178,4 +178,4 @@ def write_montecarlo(
     from rdip.experiment.runfolder_write import write_montecarlo as write
 
     text = montecarlo_table(study) + "\n" + study.verdict() + "\n"
-    return write(out, study, results, params, profile, text)
+    return write(out, study, results, params, profile, text, force)

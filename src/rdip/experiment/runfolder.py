@@ -16,6 +16,8 @@
   report.html                            one self-contained page (rdip.experiment.report)
   montecarlo.json, montecarlo.txt, trials.csv, figure_montecarlo.png
                                          a robustness study (`rdip montecarlo --out`), optional
+  .rdip-output.json                      the folder marker: writer, time, version, SHA-256 of
+                                         every file (rdip.core.outputs)
 
 Here: the names (constants and `*_name(number)` functions; nobody else spells them), the
 CSV headers and formats, and the readers: `open_run` (a `RunRecord`: summary, parameters,
@@ -45,6 +47,8 @@ if TYPE_CHECKING:
     from rdip.experiment.loop import ExperimentLog
     from rdip.feedforward.files import StoredTrajectory
 
+KIND = "run"  # the kind in the folder marker (rdip.core.outputs)
+MONTECARLO_KIND = "montecarlo"
 PARAMS = "params.toml"
 PLANT_PARAMS = "plant_params.toml"
 EXPERIMENT = "experiment.csv"

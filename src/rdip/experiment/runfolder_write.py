@@ -16,8 +16,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from rdip.core.equilibria import equilibria
-from rdip.core.fileio import atomic_write_text, staged_directory
+from rdip.core.fileio import atomic_write_text
 from rdip.core.model import STATE_NAMES
+from rdip.core.outputs import output_folder, verify_folder, write_marker
 from rdip.core.params import Params
 from rdip.experiment import runfolder as rf
 
@@ -81,7 +82,14 @@ def _gains_meta(number: int, d) -> dict:
 
 
 def write_run_folder(
-    out: Path, res: RunResult, summary: dict, summary_text: str, tour_figure, gains_figure
+    out: Path,
+    res: RunResult,
+    summary: dict,
+    summary_text: str,
+    tour_figure,
+    gains_figure,
+    force: bool = False,
+    cache_dir: Path | None = None,
 ) -> None:
     """Write the whole run folder atomically (complete or absent), report.html last (built from
     the staged files). `summary` / `summary_text`: summary.json / summary.txt; the figures are
@@ -91,7 +99,7 @@ def write_run_folder(
     from rdip.feedforward.batch import write_items
     from rdip.viz.feedforward import save_figure
 
-    with staged_directory(Path(out)) as stage:
+    with output_folder(Path(out), rf.KIND, force, cache_dir) as stage:
         write_items(stage, res.items)
         for number, d in res.designs.items():
             atomic_write_text(
@@ -142,7 +150,13 @@ def montecarlo_doc(study: MonteCarloStudy, params: Params, profile) -> dict:
 
 
 def write_montecarlo(
-    out: Path, study: MonteCarloStudy, results: list[TrialResult], params, profile, text: str
+    out: Path,
+    study: MonteCarloStudy,
+    results: list[TrialResult],
+    params,
+    profile,
+    text: str,
+    force: bool = False,
 ) -> list[str]:
     """A robustness study's files (`runfolder.MONTECARLO_FILES`; `text`: the table). Into a new or
     earlier study folder: staged, complete or absent. Into a run folder (it has summary.json):
@@ -171,9 +185,11 @@ def write_montecarlo(
                 f"{out}: a run folder for parameters {run_hash}; this study is for "
                 f"{params.content_hash()}: write it to a folder of its own"
             )
+        verify_folder(out, rf.KIND)  # never sign a tampered run folder anew
         write(out)
         write_report(out, out / rf.REPORT)
+        write_marker(out, rf.KIND)
         return [*rf.MONTECARLO_FILES, rf.REPORT]
-    with staged_directory(out) as stage:
+    with output_folder(out, rf.MONTECARLO_KIND, force) as stage:
         write(stage)
     return list(rf.MONTECARLO_FILES)

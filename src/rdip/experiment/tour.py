@@ -257,8 +257,11 @@ def summary_text(res: RunResult) -> str:
     return f"{head}\n{table}\n{tail}"
 
 
-def write_run(out: Path, res: RunResult) -> None:
-    """Write the whole run folder atomically (complete or absent); layout: rdip.experiment.runfolder."""
+def write_run(
+    out: Path, res: RunResult, force: bool = False, cache_dir: Path | None = None
+) -> None:
+    """Write the whole run folder atomically (complete or absent); layout:
+    rdip.experiment.runfolder; what it may replace: rdip.core.outputs."""
     from rdip.experiment.runfolder_write import write_run_folder
     from rdip.viz.experiment import figure_experiment, figure_gains
 
@@ -274,4 +277,6 @@ def write_run(out: Path, res: RunResult) -> None:
         summary_text(res),
         tour_figure=figure_experiment(res.log, res.schedule, title),
         gains_figure=figure_gains(res.designs[number], number),
+        force=force,
+        cache_dir=cache_dir,
     )

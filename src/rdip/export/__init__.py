@@ -27,8 +27,9 @@ WRITERS = {"mat": mat.write, "c": c.write, "csv": csv.write, "npz": npz.write}
 __all__ = ["WRITERS", "RunFolderError", "RunTables", "export_run", "load_run_folder"]
 
 
-def export_run(run_dir: Path, fmt: str, out: Path) -> RunTables:
-    """Read `run_dir` and write it as `fmt` to `out` (a file for mat/npz, a folder for c/csv)."""
+def export_run(run_dir: Path, fmt: str, out: Path, force: bool = False) -> RunTables:
+    """Read `run_dir` and write it as `fmt` to `out` (a file for mat/npz, a folder for c/csv);
+    an existing `out` is replaced only as `rdip.core.outputs` allows (or with `force`)."""
     writer = choose(WRITERS, fmt, "export format")
     out = Path(out)
     tables = load_run_folder(Path(run_dir))
@@ -37,5 +38,5 @@ def export_run(run_dir: Path, fmt: str, out: Path) -> RunTables:
         raise RdipError(f"{out}: is a folder; the {fmt} export is one file")
     if not single_file and out.exists() and not out.is_dir():
         raise RdipError(f"{out}: exists and is not a folder; the {fmt} export is a folder")
-    writer(tables, out)
+    writer(tables, out, force)
     return tables

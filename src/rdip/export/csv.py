@@ -22,8 +22,8 @@ import numpy as np
 
 from rdip.core.fileio import atomic_write_text
 from rdip.core.model import STATE_NAMES
-from rdip.export._folder import replaced_folder
-from rdip.export.tables import EXPORT_FORMAT, RunTables
+from rdip.core.outputs import output_folder
+from rdip.export.tables import RunTables
 
 KS = [f"K{i}" for i in range(1, 8)]
 TRANSITION_HEADER = ",".join(["k", "t", *STATE_NAMES, "u", *KS])
@@ -83,7 +83,7 @@ def schedule_csv(tables: RunTables) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write(tables: RunTables, out: Path) -> None:
+def write(tables: RunTables, out: Path, force: bool = False) -> None:
     manifest = tables.manifest()
     manifest["files"] = {
         "transition_KK.csv": TRANSITION_HEADER + " (u = u*, K = K_k; row k applies over "
@@ -92,17 +92,10 @@ def write(tables: RunTables, out: Path) -> None:
         "hold_gains.csv": "hold LQR gain per equilibrium (K discrete 1 kHz; Kc continuous)",
         "schedule.csv": "every hold and transition phase of the tour",
     }
-    with replaced_folder(Path(out), _is_csv_export) as stage:
+    with output_folder(Path(out), "export-csv", force) as stage:
         for tr in tables.transitions:
             atomic_write_text(stage / f"transition_{tr.number:02d}.csv", transition_csv(tr))
         atomic_write_text(stage / "transitions.csv", transitions_csv(tables))
         atomic_write_text(stage / "hold_gains.csv", hold_csv(tables))
         atomic_write_text(stage / "schedule.csv", schedule_csv(tables))
         atomic_write_text(stage / "manifest.json", json.dumps(manifest, indent=1) + "\n")
-
-
-def _is_csv_export(folder: Path) -> bool:
-    try:
-        return json.loads((folder / "manifest.json").read_text()).get("format") == EXPORT_FORMAT
-    except (OSError, ValueError, AttributeError):
-        return False

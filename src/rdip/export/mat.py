@@ -22,6 +22,7 @@ import numpy as np
 from scipy.io import savemat
 
 from rdip.core.fileio import atomic_write_bytes
+from rdip.core.outputs import check_output_file
 from rdip.export.tables import RunTables, TransitionTable
 
 
@@ -114,7 +115,8 @@ def variables(tables: RunTables) -> dict:
     return out
 
 
-def write(tables: RunTables, out: Path) -> None:
+def write(tables: RunTables, out: Path, force: bool = False) -> None:
+    check_output_file(Path(out), force)
     buf = io.BytesIO()
     savemat(buf, variables(tables), do_compression=True, oned_as="column")
     atomic_write_bytes(Path(out), buf.getvalue())

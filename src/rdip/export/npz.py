@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from rdip.core.fileio import atomic_write_bytes
+from rdip.core.outputs import check_output_file
 from rdip.export.tables import RunTables
 
 
@@ -65,7 +66,8 @@ def arrays(tables: RunTables) -> dict[str, np.ndarray]:
     return out
 
 
-def write(tables: RunTables, out: Path) -> None:
+def write(tables: RunTables, out: Path, force: bool = False) -> None:
+    check_output_file(Path(out), force)
     buf = io.BytesIO()
     np.savez_compressed(buf, **arrays(tables))
     atomic_write_bytes(Path(out), buf.getvalue())
