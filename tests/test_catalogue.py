@@ -290,9 +290,9 @@ def test_missing_number(tmp_path):
     catalogue_error(bad_entry(tmp_path, 2, number=None), "transition #2", "missing key 'number'")
 
 
-@pytest.mark.parametrize("value", [1.5, "2", True, 0, -1, [2]])
+@pytest.mark.parametrize("value", [1.5, "2", True, 0, -1, [2], 1000, 10**18])
 def test_non_integer_number(tmp_path, value):
-    msg = catalogue_error(bad_entry(tmp_path, 2, number=value), "'number'", "integer >= 1")
+    msg = catalogue_error(bad_entry(tmp_path, 2, number=value), "'number'", "integer in [1, 999]")
     # Named by position when the number itself is unusable, by number otherwise.
     assert "transition #2" in msg or f"transition {value}" in msg
 
@@ -411,3 +411,80 @@ def test_unreadable_file(tmp_path, kind):
         path.mkdir()
     with pytest.raises(CatalogueError):
         load_catalogue(path)
+
+
+# ---- physically meaningful ranges -------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "needle"),
+    [
+        ("T", 1e300, "(0, 60] s"),
+        ("T", 60.5, "(0, 60] s"),
+        ("theta_max", 1e300, "(0, 62.8319] rad"),
+        ("theta_dot_max", 1001.0, "(0, 1000] rad/s"),
+        ("u_max", 1e300, "(0, 10000] rad/s^2"),
+        ("u_max", 10**400, "(0, 10000] rad/s^2"),  # a TOML integer beyond the float range
+        ("alpha_dot_max", math.inf, "(0, 1000] rad/s"),
+        ("beta_dot_max", 1e4, "(0, 1000] rad/s"),
+    ],
+)
+def test_T_and_limits_beyond_their_range(tmp_path, key, value, needle):
+    msg = catalogue_error(
+        bad_entry(tmp_path, 2, **{key: value}), "transition 2", f"'{key}'", needle
+    )
+    assert len(msg) < 200  # a huge value is clipped, the line stays readable
+
+
+@pytest.mark.parametrize("key", ["T", "theta_dot_max", "u_max", "alpha_dot_max", "beta_dot_max"])
+def test_range_ends_are_accepted(tmp_path, key):
+    from rdip.feedforward.catalogue import RATE_MAX, T_MAX, U_MAX
+
+    hi = {"T": T_MAX, "u_max": U_MAX}.get(key, RATE_MAX)
+    tr = load_catalogue(bad_entry(tmp_path, 2, **{key: hi})).get(2)
+    assert (tr.T if key == "T" else getattr(tr.limits, key)) == hi
+
+
+@pytest.mark.parametrize("turns", [[0, 10**18, 0], [11, 0, 0], [0, 0, -11]])
+@pytest.mark.parametrize("key", ["start_turns", "end_turns"])
+def test_turns_beyond_ten(tmp_path, key, turns):
+    catalogue_error(
+        bad_entry(tmp_path, 2, theta_max=62.0, **{key: turns}),
+        "transition 2",
+        f"'{key}'",
+        "[-10, 10]",
+    )
+
+
+def test_ten_turns_are_accepted_and_still_the_named_equilibrium(tmp_path):
+    cat = load_catalogue(bad_entry(tmp_path, 1, theta_max=2 * PI * 10, end_turns=[10, -10, 10]))
+    tr = cat.get(1)
+    np.testing.assert_allclose(tr.xT[:3], [20 * PI, -20 * PI, 20 * PI], atol=1e-12)
+    assert tr.end.name == "EP3"
+
+
+@pytest.mark.parametrize("key", ["alpha_bounds", "beta_bounds"])
+@pytest.mark.parametrize("value", [[-1e300, 1.0], [-1.0, 70.0]])
+def test_bounds_beyond_eleven_turns(tmp_path, key, value):
+    catalogue_error(bad_entry(tmp_path, 2, **{key: value}), "transition 2", f"'{key}'", "69.12")
+
+
+@pytest.mark.parametrize(
+    ("top", "needle"),
+    [
+        ({"schema": True}, "'schema' must be 1"),
+        ({"schema": 1, "name": [1]}, "'name' must be a string"),
+    ],
+)
+def test_top_level_types(tmp_path, top, needle):
+    catalogue_error(write_catalogue(tmp_path / "cat.toml", triangle(), top), needle)
+
+
+def test_builtin_catalogue_is_well_inside_the_ranges():
+    from rdip.feedforward.catalogue import RATE_MAX, T_MAX, THETA_MAX, U_MAX
+
+    for tr in load_catalogue():
+        assert 0 < tr.T <= T_MAX / 10
+        lim = tr.limits
+        assert lim.theta_max <= THETA_MAX / 10 and lim.theta_dot_max <= RATE_MAX / 10
+        assert lim.u_max <= U_MAX / 10

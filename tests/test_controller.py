@@ -12,8 +12,21 @@ import pytest
 from rdip.core.equilibria import wrap_angle
 from rdip.core.errors import RdipError
 from rdip.core.params import Params
-from rdip.experiment.loop import MODES, ExperimentLog, run_experiment, transition_metrics
-from rdip.feedback.controller import TransitionController
+from rdip.experiment.loop import (
+    FAULT_MODES,
+    MODES,
+    ExperimentLog,
+    run_experiment,
+    transition_metrics,
+)
+from rdip.feedback.controller import (
+    BRAKE_TAU,
+    REST_RATE,
+    REST_SAMPLES,
+    TransitionController,
+    brake_distance,
+    brake_time,
+)
 from rdip.feedback.schedule import Schedule, build_schedule
 from rdip.feedforward.catalogue import Catalogue, load_catalogue
 from rdip.feedforward.pipeline import SolverSettings, solve_transition
@@ -25,7 +38,9 @@ from rdip.rig.simulated import SimulatedRig
 PARAMS = Params()
 CAT = load_catalogue()
 DT = 1e-3
-HOLD, TRANSITION, FAULT = (MODES.index(m) for m in ("hold", "transition", "fault"))
+HOLD, TRANSITION, FAULT, BRAKE, STOPPED = (
+    MODES.index(m) for m in ("hold", "transition", "fault", "brake", "stopped")
+)
 # A transition starting at each EP: its schedule's first phase holds that EP.
 STARTING_AT = {0: 1, 1: 2, 2: 3, 3: 4}
 
@@ -34,12 +49,12 @@ STARTING_AT = {0: 1, 1: 2, 2: 3, 3: 4}
 
 
 def placeholder(tr) -> Trajectory:
-    """A trajectory sitting at the transition's start: enough to build a schedule whose first
-    (hold) phase is all that is simulated."""
+    """A trajectory from the transition's start to its end, a straight line in the state (no
+    solve, not dynamically feasible): enough to build a schedule whose first (hold) phase is all
+    that is simulated (the schedule refuses a trajectory not ending at the transition's end)."""
     t = np.linspace(0.0, tr.T, 11)
-    return Trajectory.from_knots(
-        "hermite-simpson", t, np.tile(tr.x0, (11, 1)), np.zeros(11), PARAMS, u_mid=np.zeros(10)
-    )
+    x = tr.x0 + (t / tr.T)[:, None] * (tr.xT - tr.x0)
+    return Trajectory.from_knots("hermite-simpson", t, x, np.zeros(11), PARAMS, u_mid=np.zeros(10))
 
 
 def one_transition_schedule(tr, traj, profile, first_start, cycle=5.0) -> Schedule:
@@ -77,7 +92,7 @@ def hold_schedule(ep_index, profile, seconds):
 
 
 def first_fault(log) -> int | None:
-    k = np.flatnonzero(log.mode == FAULT)
+    k = np.flatnonzero(np.isin(log.mode, FAULT_MODES))
     return int(k[0]) if k.size else None
 
 
@@ -250,13 +265,28 @@ MARGIN, NEIGHBOURHOOD = 0.3, 1.0  # passed explicitly: the rules, not the defaul
 SAFETY = {"theta_margin": MARGIN, "neighbourhood": NEIGHBOURHOOD}
 
 
-def assert_stopped_from(log, k_fault, plant_lag):
+def assert_safe_stop_from(log, k_fault, u_max, rest_within_s):
+    """The supervisor faulted at k_fault and not before; it braked with |u| <= u_max
+    (mode 'brake'), then disabled the drive (mode 'stopped', u = 0 from then on) within
+    `rest_within_s` of the fault; the run's fault record says so."""
     assert first_fault(log) == k_fault
-    assert np.all(log.mode[k_fault:] == FAULT)
-    assert not np.any(log.mode[:k_fault] == FAULT)
-    np.testing.assert_array_equal(log.u[k_fault:], 0.0)
-    if not plant_lag:
-        np.testing.assert_array_equal(log.u_actual[k_fault + 1 :], 0.0)
+    assert not np.any(np.isin(log.mode[:k_fault], FAULT_MODES))
+    after = log.mode[k_fault:]
+    assert after[0] == FAULT and not np.any(after[1:] == FAULT)
+    stopped = np.flatnonzero(after == STOPPED)
+    assert stopped.size, "the arm was never found at rest"
+    k_rest = k_fault + int(stopped[0])
+    assert np.all(log.mode[k_fault + 1 : k_rest] == BRAKE)
+    assert np.all(log.mode[k_rest:] == STOPPED)  # stopped stays stopped
+    assert (k_rest - k_fault) * DT <= rest_within_s
+    assert np.abs(log.u[k_fault:]).max() <= u_max
+    np.testing.assert_array_equal(log.u[k_rest:], 0.0)
+    f = log.fault
+    assert f["time_s"] == pytest.approx(k_fault * DT)
+    assert f["at_rest_s"] == pytest.approx(k_rest * DT)
+    assert f["reason"] == log.fault_reason
+    assert f["peak_abs_theta_after_fault_rad"] == np.abs(log.x_true[k_fault:, 0]).max()
+    return k_rest
 
 
 @pytest.mark.parametrize("profile", ["ideal", "rig"])
@@ -267,7 +297,10 @@ def test_theta_beyond_its_limit_plus_margin_stops_the_controller(profile):
     x0 = tr.x0.copy()
     x0[0] = lim + 0.05
     log, _ = fly(s, prof, x0, **SAFETY)
-    assert_stopped_from(log, 0, plant_lag=prof.lag > 0)
+    # The arm is at rest: nothing to brake, the drive is off after REST_SAMPLES.
+    k_rest = assert_safe_stop_from(log, 0, s.phases[0].u_max, rest_within_s=0.05)
+    assert k_rest == REST_SAMPLES - 1
+    assert np.abs(log.x_true[:, 3]).max() < 1e-9
     assert "theta" in log.fault_reason and "hold EP0" in log.fault_reason
     assert f"margin {MARGIN:g} rad" in log.fault_reason
     # ... but inside limit + margin it is not a fault (the margin is honoured).
@@ -277,26 +310,45 @@ def test_theta_beyond_its_limit_plus_margin_stops_the_controller(profile):
     assert np.abs(log.x_true[:, 0]).max() < lim
 
 
-def test_a_fast_arm_runs_into_the_theta_stop_when_it_crosses_the_limit():
-    """A huge arm-rate disturbance (25 rad/s against |u| <= 50 rad/s^2): the stop comes at the
-    first sample whose measured |theta| exceeds the limit + margin, not before, not after."""
+def test_a_fast_arm_faults_when_it_could_no_longer_be_braked_within_the_limit():
+    """An arm-rate disturbance (13 rad/s against |u| <= 50 rad/s^2, which the hold does not
+    brake at full force): the supervisor faults at the first sample where braking at u_max
+    could no longer stop the arm within the limit + margin, while |theta| is still well inside,
+    and the brake stops it where and when its law says (ideal rig: theta_ddot = u exactly):
+    within the limit + margin."""
     prof = PROFILES["ideal"]
     tr, s = hold_schedule(0, prof, seconds=1.0)  # EP0 hold: the pendulums hang, stay near
-    lim = s.phases[0].theta_max + MARGIN
+    ph = s.phases[0]
+    lim = ph.theta_max + MARGIN
     x0 = tr.x0.copy()
-    x0[3] = 25.0
+    x0[3] = 13.0
+    assert brake_distance(13.0, ph.u_max, BRAKE_TAU) < lim  # stoppable at the start
     log, _ = fly(s, prof, x0, **SAFETY)
-    over = np.abs(log.y[:, 0]) > lim
-    assert over.any()
-    k_fault = int(np.flatnonzero(over)[0])
-    assert k_fault > 10
+    k_fault = first_fault(log)
+    assert k_fault is not None and k_fault > 10
+    assert "could not be braked" in log.fault_reason
+    # The rule, replayed with the true state and the acceleration applied meanwhile (no delay:
+    # the previous command): the predicted stop crosses lim at k_fault.
+    accel = np.concatenate(([0.0], log.u[:-1]))
+    stops = log.y[:, 0] + [
+        brake_distance(w, ph.u_max, BRAKE_TAU, accel=a)
+        for w, a in zip(log.x_true[:, 3], accel, strict=True)
+    ]
+    assert np.abs(stops[: k_fault - 1]).max() <= lim < abs(stops[k_fault])
+    assert abs(log.y[k_fault, 0]) < lim - 0.3  # far inside when it faults
     pend = np.abs(wrap_angle(log.y[:k_fault, 1:3] - tr.x0[1:3])).max()
     assert pend < NEIGHBOURHOOD  # the other rule did not fire first
-    assert_stopped_from(log, k_fault, plant_lag=False)
-    assert "theta" in log.fault_reason
-    # After the stop the arm coasts: theta_ddot = u = 0, theta_dot constant.
-    rates = log.x_true[k_fault + 1 :, 3]
-    np.testing.assert_allclose(rates, rates[0], rtol=0, atol=1e-9)
+    w_f, th_f = log.x_true[k_fault, 3], log.x_true[k_fault, 0]
+    t_stop = brake_time(w_f, ph.u_max, BRAKE_TAU, REST_RATE)
+    k_rest = assert_safe_stop_from(log, k_fault, ph.u_max, t_stop + (REST_SAMPLES + 2) * DT)
+    assert (k_rest - k_fault) * DT >= t_stop - 2 * DT  # it did not give up early
+    # No delay: the first brake command applies at the fault; it stops where the law says.
+    travel = brake_distance(w_f, ph.u_max, BRAKE_TAU, latency=0.0)
+    assert log.x_true[k_rest, 0] == pytest.approx(th_f + travel, abs=0.005)
+    assert np.abs(log.x_true[:, 0]).max() <= lim
+    assert abs(log.x_true[k_rest, 3]) < REST_RATE
+    # After the stop u = 0: the rate it was stopped at stays (theta_ddot = u = 0).
+    np.testing.assert_allclose(log.x_true[k_rest + 1 :, 3], log.x_true[k_rest + 1, 3], atol=1e-12)
 
 
 @pytest.mark.parametrize(("index", "name"), [(1, "pendulum 1 (alpha)"), (2, "pendulum 2 (beta)")])
@@ -306,14 +358,15 @@ def test_a_pendulum_far_from_its_reference_stops_the_controller(index, name):
     x0 = tr.x0.copy()
     x0[index] += NEIGHBOURHOOD + 0.05
     log, _ = fly(s, prof, x0, **SAFETY)
-    assert_stopped_from(log, 0, plant_lag=False)
+    assert_safe_stop_from(log, 0, s.phases[0].u_max, rest_within_s=0.05)
     assert name in log.fault_reason and "from its reference" in log.fault_reason
 
 
 @pytest.mark.parametrize("profile", ["ideal", "rig"])
 def test_a_pendulum_knocked_over_stops_the_controller_when_it_leaves_the_neighbourhood(profile):
     """Upright hold hit by a huge disturbance (alpha_dot = 12 rad/s): the top link falls; the
-    fault comes at the first sample where a wrapped pendulum error exceeds 1 rad."""
+    fault comes at the first sample where a wrapped pendulum error exceeds 1 rad; the arm,
+    turning then, is braked to rest within 1 s."""
     prof = PROFILES[profile]
     tr, s = hold_schedule(3, prof, seconds=2.0)
     x0 = tr.x0.copy()
@@ -325,23 +378,30 @@ def test_a_pendulum_knocked_over_stops_the_controller_when_it_leaves_the_neighbo
     k_fault = int(np.flatnonzero(far)[0])
     assert k_fault > 10
     assert np.abs(log.y[: k_fault + 1, 0]).max() <= lim  # the theta rule did not fire
-    assert_stopped_from(log, k_fault, plant_lag=prof.lag > 0)
+    assert abs(log.x_true[k_fault, 3]) > 1.0  # there was something to brake
+    k_rest = assert_safe_stop_from(log, k_fault, s.phases[0].u_max, rest_within_s=1.0)
     assert "pendulum" in log.fault_reason
+    assert np.abs(log.x_true[:, 0]).max() <= lim  # braked within the limit + margin
+    assert np.abs(log.x_true[k_rest:, 3]).max() < 2 * REST_RATE  # at rest (lag: rig)
     # The stop stays: the pendulums swing on freely, far from upright, u = 0.
     assert np.abs(wrap_angle(log.x_true[-1, 1:3])).max() > 1.0
 
 
-def test_a_faulted_controller_returns_zero_until_reset():
+def test_a_faulted_controller_brakes_then_stays_stopped_until_reset():
     tr, s = hold_schedule(0, PROFILES["ideal"], seconds=1.0)
     ctl = TransitionController(s, delay_steps=1)
     y_bad = tr.x0[:3] + np.array([5.0, 0.0, 0.0])
-    assert ctl.step(0, y_bad) == 0.0 and ctl.mode == "fault"
+    assert ctl.step(0, y_bad) == 0.0 and ctl.mode == "fault" and ctl.drive_enabled
     reason = ctl.fault_reason
+    # The arm reads still: nothing to brake; at rest after REST_SAMPLES, the drive goes off.
     y_good = tr.x0[:3] + np.array([0.0, 0.05, 0.0])
-    assert all(ctl.step(k, y_good) == 0.0 for k in range(1, 50))
-    assert ctl.mode == "fault" and ctl.fault_reason == reason
+    u = [ctl.step(k, y_good) for k in range(1, 50)]
+    assert u == [0.0] * 49
+    assert ctl.mode == "stopped" and not ctl.drive_enabled and ctl.fault_reason == reason
+    assert ctl.fault.at_rest == REST_SAMPLES - 1 and ctl.fault.step == 0
     ctl.reset()
-    assert ctl.mode == "hold" and ctl.fault_reason is None
+    assert ctl.mode == "hold" and ctl.fault_reason is None and ctl.fault is None
+    assert ctl.drive_enabled
     assert ctl.step(0, y_good) != 0.0  # back in business: it reacts to the offset
 
 
@@ -459,7 +519,9 @@ def test_controller_step_is_the_documented_estimator_and_law(short_swing_up, del
     log, _ = fly(s, prof, x0, seed=7)
     ys = log.y.copy()
     ys[150:170, 1] += 0.1  # a 20 ms, 0.1 rad jolt of pendulum 1: drives u to its limit
-    ctl = TransitionController(s, delay_steps=delay_steps)
+    # The jolt is an encoder glitch (130 counts in one sample), which the supervisor rightly
+    # faults on (tests/test_safe_stop.py); the law is what is tested here: no encoder checks.
+    ctl = TransitionController(s, delay_steps=delay_steps, encoder_gate=None)
     u, x_est = np.empty(s.n_steps), np.empty((s.n_steps, 7))
     for k, y in enumerate(ys):
         u[k] = ctl.step(k, y)

@@ -139,6 +139,14 @@ def test_experiment_csv_has_the_documented_header_and_65000_rows(experiment):
     assert set(np.unique(modes)) == {MODES.index("hold"), MODES.index("transition")}
 
 
+def test_modes_json_keeps_the_old_indices_and_appends_the_safe_stop(run):
+    """modes.json names experiment.csv's mode column; the safe-stop modes (brake, stopped) are
+    appended, so 0, 1, 2 keep their meaning in older run folders."""
+    names = json.loads((run[3] / "modes.json").read_text())["mode"]
+    assert names == list(MODES)
+    assert names == ["hold", "transition", "fault", "brake", "stopped"]
+
+
 def test_experiment_csv_follows_the_schedule(experiment):
     _, data = experiment
     active = data[:, COL["transition"]].astype(int)

@@ -276,8 +276,9 @@ def test_cli_command(run_dir, tmp_path, capsys):
     assert "2 transitions" in capsys.readouterr().out and (tmp_path / "a.npz").exists()
     for argv, match in [
         (["--run", str(tmp_path / "none"), "--format", "c"], "no such run folder"),
-        (["--run", str(tmp_path), "--format", "csv"], "params.toml: missing"),
+        (["--run", str(tmp_path / "empty"), "--format", "csv"], "params.toml: missing"),
     ]:
+        (tmp_path / "empty").mkdir(exist_ok=True)
         args = _parser().parse_args(["export", *argv, "--out", str(tmp_path / "x")])
         with pytest.raises(RdipError, match=match):
             args.func(args)

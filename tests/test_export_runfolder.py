@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from rdip.core.model import NX, linearize
+from rdip.core.outputs import MARKER, write_marker
 from rdip.core.params import Params
+from rdip.experiment.runfolder import KIND
 from rdip.export.tables import RunFolderError, load_run_folder
 from rdip.feedback.discretize import zoh
 
@@ -107,6 +109,8 @@ def test_phases_tile_the_tour(run_dir):
 
 
 def test_refuses_inconsistent_folders(run_dir, tmp_path):
+    """Each gap is refused naming the file: first by the checksum manifest; once the folder is
+    re-signed (the marker rewritten over the changed files), by the consistency checks."""
     bad = tmp_path / "run"
     shutil.copytree(run_dir, bad)
     (bad / "transition_12_gains.csv").unlink()
@@ -116,11 +120,17 @@ def test_refuses_inconsistent_folders(run_dir, tmp_path):
     shutil.copy(run_dir / "transition_12_gains.csv", bad)
     lines = (bad / "transition_12_gains.csv").read_text().splitlines()
     (bad / "transition_12_gains.csv").write_text("\n".join(lines[:-1]) + "\n")
-    with pytest.raises(RunFolderError, match="do not match"):
+    with pytest.raises(RunFolderError, match=r"transition_12_gains\.csv: changed since"):
+        load_run_folder(bad)
+    write_marker(bad, KIND)
+    with pytest.raises(RunFolderError, match=r"transition_12_gains\.csv: .*do not match"):
         load_run_folder(bad)
 
     shutil.copy(run_dir / "transition_12_gains.csv", bad)
     Params().replace(M1=0.2).to_toml(bad / "params.toml")
+    with pytest.raises(RunFolderError, match=r"params\.toml: changed since"):
+        load_run_folder(bad)
+    write_marker(bad, KIND)
     with pytest.raises(RunFolderError, match="parameters"):
         load_run_folder(bad)
 
@@ -135,5 +145,6 @@ def test_refuses_a_folder_without_stored_hold_gains(run_dir, tmp_path):
     old = tmp_path / "old"
     shutil.copytree(run_dir, old)
     (old / HOLDS).unlink()
+    (old / MARKER).unlink()  # an older rdip wrote no marker either
     with pytest.raises(RunFolderError, match=r"holds\.json: missing.*older rdip.*again"):
-        load_run_folder(old)
+        load_run_folder(old, lambda _m: None)

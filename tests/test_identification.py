@@ -331,7 +331,7 @@ def test_cli_identify_refuses_unidentifiable_and_bad_input(chirp_files, tmp_path
         _cli(*base, "--pendulum", "2", "--out", str(out))
     with pytest.raises(RdipError, match="unknown parameter"):
         _cli(*base, "--pendulum", "1", "--free", "Ixx9", "--out", str(out))
-    with pytest.raises(RdipError, match="--mass must be a positive"):
+    with pytest.raises(SystemExit) as stop:  # refused while the options are parsed
         _cli(
             "identify",
             str(tmp_path / "decay.csv"),
@@ -344,6 +344,7 @@ def test_cli_identify_refuses_unidentifiable_and_bad_input(chirp_files, tmp_path
             "--out",
             str(out),
         )
+    assert stop.value.code == 2
     shifted = type(rec)(rec.t, rec.theta, rec.alpha + math.pi, None)
     write_recording(tmp_path / "zero_down.csv", shifted)
     with pytest.raises(RdipError, match="subtract pi"):

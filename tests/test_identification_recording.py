@@ -171,3 +171,177 @@ def test_command_file_round_trip(tmp_path):
     assert (tmp_path / "c.csv").read_text().startswith("# rdip excitation: chirp")
     fd = free_decay(2.0)
     assert fd.t.size == 2001 and not fd.u.any()
+
+
+# ---- files from other tools: each problem named ---------------------------------------------------
+
+
+def _text(rows, header="t,theta,alpha,beta", sep=","):
+    return "\n".join([header, *(sep.join(map(str, r)) for r in rows)]) + "\n"
+
+
+def _one_line_error(path, *needles, reader=read_recording):
+    with pytest.raises(RecordingError) as exc:
+        reader(path)
+    msg = str(exc.value)
+    assert str(path) in msg and "\n" not in msg, msg
+    for needle in needles:
+        assert needle in msg, (needle, msg)
+    return msg
+
+
+def test_utf8_bom_from_a_spreadsheet_is_accepted(tmp_path):
+    rows = _good_rows()
+    plain = tmp_path / "plain.csv"
+    plain.write_text(_text(rows))
+    bom = tmp_path / "bom.csv"
+    bom.write_bytes(b"\xef\xbb\xbf" + _text(rows).encode())
+    a, b = read_recording(plain), read_recording(bom)
+    np.testing.assert_array_equal(a.t, b.t)
+    np.testing.assert_array_equal(a.alpha, b.alpha)
+
+
+def test_no_header_line_whose_numbers_repeat(tmp_path):
+    # The first sample 0,0,-3.1,0 has equal cells: once read as a repeated column name.
+    rows = [(0, 0, -3.1, 0), *_good_rows()[1:]]
+    path = tmp_path / "nohdr.csv"
+    path.write_text(_text(rows)[len("t,theta,alpha,beta\n") :])
+    _one_line_error(path, "line 1: no header line", "0,0,-3.1,0", "t,theta,alpha[,beta]")
+
+
+def test_repeated_column_name_is_named(tmp_path):
+    path = tmp_path / "rep.csv"
+    path.write_text(_text([(*r, r[2]) for r in _good_rows()], "t,theta,alpha,beta,alpha"))
+    _one_line_error(path, "line 1: column 'alpha' appears more than once")
+
+
+@pytest.mark.parametrize(
+    ("sep", "decimal", "needle"),
+    [
+        (";", ".", "separated by semicolons ("),
+        (";", ",", "separated by semicolons and the numbers have decimal commas"),
+        ("\t", ".", "separated by tabs"),
+        (" ", ".", "separated by spaces"),
+    ],
+)
+def test_spreadsheet_locale_exports(tmp_path, sep, decimal, needle):
+    rows = [tuple(str(v).replace(".", decimal) for v in r) for r in _good_rows()]
+    path = tmp_path / "eu.csv"
+    path.write_text(_text(rows, "t theta alpha beta".replace(" ", sep), sep))
+    _one_line_error(path, "line 1:", needle, "comma-separated values with decimal points")
+
+
+def test_quoted_decimal_comma_cell(tmp_path):
+    rows = [(f'"{r[0]}"'.replace(".", ","), *r[1:]) for r in _good_rows()]
+    path = tmp_path / "q.csv"
+    path.write_text(_text(rows))
+    _one_line_error(path, "line 2: t = '0,0000' is not a number", "decimal comma")
+
+
+@pytest.mark.parametrize(
+    ("content", "needles"),
+    [
+        ("", ("empty: no header and no data",)),
+        ("# only a comment\n\n", ("empty: no header and no data",)),
+        ("t,theta,alpha,beta\n", ("a header but no data lines",)),
+        ("t,theta,alpha\n0,0,-3.1\n", ("only 1 sample", "at least 100")),
+        ("t,theta,alpha\n0,0,-3.1\x00\n", ("NUL bytes",)),
+    ],
+)
+def test_empty_and_tiny_files(tmp_path, content, needles):
+    path = tmp_path / "small.csv"
+    path.write_text(content)
+    _one_line_error(path, *needles)
+
+
+@pytest.mark.parametrize(
+    ("cell", "needle"),
+    [
+        ("nan", "line 42: alpha is nan"),
+        ("-inf", "line 42: alpha is -inf"),
+        ("", "line 42: alpha is empty"),
+    ],
+)
+def test_non_finite_and_empty_cells(tmp_path, cell, needle):
+    rows = _good_rows()
+    rows[40] = (rows[40][0], rows[40][1], cell, rows[40][3])
+    path = tmp_path / "cells.csv"
+    path.write_text(_text(rows))
+    _one_line_error(path, needle)
+
+
+def test_non_monotonic_time_names_the_line(tmp_path):
+    rows = _good_rows()
+    rows[60], rows[61] = rows[61], rows[60]
+    path = tmp_path / "swap.csv"
+    path.write_text("# a comment line first\n" + _text(rows))
+    _one_line_error(path, "line 64: time is not increasing", "t = 0.06 s after 0.061 s")
+
+
+def test_time_step_finer_than_any_readout(tmp_path):
+    rows = [(f"{k * 1e-7:.10f}", *r[1:]) for k, r in enumerate(_good_rows())]
+    path = tmp_path / "fine.csv"
+    path.write_text(_text(rows))
+    _one_line_error(path, "t must be in seconds")
+
+
+def test_counts_beyond_two_turns(tmp_path):
+    rows = [(r[0], 0, -4096 if k != 7 else 10**12, 0) for k, r in enumerate(_good_rows())]
+    path = tmp_path / "counts.csv"
+    path.write_text(_text(rows))
+    with pytest.raises(
+        RecordingError, match=r"line 9: alpha = 1e\+12 counts .* more than two turns"
+    ):
+        read_recording(path, cpr=ENCODER_CPR)
+
+
+def test_a_pendulum_that_never_moves_is_refused_before_any_fit(tmp_path):
+    from rdip.identify.recording import MIN_MOTION_COUNTS, check_motion
+
+    q = 2 * np.pi / ENCODER_CPR[1]
+    t = np.arange(500) * SAMPLE_PERIOD
+    still = -np.pi + q * np.round(2 * np.sin(30 * t))  # +-2 counts of quantisation flicker
+    rec = Recording(t, 0 * t, still, None, "still.csv")
+    with pytest.raises(RecordingError) as exc:
+        check_motion(rec, 1)
+    assert "still.csv: alpha never moves more than 4 encoder count(s)" in str(exc.value)
+    assert "did not swing" in str(exc.value)
+    moving = Recording(t, 0 * t, -np.pi + (MIN_MOTION_COUNTS + 1) * q * np.sin(30 * t), None, "m")
+    check_motion(moving, 1)
+    with pytest.raises(RecordingError, match="no 'beta' column"):
+        check_motion(moving, 2)
+
+
+def test_write_recording_refuses_non_finite_samples(tmp_path):
+    t = np.arange(200) * SAMPLE_PERIOD
+    alpha = -np.pi + 0.1 * np.cos(8 * t)
+    alpha[150] = np.nan
+    out = tmp_path / "diverged.csv"
+    with pytest.raises(RecordingError, match=r"not written: alpha is nan at t = 0\.15 s"):
+        write_recording(out, Recording(t, 0 * t, alpha, None))
+    assert not out.exists()
+
+
+def test_command_file_with_an_impossible_acceleration(tmp_path):
+    path = tmp_path / "cmd.csv"
+    path.write_text(
+        "t,u\n" + "\n".join(f"{k / 1000:.3f},{1e300 if k == 5 else 0}" for k in range(200))
+    )
+    _one_line_error(path, "line 7: u = 1e+300 rad/s^2 is beyond any arm", reader=read_commands)
+
+
+@pytest.mark.parametrize(
+    ("make", "needle"),
+    [
+        (lambda: sine(0.1, 1.0, -5.0), "the duration must be in (0, 3600] s, got -5.0"),
+        (lambda: sine(0.1, 1.0, 1e300), "the duration must be in (0, 3600] s"),
+        (lambda: free_decay(1e300), "the duration must be in (0, 3600] s"),
+        (lambda: sine(math.nan, 1.0, 5.0), "amplitude"),
+        (lambda: chirp(0.1, 0.5, 1e3, 5.0), "frequencies must be in (0, 100] Hz"),
+        (lambda: sine(0.1, 1.0, 5.0, settle=-1.0), "settle time"),
+    ],
+)
+def test_excitation_settings_are_checked_in_order(make, needle):
+    with pytest.raises(RecordingError) as exc:
+        make()
+    assert needle in str(exc.value)

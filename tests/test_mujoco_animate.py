@@ -104,6 +104,27 @@ def test_bad_output_suffix(tmp_path, capsys):
     assert "expected a .gif or .mp4" in capsys.readouterr().err
 
 
+def test_existing_output_needs_force_and_never_goes_into_the_run(tmp_path, capsys):
+    """An existing animation is replaced only with --force; the run folder (the input) and a
+    link are never written, and both are refused before any frame is drawn."""
+    run = _write_run(tmp_path / "run")
+    out = tmp_path / "a.gif"
+    out.write_bytes(b"my older animation")
+    argv = ["animate", "--run", str(run), "--out", str(out), "--renderer", "lines", "--fps", "5"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "exists (use --force to overwrite)" in err and "Traceback" not in err
+    assert out.read_bytes() == b"my older animation"
+    for bad, words in ((run / "a.gif", "an input"), (tmp_path / "ln.gif", "symbolic link")):
+        if bad.name == "ln.gif":
+            bad.symlink_to(out)
+        assert main([*argv[:4], str(bad), *argv[5:], "--force"]) == 2
+        assert words in capsys.readouterr().err
+    assert sorted(p.name for p in run.iterdir()) == ["experiment.csv"]
+    assert main([*argv, "--force"]) == 0
+    assert _frames(out)[0][0].shape == (240, 320, 3)
+
+
 def test_unknown_transition(tmp_path, capsys):
     run = _write_run(tmp_path / "run")
     code = main(

@@ -368,3 +368,147 @@ def test_errors_are_rdip_and_value_errors(tmp_path):
 def test_directory_instead_of_file(tmp_path):
     with pytest.raises(ParamsError):
         Params.from_toml(tmp_path)
+
+
+# ---- plausible ranges (tabletop to lab scale) ---------------------------------------------------
+
+RANGE_CASES = [
+    # (field, TOML literal, what the message must contain)
+    ("l1", "1e300", "[0.001, 5] m"),
+    ("L1", "1e-9", "[0.001, 5] m"),
+    ("R1", "6.0", "[0.001, 5] m"),
+    ("M1", "1e6", "[0.001, 50] kg"),
+    ("M2", "0.0009", "[0.001, 50] kg"),
+    ("r2", "-5.5", "[-5, 5] m"),
+    ("g", "1e-300", "[1, 30] m/s^2"),
+    ("g", "0.5", "[1, 30] m/s^2"),
+    ("g", "31.0", "[1, 30] m/s^2"),
+    ("Ixx1", "1e300", "kg m^2"),
+    ("Ixz2", "1e300", "[-1250, 1250] kg m^2"),
+]
+
+
+@pytest.mark.parametrize(("name", "literal", "needle"), RANGE_CASES)
+def test_value_outside_its_range_names_field_value_and_range(tmp_path, name, literal, needle):
+    msg = load_error(write_params(tmp_path / "p.toml", {name: literal}))
+    assert f"field '{name}'" in msg and f"{float(literal):g}" in msg and needle in msg, msg
+
+
+@pytest.mark.parametrize("kind", ["mass", "length", "offset", "gravity"])
+def test_range_ends_are_accepted_and_just_beyond_refused(kind):
+    from rdip.core.params import RANGES
+
+    r = RANGES[kind]
+    name = next(
+        n for n in Params.names() if Params.__dataclass_fields__[n].metadata["kind"] == kind
+    )
+    for v in (r.lo, r.hi):
+        changes = {name: v}
+        if kind == "mass":  # keep the inertias' radius of gyration plausible for the new mass
+            k = name[-1]
+            changes.update(
+                {
+                    f"I{a}{k}": getattr(Params(), f"I{a}{k}") * v / getattr(Params(), name)
+                    for a in ("xx", "yy", "zz", "xz")
+                }
+            )
+        assert getattr(Params().replace(**changes), name) == v
+    for v in (r.lo - 1e-6 * max(abs(r.lo), 1), r.hi * (1 + 1e-6)):
+        with pytest.raises(ParamsError, match=rf"'{name}'.*{re.escape(r.text())}"):
+            Params().replace(**{name: v})
+
+
+def test_every_field_has_a_range_in_its_metadata_and_the_default_is_inside():
+    p = Params()
+    for name, r in Params.ranges().items():
+        meta = Params.__dataclass_fields__[name].metadata
+        assert meta["range"] is r and r.why
+        lo, hi = p.accepted(name)
+        assert r.lo <= lo <= getattr(p, name) <= hi <= r.hi, name
+    assert p.content_hash() == DEFAULT_HASH
+
+
+@pytest.mark.parametrize(
+    ("changes", "needle"),
+    [
+        ({"Ixx1": 1e3}, "radius of gyration sqrt(I/M1) = 73.1 m"),  # 1e3 kg m^2 on 0.187 kg
+        ({"Iyy2": 1e-9}, "radius of gyration sqrt(I/M2) = 0.087 mm"),
+        # Table 1's pendulum 1 in kg cm^2 (x 1e4): a unit slip, refused with the hint.
+        ({f"I{a}1": TABLE_1[f"I{a}1"] * 1e4 for a in ("xx", "yy", "zz", "xz")}, "kg cm^2"),
+    ],
+)
+def test_inertia_inconsistent_with_the_mass(changes, needle):
+    with pytest.raises(ParamsError) as exc:
+        Params().replace(**changes)
+    assert needle in str(exc.value) and "[0.1 mm, 5 m]" in str(exc.value)
+
+
+def test_inertia_range_follows_the_mass():
+    # The same inertias fit a 50 kg pendulum (radius of gyration 4.6 mm) and a 1 g one (1 m).
+    assert Params().replace(M1=50.0).M1 == 50.0
+    assert Params().replace(M1=1e-3).M1 == 1e-3
+    lo, hi = Params().accepted("Ixx1")
+    assert lo == pytest.approx(0.187 * 1e-8) and hi == pytest.approx(0.187 * 25)
+
+
+def test_critical_damping_is_where_the_hanging_pendulum_stops_oscillating():
+    """The formula 2 sqrt((Ixx + M l^2) M g l) against the model: pendulum 1 alone (pendulum 2
+    scaled away) hanging at EP0 has a double real pole at c1 = critical, complex poles below,
+    two distinct real poles above."""
+    from rdip.core.equilibria import analyse_equilibrium, equilibria
+    from rdip.core.params import critical_damping
+    from rdip.identify.synthetic import pendulum2_removed
+
+    crit = critical_damping(Params(), "1")
+    J = TABLE_1["Ixx1"] + TABLE_1["M1"] * TABLE_1["l1"] ** 2
+    wn = math.sqrt(TABLE_1["M1"] * 9.81 * TABLE_1["l1"] / J)
+
+    def pendulum1_poles(factor):
+        p = pendulum2_removed(Params().replace(c1=factor * crit))
+        ev = analyse_equilibrium(equilibria()[0], p).eigenvalues
+        return ev[np.abs(ev.real) > 1.0]  # the arm's zeros and pendulum 2's light mode aside
+
+    below, at, above = (pendulum1_poles(f) for f in (0.9, 1.0, 1.1))
+    assert np.abs(below.imag).max() > 0.3 * np.abs(below.real).max()
+    assert np.abs(at.imag).max() < 1e-3 * wn
+    np.testing.assert_allclose(at.real, -wn, rtol=1e-3)  # the double pole -c/(2J) = -wn
+    assert np.abs(above.imag).max() == 0 and np.ptp(above.real) > 1.0
+
+
+@pytest.mark.parametrize("k", ["1", "2"])
+def test_damping_beyond_a_hundred_times_critical(tmp_path, k):
+    from rdip.core.params import critical_damping
+
+    crit = critical_damping(Params(), k)
+    assert Params().replace(**{f"c{k}": 99 * crit}).content_hash()
+    msg = load_error(write_params(tmp_path / "p.toml", {f"c{k}": "1e300"}))
+    assert f"field 'c{k}' = 1e+300 N m s/rad" in msg and f"[0, {100 * crit:.3g}] N m s/rad" in msg
+
+
+def test_toml_integer_beyond_the_float_range(tmp_path):
+    msg = load_error(write_params(tmp_path / "p.toml", {"M1": "1" + "0" * 400}))
+    assert "'M1'" in msg and "[0.001, 50] kg" in msg and len(msg) < 300
+
+
+def test_without_ranges_is_for_models_that_are_no_rig():
+    from rdip.identify.synthetic import REMOVED_SCALE, pendulum2_removed
+
+    light = pendulum2_removed(Params())
+    assert light.M2 == pytest.approx(TABLE_1["M2"] * REMOVED_SCALE)
+    with pytest.raises(ParamsError, match="'M2'"):
+        light.replace(M1=0.2)  # replace validates the ranges again
+    values = {**Params().as_dict(), "Ixz1": 1.0}
+    with pytest.raises(ParamsError, match="positive definite"):
+        Params.without_ranges(**values)  # the rigid-body checks still apply
+    with pytest.raises(ParamsError, match=r"'l1'.*finite"):
+        Params.without_ranges(**{**Params().as_dict(), "l1": math.nan})
+
+
+def test_template_states_every_range(tmp_path):
+    from rdip.core.params import range_text
+
+    text = Params().to_toml_text()
+    for name in Params.names():
+        line = next(ln for ln in text.splitlines() if ln.startswith(f"{name} "))
+        assert f"accepted {range_text(name)}" in line
+    assert "content hash of these values: " + DEFAULT_HASH in text

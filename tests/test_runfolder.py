@@ -18,6 +18,7 @@ import pytest
 from rdip.core.equilibria import equilibria
 from rdip.core.outputs import MARKER, folder_problems, read_marker
 from rdip.experiment import runfolder as rf
+from rdip.experiment.loop import MODES
 from rdip.experiment.montecarlo import MonteCarloStudy, TrialResult, write_montecarlo
 from rdip.export.tables import load_run_folder
 from rdip.feedback.hold import Q_HOLD, R_HOLD, design_hold
@@ -63,9 +64,9 @@ def test_the_folder_holds_exactly_the_layout(run):
     assert rf.gains_continuous_name(3) == "transition_03_gains_continuous.csv"
     with open(run_dir / rf.EXPERIMENT) as fh:
         assert fh.readline().rstrip("\n") == rf.EXPERIMENT_HEADER
-    assert json.loads((run_dir / rf.MODES_JSON).read_text()) == {
-        "mode": ["hold", "transition", "fault"]
-    }
+    modes = json.loads((run_dir / rf.MODES_JSON).read_text())
+    assert modes == {"mode": list(MODES)}  # the mode column's values, by index
+    assert modes["mode"][:3] == ["hold", "transition", "fault"]
 
 
 def test_experiment_log_round_trip(run):
@@ -162,18 +163,27 @@ def test_summary_round_trip(run):
 
 
 def test_older_summary_without_the_new_keys(run, tmp_path):
-    """A folder of an older rdip: the showcase follows the catalogue's rule on the sidecars and
-    the tour length the 5 s cycles."""
+    """A folder of an older rdip (no marker, a summary without the newer keys): read with one
+    warning line; the showcase follows the catalogue's rule on the sidecars and the tour length
+    the 5 s cycles."""
     _, run_dir = run
     old = tmp_path / "old"
     shutil.copytree(run_dir, old)
+    (old / MARKER).unlink()
     summary = json.loads((old / rf.SUMMARY).read_text())
     del summary["showcase_transition"], summary["tour_duration_s"]
     summary["transitions"] = summary["transitions"][::-1]  # 12 first: the rule must pick 11
+    for i, m in enumerate(summary["transitions"]):  # older runs flew 5 s cycles
+        m["start_s"] = 5.0 * (i + 1)
     (old / rf.SUMMARY).write_text(json.dumps(summary))
-    rec = rf.open_run(old)
+    warnings = []
+    rec = rf.open_run(old, warnings.append)
     assert rec.showcase_transition == 11
     assert rec.order == [12, 11]
+    assert rec.tour_duration_s == 15.0 and rec.manifest is None
+    assert len(warnings) == 1 and "no checksum manifest" in warnings[0] and str(old) in warnings[0]
+    # the consistency checks still run on what is read
+    assert rec.trajectory(12).number == 12
 
 
 def test_exporter_tables_equal_what_the_runner_held(run):

@@ -15,8 +15,9 @@ import pytest
 
 import rdip.feedforward.batch
 from rdip.cli.main import main
+from rdip.core.outputs import MARKER, folder_problems, read_marker
 from rdip.core.params import Params
-from rdip.feedforward.cache import cache_key
+from rdip.feedforward.cache import KIND, cache_key
 from rdip.feedforward.catalogue import load_catalogue
 from rdip.feedforward.files import (
     TrajectoryFileError,
@@ -219,14 +220,19 @@ def test_second_run_comes_from_the_cache(cli_runs):
     assert "cached" in out2 and "cached" not in out1
     a, b = root / "D1" / "transition_11.csv", root / "D2" / "transition_11.csv"
     assert a.read_bytes() == b.read_bytes()
-    # the cache holds exactly the one entry, complete
+    # the cache holds exactly the one entry, complete, with its checksum manifest
     entries = list((root / "cache").iterdir())
     assert len(entries) == 1
     assert sorted(p.name for p in entries[0].iterdir()) == [
+        MARKER,
         "transition_11.csv",
         "transition_11.json",
     ]
     assert (entries[0] / "transition_11.csv").read_bytes() == a.read_bytes()
+    marker = read_marker(entries[0])
+    assert marker["kind"] == KIND and marker["key"] == entries[0].name
+    assert folder_problems(entries[0], KIND) == []
+    assert sorted(marker["files"]) == ["transition_11.csv", "transition_11.json"]
 
 
 def test_the_output_folder(cli_runs):

@@ -11,28 +11,59 @@ import sys
 import time
 from pathlib import Path
 
-from rdip.cli.common import command
+from rdip.cli.common import add_force, command, integer, nonnegative_int, protected_caches, real
 from rdip.core.errors import RdipError
+
+# Frames: at most MuJoCo's offscreen framebuffer (<global offwidth/offheight> of
+# rdip.rig.mujoco.mjcf), at most 100 per second (a GIF's delays are in 10 ms steps), at most 1000
+# simulated seconds per real second (the whole tour in well under a second).
+MAX_WIDTH, MAX_HEIGHT = 1280, 960
+MAX_FPS = 100.0
+MAX_SPEED = 1000.0
 
 
 def register(subparsers) -> argparse.ArgumentParser:
     p = command(subparsers, "animate", cmd_animate)
     p.add_argument("--run", metavar="DIR", required=True, help="run folder written by `rdip run`")
-    p.add_argument("--out", metavar="FILE", required=True, help="output file, .gif or .mp4")
+    p.add_argument(
+        "--out",
+        metavar="FILE",
+        required=True,
+        help="output file, .gif or .mp4, outside the run folder (an existing one only with --force)",
+    )
+    add_force(p, "file")
     p.add_argument(
         "--transition",
-        type=int,
+        type=nonnegative_int,
         default=None,
         metavar="K",
         help="animate transition K with a little of the holds around it (default: the run's "
         "showcase transition, 11 for the paper's catalogue); 0 animates the whole run",
     )
-    p.add_argument("--fps", type=float, default=25.0, help="frames per second (default 25)")
     p.add_argument(
-        "--speed", type=float, default=1.0, help="simulated seconds per real second (default 1)"
+        "--fps",
+        type=real(0.0, MAX_FPS, lo_open=True),
+        default=25.0,
+        help="frames per second (default 25)",
     )
-    p.add_argument("--width", type=int, default=320, help="frame width in pixels (default 320)")
-    p.add_argument("--height", type=int, default=240, help="frame height in pixels (default 240)")
+    p.add_argument(
+        "--speed",
+        type=real(0.0, MAX_SPEED, lo_open=True),
+        default=1.0,
+        help="simulated seconds per real second (default 1)",
+    )
+    p.add_argument(
+        "--width",
+        type=integer(16, MAX_WIDTH, "a width in pixels"),
+        default=320,
+        help="frame width in pixels (default 320)",
+    )
+    p.add_argument(
+        "--height",
+        type=integer(16, MAX_HEIGHT, "a height in pixels"),
+        default=240,
+        help="frame height in pixels (default 240)",
+    )
     p.add_argument(
         "--renderer",
         choices=("auto", "mujoco", "lines"),
@@ -85,13 +116,13 @@ def cmd_animate(args) -> int:
     showcase transition (the swing-up from all links down to all up when its catalogue has
     one, transition 11 of the paper).
     """
+    from rdip.core.outputs import check_output_file
     from rdip.viz.animation import FORMATS, frame_angles, load_run, window, write_frames
 
     out = Path(args.out)
     if out.suffix.lower() not in FORMATS:
         raise RdipError(f"--out {out}: expected a .gif or .mp4 file name")
-    if args.width < 16 or args.height < 16:
-        raise RdipError("--width and --height must be >= 16 pixels")
+    check_output_file(out, args.force, (Path(args.run),), protected_caches(args))
     run = load_run(args.run)
     number = run.showcase if args.transition is None else args.transition
     if number == 0:

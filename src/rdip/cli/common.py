@@ -12,7 +12,98 @@ from pathlib import Path
 
 import numpy as np
 
-from rdip.core.errors import RdipError
+# ---- option types: every numeric option is checked when the command line is parsed ----------
+# argparse turns an ArgumentTypeError into `rdip: error: argument --x: <message>`, exit code 2
+# (rdip.cli.main), before any work starts.
+
+
+def real(
+    lo: float | None = None,
+    hi: float | None = None,
+    unit: str = "",
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+):
+    """argparse `type=`: a finite float in [lo, hi] (an end None: unbounded; `lo_open` /
+    `hi_open`: that end excluded); the error says what was expected and what was given."""
+    if lo is not None and hi is not None:
+        want = f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    elif lo is not None:
+        want = f"a finite number {'>' if lo_open else '>='} {lo:g}"
+    elif hi is not None:
+        want = f"a finite number {'<' if hi_open else '<='} {hi:g}"
+    else:
+        want = "a finite number"
+    want += f" {unit}" if unit else ""
+
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            v = math.nan
+        ok = math.isfinite(v)
+        if ok and lo is not None:
+            ok = v > lo if lo_open else v >= lo
+        if ok and hi is not None:
+            ok = v < hi if hi_open else v <= hi
+        if not ok:
+            raise argparse.ArgumentTypeError(f"expected {want}, got {text!r}")
+        return v
+
+    parse.__name__ = want  # argparse's fallback name for the type
+    return parse
+
+
+def integer(lo: int | None = None, hi: int | None = None, what: str = "an integer"):
+    """argparse `type=`: an integer in [lo, hi] (an end None: unbounded)."""
+    if lo is not None and hi is not None:
+        want = f"{what} in [{lo}, {hi}]"
+    elif lo is not None:
+        want = f"{what} >= {lo}"
+    else:
+        want = what if hi is None else f"{what} <= {hi}"
+
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {want}, got {text!r}") from None
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise argparse.ArgumentTypeError(f"expected {want}, got {text!r}")
+        return v
+
+    parse.__name__ = want
+    return parse
+
+
+positive_int = integer(1)
+nonnegative_int = integer(0)
+seed_int = integer(0, what="a seed (an integer)")  # NumPy's generators take seeds >= 0
+percentage = real(0.0, 100.0, "%", hi_open=True)
+# The solver's options: a CSV sampled at 100 Hz .. 100 kHz (the 10 ms window check needs a sample
+# per window; 100 x the control rate is already 6 million rows for a 60 s transition); a dynamics
+# tolerance from 1e-9 rad (below it rounding dominates) to 1 rad (an error of a radian is no
+# trajectory).
+sample_rate_hz = real(100.0, 1e5, "Hz")
+tolerance_rad = real(1e-9, 1.0, "rad")
+
+
+def int_list(lo: int, hi: int):
+    """argparse `type=`: comma-separated integers, each in [lo, hi] ('25,50,100')."""
+    want = f"comma-separated integers in [{lo}, {hi}]"
+
+    def parse(text: str) -> list[int]:
+        try:
+            vals = [int(v) for v in text.split(",")]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {want}, got {text!r}") from None
+        if min(vals) < lo or max(vals) > hi:
+            raise argparse.ArgumentTypeError(f"expected {want}, got {text!r}")
+        return vals
+
+    parse.__name__ = want
+    return parse
 
 
 def say(msg: str) -> None:
@@ -31,13 +122,40 @@ def command(sub, name: str, func) -> argparse.ArgumentParser:
     return p
 
 
-def add_force(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--force",
-        action="store_true",
-        help="replace an existing --out that rdip did not write (never the current, home or "
-        "cache folder)",
-    )
+FORCE_HELP = {
+    "folder": "replace an existing --out folder that rdip did not write or that was changed "
+    "since (all its content is deleted); never a link, a file, the current folder or one above "
+    "it, the home folder, the cache or a folder holding an input",
+    "file": "overwrite an existing output file; never a link, a device or FIFO, an input of "
+    "this command or a file of an rdip output folder",
+}
+FORCE_HELP["either"] = f"file output: {FORCE_HELP['file']}. Folder: {FORCE_HELP['folder']}"
+
+
+def add_force(p: argparse.ArgumentParser, output: str = "folder") -> None:
+    """--force for a command whose --out is a `folder`, a `file` or `either` (by format);
+    what it may and may not override: rdip.core.outputs."""
+    p.add_argument("--force", action="store_true", help=FORCE_HELP[output])
+
+
+def protected_caches(args=None) -> tuple[Path, ...]:
+    """The solve caches no output may replace, lie in or hold: the default cache (also with
+    --no-cache: it is still the user's) and --cache when given."""
+    from rdip.feedforward.cache import default_cache_dir
+
+    given = getattr(args, "cache", None)
+    return (default_cache_dir(),) + ((Path(given),) if given else ())
+
+
+def check_out_file(path, args, inputs=()) -> Path:
+    """Refuse, with one line and before any computing, a single-file output `path` this command
+    must not write (rdip.core.outputs.check_output_file with args.force; `inputs`: the files
+    it reads, None entries ignored; the caches are protected). Returns `path` as a Path."""
+    from rdip.core.outputs import check_output_file
+
+    path = Path(path)
+    check_output_file(path, getattr(args, "force", False), inputs, protected_caches(args))
+    return path
 
 
 def load_params(path: str | None):
@@ -73,7 +191,7 @@ def add_solver_options(p: argparse.ArgumentParser, hidden: bool = False) -> None
 
     p.add_argument(
         "--sample-rate",
-        type=float,
+        type=sample_rate_hz,
         default=d.sample_rate,
         metavar="HZ",
         help=h(
@@ -82,7 +200,7 @@ def add_solver_options(p: argparse.ArgumentParser, hidden: bool = False) -> None
     )
     p.add_argument(
         "--tol",
-        type=float,
+        type=tolerance_rad,
         default=d.tol.dynamics_tol,
         metavar="RAD",
         help=h(f"largest angle error over one knot interval (default {d.tol.dynamics_tol:g} rad)"),
@@ -98,11 +216,13 @@ def add_solver_options(p: argparse.ArgumentParser, hidden: bool = False) -> None
     )
     p.add_argument(
         "--starts",
-        type=int,
+        type=nonnegative_int,
         default=d.starts,
         help=f"seeded extra starts per transition (default {d.starts})",
     )
-    p.add_argument("--workers", type=int, default=0, help="parallel processes (default: cores)")
+    p.add_argument(
+        "--workers", type=nonnegative_int, default=0, help="parallel processes (default: cores)"
+    )
     p.add_argument(
         "--cache", metavar="DIR", help="trajectory cache (default ~/.cache/rdip or $RDIP_CACHE)"
     )
@@ -125,12 +245,6 @@ def settings_from_args(args, seed: int = 0):
     from rdip.feedforward.pipeline import SolverSettings
     from rdip.feedforward.verify import Tolerances
 
-    if not math.isfinite(args.sample_rate) or args.sample_rate <= 0:
-        raise RdipError(f"--sample-rate must be a finite number > 0 Hz, got {args.sample_rate}")
-    if not math.isfinite(args.tol) or args.tol <= 0:
-        raise RdipError(f"--tol must be a finite number > 0 rad, got {args.tol}")
-    if args.starts < 0:
-        raise RdipError(f"--starts must be >= 0, got {args.starts}")
     d = SolverSettings()
     explore = tuple(args.transcription) if args.transcription else d.explore
     final = args.transcription[-1] if args.transcription else d.final

@@ -9,8 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from rdip.cli.common import add_force, command
-from rdip.core.errors import RdipError
+from rdip.cli.common import add_force, command, protected_caches
 
 FORMATS = ("mat", "c", "csv", "npz")
 
@@ -23,15 +22,16 @@ def cmd_export(args) -> int:
     of each equilibrium (as the run stored it; a run folder of an older rdip without them
     must be re-run); the schedule; the limits; the sign convention u = u* - K (x - x*) and
     the parameter hash. mat and npz write one file, c and csv a folder; the output is
-    complete or absent. docs/deployment.md describes the layouts.
+    complete or absent, never inside the run folder, and replaces an existing file or folder
+    only as --force allows. docs/deployment.md describes the layouts.
     """
-    from rdip.export import export_run
+    from rdip.export import check_output, export_run
 
     run_dir, out = Path(args.run), Path(args.out)
-    if out.resolve() == run_dir.resolve():
-        raise RdipError(f"--out {out}: must not be the run folder itself")
+    caches = protected_caches(args)
+    check_output(args.format, out, args.force, run_dir, caches)  # before reading the run
     print(f"exporting {run_dir} as {args.format} ...", file=sys.stderr)
-    tables = export_run(run_dir, args.format, out, args.force)
+    tables = export_run(run_dir, args.format, out, args.force, caches)
     steps = sum(tr.n_steps for tr in tables.transitions)
     what = "file" if args.format in ("mat", "npz") else "folder"
     print(
@@ -48,7 +48,11 @@ def register(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--run", metavar="DIR", required=True, help="run folder of `rdip run --out`")
     p.add_argument("--format", required=True, choices=FORMATS, help="output format")
     p.add_argument(
-        "--out", metavar="PATH", required=True, help="output file (mat, npz) or folder (c, csv)"
+        "--out",
+        metavar="PATH",
+        required=True,
+        help="output file (mat, npz) or folder (c, csv), outside the run folder; a folder may be "
+        "new, empty or an unchanged earlier export of the same format (else --force)",
     )
-    add_force(p)
+    add_force(p, "either")
     return p

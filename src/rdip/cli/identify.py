@@ -11,8 +11,18 @@ from pathlib import Path
 
 import numpy as np
 
-from rdip.cli.common import command, load_params
-from rdip.core.errors import RdipError
+from rdip.cli.common import (
+    FORCE_HELP,
+    check_out_file,
+    command,
+    load_params,
+    real,
+    seed_int,
+)
+from rdip.core.errors import ParamsError, RdipError
+
+# A pendulum's initial deflection from hanging (record --alpha0, --beta0): at most half a turn.
+deflection = real(-math.pi, math.pi, "rad")
 
 
 def cmd_identify(args) -> int:
@@ -31,21 +41,31 @@ def cmd_identify(args) -> int:
     )
     from rdip.identify.experiments import read_commands
     from rdip.identify.figure import figure_fit
-    from rdip.identify.recording import check_hanging, parse_cpr, read_recording
+    from rdip.identify.recording import check_hanging, check_motion, parse_cpr, read_recording
     from rdip.identify.reduced import DEFAULT_FREE, MEASURED_FIELDS, get_model
     from rdip.identify.report import correlation_table, estimate_table, provenance
     from rdip.viz.feedforward import save_figure
 
-    out = Path(args.out)
-    if out.exists() and not args.force:
-        raise RdipError(f"{out}: exists (use --force to overwrite)")
+    inputs = (args.data, args.params, args.input)
+    out = check_out_file(args.out, args, inputs)
+    if args.figure:
+        if Path(args.figure).resolve() == out.resolve():
+            raise RdipError(f"--figure {args.figure}: is the --out file; give two different files")
+        check_out_file(args.figure, args, inputs)
     k = args.pendulum
-    for flag, v in (("--mass", args.mass), ("--com", args.com)):
-        if not (v > 0 and math.isfinite(v)):
-            raise RdipError(f"{flag} must be a positive number (kg, m), got {v}")
+    if args.params:  # RUN/params.toml: checked against its run folder's manifest first
+        from rdip.experiment.runfolder import check_run_file
+
+        check_run_file(args.params)
     prior = load_params(args.params)
     mass_name, com_name = MEASURED_FIELDS[k]
-    prior = prior.replace(**{mass_name: args.mass, com_name: args.com})
+    try:
+        prior = prior.replace(**{mass_name: args.mass, com_name: args.com})
+    except ParamsError as e:
+        source = args.params or "the paper's rig"
+        raise RdipError(
+            f"--mass {args.mass:g} and --com {args.com:g} with the parameters of {source}: {e}"
+        ) from None
     if args.free:
         free = tuple(n.strip() for n in args.free.split(",") if n.strip())
         unknown = [n for n in free if n not in Params.names()]
@@ -68,6 +88,7 @@ def cmd_identify(args) -> int:
             "note: the beta column is ignored; --pendulum 1 fits pendulum 1 alone (pendulum 2 "
             "removed, paper section 2.3)"
         )
+    check_motion(rec, k)
     check_hanging(rec)
     if args.input:
         t_cmd, u_cmd = read_commands(args.input)
@@ -119,9 +140,7 @@ def cmd_excite(args) -> int:
     from rdip.identify.reduced import SINGLE
     from rdip.identify.simulate import simulate
 
-    out = Path(args.out)
-    if out.exists() and not args.force:
-        raise RdipError(f"{out}: exists (use --force to overwrite)")
+    out = check_out_file(args.out, args, (args.params,))
     limits = ex.ArmLimits(args.theta_max, args.theta_dot_max, args.u_max)
     if args.kind == "free-decay":
         exc = ex.free_decay(args.duration)
@@ -157,16 +176,28 @@ def cmd_excite(args) -> int:
 def register(subparsers) -> None:
     """Add `identify`, `record` and `excite` to the `rdip` subcommands."""
     from rdip.core.hardware import ENCODER_CPR
-    from rdip.identify.experiments import ArmLimits
+    from rdip.core.params import Params
+    from rdip.identify.experiments import MAX_DURATION, MAX_FREQUENCY, ArmLimits
 
     cpr = ",".join(map(str, ENCODER_CPR))
     arm = ArmLimits()
     p = command(subparsers, "identify", cmd_identify)
     p.add_argument("data", metavar="DATA.csv", help="recording: t,theta,alpha[,beta]")
     p.add_argument("--pendulum", type=int, choices=(1, 2), required=True)
-    p.add_argument("--mass", type=float, required=True, metavar="KG", help="measured mass")
+    mass, length = Params.ranges()["M1"], Params.ranges()["l1"]
     p.add_argument(
-        "--com", type=float, required=True, metavar="M", help="measured pivot-to-CoM distance"
+        "--mass",
+        type=real(mass.lo, mass.hi, "kg"),
+        required=True,
+        metavar="KG",
+        help="measured mass",
+    )
+    p.add_argument(
+        "--com",
+        type=real(length.lo, length.hi, "m"),
+        required=True,
+        metavar="M",
+        help="measured pivot-to-CoM distance",
     )
     p.add_argument(
         "--params",
@@ -193,7 +224,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("--figure", metavar="PNG", help="write the fit figure")
     p.add_argument("--out", required=True, metavar="FILE", help="parameter TOML file to write")
-    p.add_argument("--force", action="store_true", help="overwrite --out")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP["file"] + " (--out, --figure)")
 
     p = command(subparsers, "record", cmd_record)
     p.add_argument("commands", metavar="COMMANDS.csv", help="command file of `rdip excite`")
@@ -201,38 +232,58 @@ def register(subparsers) -> None:
     p.add_argument("--params", metavar="FILE", help="the simulated rig's true parameters")
     p.add_argument(
         "--alpha0",
-        type=float,
+        type=deflection,
         default=0.3,
         metavar="RAD",
         help="initial deflection of pendulum 1 from hanging (default 0.3)",
     )
-    p.add_argument("--beta0", type=float, default=0.0, metavar="RAD")
+    p.add_argument("--beta0", type=deflection, default=0.0, metavar="RAD")
     p.add_argument(
         "--noise",
-        type=float,
+        type=real(0.0, 1.0, "rad"),
         default=0.0,
         metavar="RAD",
         help="Gaussian encoder noise on top of quantisation",
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--out", required=True, metavar="FILE")
-    p.add_argument("--force", action="store_true")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP["file"])
 
     p = command(subparsers, "excite", cmd_excite)
     p.add_argument("kind", choices=("free-decay", "sine", "chirp"))
-    p.add_argument("--duration", type=float, default=20.0, metavar="S", help="excitation length")
-    p.add_argument("--amplitude", type=float, default=0.05, metavar="RAD", help="arm amplitude")
-    p.add_argument("--freq", type=float, default=1.0, metavar="HZ", help="sine frequency")
-    p.add_argument("--f0", type=float, default=0.3, metavar="HZ", help="chirp start frequency")
-    p.add_argument("--f1", type=float, default=3.0, metavar="HZ", help="chirp end frequency")
-    p.add_argument("--ramp", type=float, default=1.0, metavar="S", help="fade in/out time")
-    p.add_argument("--settle", type=float, default=5.0, metavar="S", help="rest after (decay)")
-    p.add_argument("--theta-max", type=float, default=arm.theta_max, metavar="RAD")
-    p.add_argument("--theta-dot-max", type=float, default=arm.theta_dot_max, metavar="RAD_S")
-    p.add_argument("--u-max", type=float, default=arm.u_max, metavar="RAD_S2")
+    seconds = real(0.0, MAX_DURATION, "s", lo_open=True)
+    hertz = real(0.0, MAX_FREQUENCY, "Hz", lo_open=True)
+    p.add_argument("--duration", type=seconds, default=20.0, metavar="S", help="excitation length")
+    p.add_argument(
+        "--amplitude",
+        type=real(0.0, unit="rad", lo_open=True),
+        default=0.05,
+        metavar="RAD",
+        help="arm amplitude",
+    )
+    p.add_argument("--freq", type=hertz, default=1.0, metavar="HZ", help="sine frequency")
+    p.add_argument("--f0", type=hertz, default=0.3, metavar="HZ", help="chirp start frequency")
+    p.add_argument("--f1", type=hertz, default=3.0, metavar="HZ", help="chirp end frequency")
+    p.add_argument("--ramp", type=seconds, default=1.0, metavar="S", help="fade in/out time")
+    p.add_argument(
+        "--settle",
+        type=real(0.0, MAX_DURATION, "s"),
+        default=5.0,
+        metavar="S",
+        help="rest after (decay)",
+    )
+    for flag, default, unit in (
+        ("--theta-max", arm.theta_max, "rad"),
+        ("--theta-dot-max", arm.theta_dot_max, "rad/s"),
+        ("--u-max", arm.u_max, "rad/s^2"),
+    ):
+        metavar = unit.upper().replace("/", "_").replace("^", "")
+        p.add_argument(
+            flag, type=real(0.0, unit=unit, lo_open=True), default=default, metavar=metavar
+        )
     p.add_argument("--params", metavar="FILE", help="parameters for the predicted swing")
     p.add_argument("--out", required=True, metavar="FILE")
-    p.add_argument("--force", action="store_true")
+    p.add_argument("--force", action="store_true", help=FORCE_HELP["file"])
 
 
 def cmd_record(args) -> int:
@@ -251,9 +302,7 @@ def cmd_record(args) -> int:
     from rdip.identify.recording import write_recording
     from rdip.identify.synthetic import synthesise
 
-    out = Path(args.out)
-    if out.exists() and not args.force:
-        raise RdipError(f"{out}: exists (use --force to overwrite)")
+    out = check_out_file(args.out, args, (args.commands, args.params))
     params = load_params(args.params)
     t, u = read_commands(args.commands)
     exc = Excitation("recorded", t, u, np.zeros_like(t), np.zeros_like(t))

@@ -7,8 +7,16 @@ from pathlib import Path
 
 import numpy as np
 
-from rdip.cli.common import add_catalogue, add_params, command, eig_str, load_params, pi_str
-from rdip.core.errors import RdipError
+from rdip.cli.common import (
+    add_catalogue,
+    add_force,
+    add_params,
+    command,
+    eig_str,
+    load_params,
+    pi_str,
+    protected_caches,
+)
 from rdip.core.hardware import SAMPLE_PERIOD
 
 
@@ -19,24 +27,32 @@ def cmd_params(args) -> int:
     TOML template (--write-template).
     """
     from rdip.core.model import h_terms
+    from rdip.core.outputs import check_output_file
     from rdip.core.params import Params
     from rdip.core.textable import format_table
 
+    out = Path(args.write_template) if args.write_template else None
+    if out is not None:  # before reading anything
+        check_output_file(out, args.force, (args.params,), protected_caches(args))
     params = load_params(args.params)
-    if args.write_template:
-        out = Path(args.write_template)
-        if out.exists() and not args.force:
-            raise RdipError(f"{out}: exists (use --force to overwrite)")
+    if out is not None:
         params.to_toml(out)
         print(
             f"wrote {out}: parameter template ({len(Params.names())} fields, hash "
             f"{params.content_hash()}); edit it and pass it with --params"
         )
         return 0
-    rows = [(n, f"{getattr(params, n):.6g}", u, d) for n, u, d in Params.fields()]
+    rows = [
+        (n, f"{getattr(params, n):.6g}", params.accepted_text(n), u, d)
+        for n, u, d in Params.fields()
+    ]
     source = args.params or "built-in (the paper's rig, docs/model.md#parameters)"
     print(f"parameters: {source}   content hash {params.content_hash()}")
-    print(format_table(("field", "value", "unit", "meaning"), rows, left=(0, 2, 3)))
+    print(format_table(("field", "value", "accepted", "unit", "meaning"), rows, left=(0, 3, 4)))
+    print(
+        "accepted: where each field may lie given the others (plausible tabletop-to-lab rigs; "
+        "docs/model.md#parameters)"
+    )
     h = h_terms(params.vector())
     print(
         "\nlumped terms (docs/model.md): "
@@ -185,7 +201,7 @@ def register(sub) -> None:
     p = command(sub, "params", cmd_params)
     add_params(p)
     p.add_argument("--write-template", metavar="FILE", help="write the parameters as TOML to FILE")
-    p.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
+    add_force(p, "file")
 
     p = command(sub, "equilibria", cmd_equilibria)
     add_params(p)

@@ -13,16 +13,24 @@ import sys
 from rdip.core.errors import RdipError
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from rdip.cli import animate, export, identify, info, solve, tour
+class _Parser(argparse.ArgumentParser):
+    """A parse error (a bad option value, a missing argument) is one line `rdip: error: ...`
+    with exit code 2, like every other error (subcommand parsers share this class)."""
 
-    parser = argparse.ArgumentParser(
+    def error(self, message: str):
+        self.exit(2, f"rdip: error: {' '.join(message.split())}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from rdip.cli import animate, export, faults, identify, info, solve, tour
+
+    parser = _Parser(
         prog="rdip",
         description="Transition control of a rotary double inverted pendulum: verified model, "
         "optimal feedforward, time-varying LQ tracking, 1 kHz closed-loop simulation.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for group in (info, solve, tour, identify, export, animate):
+    for group in (info, solve, tour, faults, identify, export, animate):
         group.register(sub)
     return parser
 

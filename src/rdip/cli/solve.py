@@ -10,8 +10,12 @@ from rdip.cli.common import (
     add_params,
     add_solver_options,
     command,
+    int_list,
     load_params,
+    positive_int,
+    protected_caches,
     say,
+    seed_int,
     solve_inputs,
 )
 from rdip.core.errors import RdipError
@@ -32,7 +36,7 @@ def cmd_solve(args) -> int:
     Solutions are cached by provenance.
     """
     from rdip.core.fileio import atomic_write_text
-    from rdip.core.outputs import output_folder
+    from rdip.core.outputs import check_output_folder, output_folder
     from rdip.feedforward.batch import solve_transitions, write_items
     from rdip.feedforward.table import solve_table
     from rdip.viz.feedforward import figure_inputs, figure_states, save_figure
@@ -40,6 +44,9 @@ def cmd_solve(args) -> int:
     inp = solve_inputs(args, seed=args.seed)
     params, cat = inp.params, inp.catalogue
     transitions = _select(cat, args)
+    if args.out:  # before solving: a bad --out fails now, not after minutes
+        inputs = (args.params, args.catalogue)
+        check_output_folder(Path(args.out), "solve", args.force, protected_caches(args), inputs)
     say(
         f"solving {len(transitions)} transition(s) for parameters {params.content_hash()} "
         f"({inp.workers} worker(s), cache {inp.cache or 'off'})"
@@ -87,15 +94,9 @@ def cmd_mesh_study(args) -> int:
     params = load_params(args.params)
     cat = load_catalogue(args.catalogue)
     tr = cat.get(args.transition) if args.transition is not None else cat.showcase()
-    try:
-        sizes = [int(v) for v in args.N.split(",")]
-    except ValueError:
-        raise RdipError(f"--N must be a comma-separated list of integers, got {args.N!r}") from None
-    if any(n < 2 for n in sizes):
-        raise RdipError("--N values must be >= 2")
     rows = mesh_study(
         TransitionProblem(tr, params),
-        sizes,
+        args.N,
         args.transcription or tuple(TRANSCRIPTIONS),
         progress=lambda row: say(row.markdown()),
     )
@@ -116,11 +117,16 @@ def register(sub) -> None:
     add_params(p)
     add_catalogue(p)
     p.add_argument("--all", action="store_true", help="every transition of the catalogue")
-    p.add_argument("--transition", type=int, metavar="K", help="only transition K")
-    p.add_argument("--out", metavar="DIR", help="output folder (written completely or not at all)")
+    p.add_argument("--transition", type=positive_int, metavar="K", help="only transition K")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="output folder: new, empty or an unchanged earlier `rdip solve --out` (else "
+        "--force); written completely or not at all",
+    )
     add_force(p)
     add_solver_options(p)
-    p.add_argument("--seed", type=int, default=0, help="seed of the extra starts")
+    p.add_argument("--seed", type=seed_int, default=0, help="seed of the extra starts")
     p.add_argument(
         "--min-time",
         action="store_true",
@@ -134,9 +140,14 @@ def register(sub) -> None:
     add_catalogue(p)
     p.add_argument(
         "--transition",
-        type=int,
+        type=positive_int,
         metavar="K",
         help="the transition (default: the catalogue's swing-up from all-down to all-up)",
     )
-    p.add_argument("--N", default="25,50,100,200,400", help="comma-separated segment counts")
+    p.add_argument(
+        "--N",
+        type=int_list(2, 2000),  # 2000 segments already take the solver many minutes
+        default="25,50,100,200,400",
+        help="comma-separated segment counts",
+    )
     p.add_argument("--transcription", action="append", choices=tuple(TRANSCRIPTIONS))

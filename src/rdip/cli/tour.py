@@ -3,7 +3,6 @@ many times with perturbed parameters."""
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 from rdip.cli.common import (
@@ -13,10 +12,13 @@ from rdip.cli.common import (
     add_plant,
     add_solver_options,
     command,
+    percentage,
+    positive_int,
+    protected_caches,
     say,
+    seed_int,
     solve_inputs,
 )
-from rdip.core.errors import RdipError
 
 
 def cmd_run(args) -> int:
@@ -27,6 +29,7 @@ def cmd_run(args) -> int:
     record to --out (the 1 kHz experiment log, summary, figures 10 and 11, trajectories,
     gains, hold gains, parameters, the HTML report). Exit code 1 if a transition fails.
     """
+    from rdip.core.outputs import check_output_folder
     from rdip.experiment import runfolder as rf
     from rdip.experiment.tour import run_tour, summary_text, write_run
     from rdip.rig.plant import get_profile
@@ -34,6 +37,8 @@ def cmd_run(args) -> int:
     profile = get_profile(args.profile)
     inp = solve_inputs(args)
     params, cat = inp.params, inp.catalogue
+    out = Path(args.out)  # checked before the tour: a bad --out fails now, not after it
+    check_output_folder(out, rf.KIND, args.force, protected_caches(args), _inputs(args))
     say(
         f"rdip run: {len(cat)} transitions, profile '{profile.name}', seed {args.seed}, "
         f"parameters {params.content_hash()}"
@@ -50,7 +55,6 @@ def cmd_run(args) -> int:
         progress=say,
         plant_kind=args.plant,
     )
-    out = Path(args.out)
     write_run(out, res, args.force, inp.cache)
     print(summary_text(res))
     names = (rf.EXPERIMENT, rf.SUMMARY, rf.FIGURE_TOUR, rf.FIGURE_GAINS, rf.HOLDS, rf.REPORT)
@@ -73,17 +77,18 @@ def cmd_montecarlo(args) -> int:
         summarise,
         write_montecarlo,
     )
+    from rdip.experiment.runfolder_write import check_montecarlo_out
     from rdip.feedback.schedule import build_schedule
     from rdip.feedforward.batch import solve_transitions
     from rdip.rig.plant import get_profile
 
-    if args.trials < 1:
-        raise RdipError(f"--trials must be >= 1, got {args.trials}")
-    if any(not (math.isfinite(p) and 0 <= p < 100) for p in args.perturb):
-        raise RdipError("--perturb values must be percentages in [0, 100)")
     profile = get_profile("rig")
     inp = solve_inputs(args, default_workers=default_workers)
     params, cat, workers = inp.params, inp.catalogue, inp.workers
+    if args.out:  # before any trial: a bad --out fails now, not after the study
+        check_montecarlo_out(
+            Path(args.out), params, args.force, protected_caches(args), _inputs(args)
+        )
     items = solve_transitions(list(cat), params, inp.settings, inp.cache, workers, progress=say)
     trajs = {it.stored.number: it.stored.knots for it in items}
     schedule = build_schedule(cat, trajs, params, quantised=True)
@@ -115,6 +120,11 @@ def cmd_montecarlo(args) -> int:
     return 0
 
 
+def _inputs(args) -> tuple:
+    """The files the command reads, which its --out must not replace or hold."""
+    return (args.params, args.catalogue)
+
+
 def register(sub) -> None:
     from rdip.rig.plant import PROFILES
 
@@ -122,7 +132,13 @@ def register(sub) -> None:
     p = command(sub, "run", cmd_run)
     add_params(p)
     add_catalogue(p)
-    p.add_argument("--out", metavar="DIR", required=True, help="run folder (complete or absent)")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        required=True,
+        help="run folder: new, empty or an unchanged earlier run folder (else --force); "
+        "written completely or not at all",
+    )
     add_force(p)
     # No argparse `choices`: an unknown profile is the one-line error of get_profile.
     p.add_argument(
@@ -131,7 +147,9 @@ def register(sub) -> None:
         metavar="{" + ",".join(profiles) + "}",
         help="plant profile (default rig: quantised encoders, delay, lag, mismatch)",
     )
-    p.add_argument("--seed", type=int, default=1, help="seed of the plant's parameter mismatch")
+    p.add_argument(
+        "--seed", type=seed_int, default=1, help="seed of the plant's parameter mismatch"
+    )
     p.add_argument(
         "--no-continuous-gains",
         action="store_true",
@@ -143,17 +161,22 @@ def register(sub) -> None:
     p = command(sub, "montecarlo", cmd_montecarlo)
     add_params(p)
     add_catalogue(p)
-    p.add_argument("--trials", type=int, default=100, help="tours per level (default 100)")
+    p.add_argument("--trials", type=positive_int, default=100, help="tours per level (default 100)")
     p.add_argument(
         "--perturb",
-        type=float,
+        type=percentage,
         nargs="+",
         default=[5.0],
         metavar="P",
         help="perturbation level(s) in percent (default 5)",
     )
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", metavar="DIR", help="output folder (or a run folder to add to)")
+    p.add_argument("--seed", type=seed_int, default=0)
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        help="study folder (new, empty or an unchanged earlier study, else --force), or an "
+        "unchanged run folder of the same parameters to add the study to",
+    )
     add_force(p)
     add_solver_options(p, hidden=True)
     add_plant(p)

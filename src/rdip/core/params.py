@@ -1,8 +1,15 @@
 """Physical parameters of the rig (docs/model.md#parameters), their validation, TOML files and content hash.
 
 The default `Params()` is the paper's rig. Every field is in SI units; `Params.fields()` lists the
-unit and meaning of each. Conventions (docs/model.md#axes-and-inertia): arm frame x radial along the arm, z up;
-each pendulum's body frame has x parallel to the arm and z from its pivot through its centre of mass.
+unit and meaning of each, `Params.ranges()` the range it is accepted in. Conventions
+(docs/model.md#axes-and-inertia): arm frame x radial along the arm, z up; each pendulum's body
+frame has x parallel to the arm and z from its pivot through its centre of mass.
+
+Validation (every `Params`, however made): every field finite and within the plausible range of
+its kind for a tabletop-to-lab-scale rig (`RANGES`), each inertia tensor one a rigid body can
+have, each pendulum's radius of gyration sqrt(I/M) within [GYRATION_MIN, GYRATION_MAX] and its
+friction at most DAMPING_RATIO_MAX times critical. A value outside is a one-line ParamsError naming
+the field, the value and the accepted range with units.
 """
 
 from __future__ import annotations
@@ -25,17 +32,90 @@ from rdip.core.fileio import atomic_write_text
 # with a margin of only 6e-4 relative, so only rounding-level violations may pass.
 _TRIANGLE_SLACK = 1e-9
 
+# Plausible ranges, tabletop to lab scale. MASS: 1 g (a 3-D printed link) to 50 kg (more than any
+# arm motor of a lab rig swings at 1 kHz). LENGTH: 1 mm to 5 m (a desktop rig to one filling a lab).
+MASS_MIN, MASS_MAX = 1e-3, 50.0  # kg
+LENGTH_MIN, LENGTH_MAX = 1e-3, 5.0  # m
+# Radius of gyration sqrt(I / M) of every principal moment of a pendulum about its CoM: from
+# 0.1 mm (a 0.3 mm wire about its own axis) to 5 m (LENGTH_MAX); outside it the inertia does not
+# belong to that mass (typically a unit slip: kg cm^2 or g mm^2 for kg m^2).
+GYRATION_MIN, GYRATION_MAX = 1e-4, 5.0  # m
+INERTIA_MIN, INERTIA_MAX = MASS_MIN * GYRATION_MIN**2, MASS_MAX * GYRATION_MAX**2  # kg m^2
+# Gravity: the Moon (1.6) to Jupiter (24.8), and an inclined rig's reduced g in between.
+GRAVITY_MIN, GRAVITY_MAX = 1.0, 30.0  # m/s^2
+# Viscous friction of a joint at most this many times the critical damping of its pendulum
+# swinging alone about its pivot, 2 sqrt((Ixx + M l^2) M g l): beyond it the pendulum creeps and
+# can never be swung up (larger values are a unit slip).
+DAMPING_RATIO_MAX = 100.0
+
+
+@dataclass(frozen=True)
+class FieldRange:
+    """Where a field is accepted: [lo, hi] in its unit, the rule that narrows it given other
+    fields (empty if none) and why those bounds."""
+
+    lo: float
+    hi: float
+    rule: str
+    why: str
+
+    def contains(self, v: float) -> bool:
+        return self.lo <= v <= self.hi
+
+    def text(self, unit: str = "") -> str:
+        """'[0.001, 50] kg', '[0, inf) N m s/rad'..."""
+        hi = "inf)" if math.isinf(self.hi) else f"{self.hi:g}]"
+        return f"[{self.lo:g}, {hi}" + (f" {unit}" if unit else "")
+
+
+RANGES = {
+    "mass": FieldRange(
+        MASS_MIN, MASS_MAX, "", "1 g (a 3-D printed link) to 50 kg (more than a lab arm swings)"
+    ),
+    "length": FieldRange(
+        LENGTH_MIN, LENGTH_MAX, "", "1 mm to 5 m: a desktop rig to a lab-sized one"
+    ),
+    "offset": FieldRange(
+        -LENGTH_MAX, LENGTH_MAX, "", "the 5 m length scale, either side of the pivot plane"
+    ),
+    "inertia": FieldRange(
+        INERTIA_MIN,
+        INERTIA_MAX,
+        f"[M ({1e3 * GYRATION_MIN:g} mm)^2, M ({GYRATION_MAX:g} m)^2] kg m^2",
+        "1 g x (0.1 mm)^2 to 50 kg x (5 m)^2; the radius of gyration sqrt(I/M) of every "
+        "principal moment within 0.1 mm (a thin wire) and 5 m, so the inertia fits the mass",
+    ),
+    "product": FieldRange(
+        -INERTIA_MAX,
+        INERTIA_MAX,
+        "a positive-definite tensor: |Ixz| < sqrt(Ixx Izz)",
+        "the principal-inertia bound; the tensor must be one a rigid body can have",
+    ),
+    "damping": FieldRange(
+        0.0,
+        math.inf,
+        f"[0, {DAMPING_RATIO_MAX:g} x critical] N m s/rad",
+        f"no negative friction; at most {DAMPING_RATIO_MAX:g} x the critical damping "
+        "2 sqrt((Ixx + M l^2) M g l) of the pendulum alone, beyond which it cannot be swung up",
+    ),
+    "gravity": FieldRange(
+        GRAVITY_MIN, GRAVITY_MAX, "", "the Moon (1.6) to Jupiter (24.8), and an inclined rig"
+    ),
+}
+
 
 def _p(default: float, unit: str, doc: str, kind: str) -> Any:
-    return field(default=default, metadata={"unit": unit, "doc": doc, "kind": kind})
+    return field(
+        default=default, metadata={"unit": unit, "doc": doc, "kind": kind, "range": RANGES[kind]}
+    )
 
 
 @dataclass(frozen=True)
 class Params:
     """Rig parameters, SI units. Frozen: derive variants with `replace(**changes)`.
 
-    `kind` in each field's metadata drives validation: 'mass', 'length', 'inertia' and 'gravity'
-    must be > 0, 'product' (products of inertia) and 'offset' any finite value, 'damping' >= 0.
+    `kind` in each field's metadata drives validation: its `range` (a FieldRange, from RANGES)
+    is where the field is accepted, `range.rule` what ties it to other fields (module docstring).
     """
 
     M1: float = _p(0.187, "kg", "mass of pendulum 1", "mass")
@@ -71,16 +151,40 @@ class Params:
     g: float = _p(9.81, "m/s^2", "gravitational acceleration", "gravity")
 
     def __post_init__(self) -> None:
+        self._validate(ranges=True)
+
+    def _validate(self, ranges: bool) -> None:
         for f in dataclasses.fields(self):
-            _check_value(f.name, getattr(self, f.name), f.metadata["kind"], f.metadata["unit"])
+            _check_value(f.name, getattr(self, f.name), f.metadata, ranges)
         for k in ("1", "2"):
+            if ranges:
+                _check_gyration_of_fields(self, k)
             _check_inertia_tensor(
                 k,
                 getattr(self, "Ixx" + k),
                 getattr(self, "Iyy" + k),
                 getattr(self, "Izz" + k),
                 getattr(self, "Ixz" + k),
+                getattr(self, "M" + k) if ranges else None,
             )
+            if ranges:
+                _check_damping(self, k)
+
+    @classmethod
+    def without_ranges(cls, **values: float) -> Params:
+        """A parameter set that is a model but no rig (e.g. pendulum 2 scaled to nothing for a
+        single-pendulum recording, rdip.identify.synthetic): every rigid-body check, but not the
+        plausible ranges. `replace` on it validates the ranges again."""
+        names = cls.names()
+        if set(values) != set(names):
+            raise ParamsError(f"without_ranges: expected the fields {', '.join(names)}")
+        obj = cls.__new__(cls)
+        for n in names:
+            object.__setattr__(obj, n, values[n])
+        obj._validate(ranges=False)
+        for n in names:
+            object.__setattr__(obj, n, float(values[n]))
+        return obj
 
     @staticmethod
     def fields() -> tuple[tuple[str, str, str], ...]:
@@ -88,6 +192,34 @@ class Params:
         return tuple(
             (f.name, f.metadata["unit"], f.metadata["doc"]) for f in dataclasses.fields(Params)
         )
+
+    @staticmethod
+    def ranges() -> dict[str, FieldRange]:
+        """{field name: the range it is accepted in (in its unit)}, in the canonical order."""
+        return {f.name: f.metadata["range"] for f in dataclasses.fields(Params)}
+
+    def accepted(self, name: str) -> tuple[float, float]:
+        """The interval field `name` is accepted in given the other fields of `self` (the
+        static range narrowed by the radius-of-gyration, damping and positive-definiteness
+        rules; open for a product of inertia, and the triangle inequality still applies)."""
+        r = self.ranges()[name]
+        kind = _KINDS[name]
+        k = name[-1]
+        if kind == "inertia":
+            m = getattr(self, "M" + k)
+            return max(r.lo, m * GYRATION_MIN**2), min(r.hi, m * GYRATION_MAX**2)
+        if kind == "damping":
+            return r.lo, DAMPING_RATIO_MAX * critical_damping(self, k)
+        if kind == "product":  # positive definite only if |Ixz| < sqrt(Ixx Izz)
+            bound = math.sqrt(getattr(self, "Ixx" + k) * getattr(self, "Izz" + k))
+            return -bound, bound
+        return r.lo, r.hi
+
+    def accepted_text(self, name: str) -> str:
+        """`accepted(name)` for people: '[0.001, 50]', '(-0.00186, 0.00186)' (open ends)."""
+        lo, hi = self.accepted(name)
+        opened = _KINDS[name] == "product"
+        return f"{'(' if opened else '['}{lo:.3g}, {hi:.3g}{')' if opened else ']'}"
 
     @staticmethod
     def names() -> tuple[str, ...]:
@@ -153,7 +285,8 @@ class Params:
         unknown = sorted(set(data) - set(names))
         if unknown:
             raise ParamsError(
-                f"{source}: unknown key '{unknown[0]}' (expected the fields {', '.join(names)})"
+                f"{source}: unknown key {_show(unknown[0])} (expected the fields "
+                f"{', '.join(names)})"
             )
         missing = [n for n in names if n not in data]
         if missing:
@@ -163,9 +296,15 @@ class Params:
             v = data[n]
             if isinstance(v, bool) or not isinstance(v, int | float):
                 raise ParamsError(
-                    f"{source}: field '{n}' must be a number in {_unit(n)}, got {v!r}"
+                    f"{source}: field '{n}' must be a number in {_unit(n)}, got {_show(v)}"
                 )
-            values[n] = float(v)
+            try:
+                values[n] = float(v)
+            except OverflowError:  # a TOML integer beyond the float range
+                raise ParamsError(
+                    f"{source}: field '{n}' = {_show(v)} is outside the accepted range "
+                    f"{range_text(n)} ({_describe(n)})"
+                ) from None
         try:
             return cls(**values)
         except ParamsError as e:
@@ -184,7 +323,7 @@ class Params:
         ]
         for name, unit, doc in self.fields():
             value = repr(float(getattr(self, name)))
-            lines.append(f"{name:<5} = {value:<22} # [{unit}] {doc}")
+            lines.append(f"{name:<5} = {value:<22} # [{unit}] {doc}; accepted {range_text(name)}")
         if provenance:
             lines += ["", "[provenance]"]
             for k, v in provenance.items():
@@ -193,6 +332,21 @@ class Params:
 
 
 _INDEX = {name: i for i, name in enumerate(Params.names())}
+_KINDS = {f.name: f.metadata["kind"] for f in dataclasses.fields(Params)}
+
+
+def critical_damping(params: Params, k: str) -> float:
+    """Critical viscous friction [N m s/rad] of pendulum k ('1' or '2') swinging alone about its
+    pivot (the arm axis, body x): 2 sqrt(J M g l) with J = Ixx + M l^2."""
+    m, l, ixx = (float(getattr(params, n + k)) for n in ("M", "l", "Ixx"))
+    return 2.0 * math.sqrt((ixx + m * l * l) * m * float(params.g) * l)
+
+
+def range_text(name: str) -> str:
+    """Where field `name` is accepted, for people: '[0.001, 50] kg', '[M (0.1 mm)^2, M (5 m)^2]
+    kg m^2'... (the rule, for a field tied to others; `Params.accepted` gives the numbers)."""
+    r = Params.ranges()[name]
+    return r.rule or r.text(_unit(name))
 
 
 def _unit(name: str) -> str:
@@ -203,10 +357,20 @@ def _describe(name: str) -> str:
     return {n: f"{d}, in {u}" for n, u, d in Params.fields()}[name]
 
 
-def _check_value(name: str, value: Any, kind: str, unit: str) -> None:
+def _show(v: Any, n: int = 40) -> str:
+    """repr(v) for a one-line message, clipped to n characters."""
+    text = repr(v)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def _check_value(name: str, value: Any, meta: dict, ranges: bool) -> None:
+    unit, kind = meta["unit"], meta["kind"]
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise ParamsError(f"field '{name}' must be a number in {unit}, got {value!r}")
-    v = float(value)
+        raise ParamsError(f"field '{name}' must be a number in {unit}, got {_show(value)}")
+    try:
+        v = float(value)
+    except OverflowError:
+        v = math.inf
     if not math.isfinite(v):
         raise ParamsError(f"field '{name}' must be finite, got {v}")
     if kind in ("mass", "length", "inertia", "gravity") and v <= 0:
@@ -216,15 +380,66 @@ def _check_value(name: str, value: Any, kind: str, unit: str) -> None:
             "inertia": "principal inertia",
             "gravity": "gravitational acceleration",
         }[kind]
-        raise ParamsError(f"field '{name}' is a {what} and must be > 0 {unit}, got {v}")
+        raise ParamsError(
+            f"field '{name}' is a {what} and must be > 0 {unit}, got {v:g}"
+            + (f" (accepted range {meta['range'].text(unit)})" if ranges else "")
+        )
     if kind == "damping" and v < 0:
         raise ParamsError(
-            f"field '{name}' is a friction coefficient and must be >= 0 {unit}, got {v}"
+            f"field '{name}' is a friction coefficient and must be >= 0 {unit}, got {v:g}"
+        )
+    r: FieldRange = meta["range"]
+    if ranges and not r.contains(v):
+        raise ParamsError(
+            f"field '{name}' = {v:g} {unit} is outside the accepted range {r.text(unit)} "
+            f"({meta['doc']})"
         )
 
 
-def _check_inertia_tensor(k: str, ixx: float, iyy: float, izz: float, ixz: float) -> None:
-    """The tensor [[Ixx,0,Ixz],[0,Iyy,0],[Ixz,0,Izz]] must be one a rigid body can have."""
+def _gyration_problem(label: str, inertia: float, k: str, mass: float) -> str | None:
+    """Why `inertia` [kg m^2] about pendulum k's CoM cannot go with its mass, or None."""
+    rho = math.sqrt(inertia / mass)
+    if GYRATION_MIN <= rho <= GYRATION_MAX:
+        return None
+    lo, hi = mass * GYRATION_MIN**2, mass * GYRATION_MAX**2
+    return (
+        f"{label} = {inertia:g} kg m^2 does not fit M{k} = {mass:g} kg: its radius of gyration "
+        f"sqrt(I/M{k}) = {_metres(rho)} is outside [{_metres(GYRATION_MIN)}, "
+        f"{_metres(GYRATION_MAX)}] (accepted for this mass: [{lo:.3g}, {hi:.3g}] kg m^2; "
+        "kg cm^2 or g mm^2 given for kg m^2?)"
+    )
+
+
+def _metres(v: float) -> str:
+    return f"{1e3 * v:.3g} mm" if v < 0.1 else f"{v:.3g} m"
+
+
+def _check_gyration_of_fields(p: Params, k: str) -> None:
+    mass = float(getattr(p, "M" + k))
+    for axis in ("xx", "yy", "zz"):
+        name = f"I{axis}{k}"
+        problem = _gyration_problem(f"field '{name}'", float(getattr(p, name)), k, mass)
+        if problem:
+            raise ParamsError(problem)
+
+
+def _check_damping(p: Params, k: str) -> None:
+    c = float(getattr(p, "c" + k))
+    crit = critical_damping(p, k)
+    if c > DAMPING_RATIO_MAX * crit:
+        raise ParamsError(
+            f"field 'c{k}' = {c:g} N m s/rad overdamps pendulum {k} {c / crit:.3g} times "
+            f"(critical damping 2 sqrt((Ixx{k} + M{k} l{k}^2) M{k} g l{k}) = {crit:.3g} N m s/rad); "
+            f"accepted for these masses and lengths: [0, {DAMPING_RATIO_MAX * crit:.3g}] "
+            f"N m s/rad ({DAMPING_RATIO_MAX:g} x critical)"
+        )
+
+
+def _check_inertia_tensor(
+    k: str, ixx: float, iyy: float, izz: float, ixz: float, mass: float | None = None
+) -> None:
+    """The tensor [[Ixx,0,Ixz],[0,Iyy,0],[Ixz,0,Izz]] must be one a rigid body can have (and,
+    with `mass`, every principal moment must fit that mass)."""
     tensor = np.array([[ixx, 0.0, ixz], [0.0, iyy, 0.0], [ixz, 0.0, izz]])
     principal = np.linalg.eigvalsh(tensor)
     if principal[0] <= 0:
@@ -238,3 +453,9 @@ def _check_inertia_tensor(k: str, ixx: float, iyy: float, izz: float, ixz: float
             f"pendulum {k}: inertia tensor (Ixx{k}, Iyy{k}, Izz{k}, Ixz{k}) violates the triangle "
             f"inequality of principal moments ({a:.5g} + {b:.5g} < {c:.5g} kg m^2): no rigid body has it"
         )
+    if mass is not None:
+        problem = _gyration_problem(
+            f"pendulum {k}: the smallest principal moment of (Ixx{k}, Izz{k}, Ixz{k})", a, k, mass
+        )
+        if problem:
+            raise ParamsError(problem)

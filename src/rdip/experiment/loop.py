@@ -4,6 +4,11 @@ Figure 11 is its 65 s, 12-transition tour).
 The loop steps an integer index k (t = k dt): measure -> controller -> (delay) -> plant.
 A transition succeeds when, over the last second of its cycle (`Schedule.cycle`), |alpha - alpha_target| and
 |beta - beta_target| (modulo 2 pi) stay below 0.05 rad and the supervisor never faulted.
+
+On a fault the controller brakes the arm (rdip.feedback.controller, docs/reliability.md): the
+loop applies its brake commands like any other (through the same computation delay) and, once
+the controller has disabled the drive (`drive_enabled` False, mode 'stopped'), applies 0. The
+log's `fault` record says when and why, when the brake started and when the arm was at rest.
 """
 
 from __future__ import annotations
@@ -14,19 +19,23 @@ import numpy as np
 
 from rdip.core.equilibria import wrap_angle
 from rdip.core.model import NX
-from rdip.feedback.controller import TransitionController
+from rdip.feedback.controller import SAFE_STOP_MODES, TransitionController
 from rdip.feedback.schedule import Schedule
 from rdip.rig.plant import Plant, PlantProfile
 
 SUCCESS_TOL = 0.05  # rad
-MODES = ("hold", "transition", "fault")
+# The mode names, by the index experiment.csv's mode column holds (modes.json lists them); new
+# modes go at the end so older run folders keep their meaning.
+MODES = ("hold", "transition", "fault", "brake", "stopped")
+FAULT_MODES = tuple(MODES.index(m) for m in SAFE_STOP_MODES)  # fault found, braking, at rest
 
 
 @dataclass(frozen=True)
 class ExperimentLog:
     """Per step k = 0..K-1 (t = k dt): y measured angles (K, 3); x_true (K, 7); x_est (K, 7);
     x_ref (K, 7); u command (K,) and u_actual (K,) [rad/s^2]; mode index into MODES (K,);
-    transition number active (K,) (0 during holds)."""
+    transition number active (K,) (0 during holds); `fault` the safe-stop record
+    (`fault_record`), None without a fault."""
 
     t: np.ndarray
     y: np.ndarray
@@ -38,6 +47,7 @@ class ExperimentLog:
     mode: np.ndarray
     transition: np.ndarray
     fault_reason: str | None
+    fault: dict | None = None
 
 
 def run_experiment(
@@ -72,12 +82,44 @@ def run_experiment(
             applied, pending = pending, u
         else:
             applied = u
-        if controller.mode == "fault":
-            applied = 0.0
+        if not controller.drive_enabled:
+            applied = 0.0  # the drive is off: a real loop disables it here
         plant.step(applied)
         if progress is not None and k % every == 0:
             progress(k, n)
-    return ExperimentLog(t, y_log, xt, xe, xr, u_log, ua_log, mode, trn, controller.fault_reason)
+    fault = fault_record(controller, xt)
+    return ExperimentLog(
+        t, y_log, xt, xe, xr, u_log, ua_log, mode, trn, controller.fault_reason, fault
+    )
+
+
+def fault_record(controller: TransitionController, x_true: np.ndarray) -> dict | None:
+    """The run's safe stop as summary.json records it: time_s (the fault was found), reason,
+    phase, brake_start_s (the first brake command applies), at_rest_s (the arm was at rest and
+    the drive disabled; None if the run ended first), peak_abs_theta_after_fault_rad (of the
+    true arm angle from the fault on) against theta_limit_rad (the phase's limit + the
+    supervisor's margin), the arm-rate source and the rate at the fault [rad/s]. None without
+    a fault."""
+    f = controller.fault
+    if f is None:
+        return None
+    dt = controller.schedule.dt
+
+    def t(k):  # a step's time, without the rounding noise of k * dt
+        return round(k * dt, 9)
+
+    return {
+        "time_s": t(f.step),
+        "reason": f.reason,
+        "phase": f.phase,
+        "brake_start_s": t(f.brake_start),
+        "at_rest_s": None if f.at_rest is None else t(f.at_rest),
+        "peak_abs_theta_after_fault_rad": float(np.abs(x_true[f.step :, 0]).max()),
+        "theta_limit_rad": f.theta_limit,
+        "brake_u_max": f.u_max,
+        "arm_rate_source": f.arm_rate,
+        "arm_rate_at_fault_rad_s": f.arm_rate_at_fault,
+    }
 
 
 def transition_metrics(
@@ -88,7 +130,7 @@ def transition_metrics(
     dt = schedule.dt
     cycle = schedule.cycle if cycle is None else cycle
     out = []
-    fault_k = np.flatnonzero(log.mode == MODES.index("fault"))
+    fault_k = np.flatnonzero(np.isin(log.mode, FAULT_MODES))
     first_fault = int(fault_k[0]) if fault_k.size else None
     for ph in schedule.phases:
         if ph.kind != "transition":

@@ -9,6 +9,13 @@ robustness, the parameters, the controller weights and the provenance. Figures 8
 the run's showcase transition. Figures are embedded as base64 PNG; there is no script, no
 stylesheet link and no network reference: it opens from disk anywhere. The page is written
 atomically (complete or absent). HTML helpers: report_html; sections: report_sections.
+
+Every run file the page uses is checked first (rdip.experiment.runfolder's `RunRecord`: the
+folder's checksum manifest, then consistency): a changed or inconsistent file is refused with
+RunFolderError naming it. A folder without a manifest (an older rdip, or the staging folder the
+writer builds the page in before it signs it) is read with its consistency checks; the line
+saying so goes to `progress`. The robustness study's files are not checked (module
+rdip.experiment.runfolder).
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ from rdip.core.fileio import atomic_write_text
 from rdip.experiment import report_html as H
 from rdip.experiment import report_sections as S
 from rdip.experiment import runfolder as rf
+from rdip.experiment.report_sections import fault_reason
 from rdip.experiment.runfolder import PNG_SIGNATURE
 
 __all__ = ["PNG_SIGNATURE", "build_report", "write_report"]
@@ -30,23 +38,21 @@ def build_report(run_dir: Path, progress: Callable[[str], None] | None = None) -
     from rdip.viz.feedforward import figure_inputs, figure_states
 
     say = progress or (lambda _m: None)
-    run = rf.open_run(Path(run_dir))
+    run = rf.open_run(Path(run_dir), warn=say)
     summary, params = run.summary, run.params
     numbers = run.order
     say(f"report: reading {len(numbers)} trajectories")
-    stored = {n: rf.read_trajectory(run.path, n, params) for n in numbers}
+    stored = {n: run.trajectory(n) for n in numbers}
     sidecars = {n: s.meta for n, s in stored.items()}
-    try:
-        gains_meta = rf.read_gains_sidecar(run.path, numbers[0])
-    except rf.RunFolderError:
-        gains_meta = None
+    first_gains = run.path / rf.gains_sidecar_name(numbers[0])
+    gains_meta = run.gains_sidecar(numbers[0]) if first_gains.is_file() else None
 
     say("report: drawing figures 8 and 9 from the trajectory files")
     showcase = run.showcase_transition if run.showcase_transition in stored else numbers[0]
     fig8 = H.fig_png(figure_states(stored[showcase]))
     fig9 = H.fig_png(figure_inputs([stored[n] for n in numbers]))
-    fig10 = rf.read_figure(run.path, rf.FIGURE_GAINS)
-    fig11 = rf.read_figure(run.path, rf.FIGURE_TOUR)
+    fig10 = run.figure(rf.FIGURE_GAINS)
+    fig11 = run.figure(rf.FIGURE_TOUR)
 
     ok, total = run.n_succeeded, len(numbers)
     success = bool(summary.get("success"))
@@ -58,7 +64,7 @@ def build_report(run_dir: Path, progress: Callable[[str], None] | None = None) -
         f"{'Success' if success else 'Failure'}: {ok} of {total} transitions reached "
         f"their target on the simulated rig (profile '{H.esc(profile)}', seed "
         f"{H.esc(summary.get('seed', '-'))})"
-        + (f"; fault: {H.esc(fault)}" if fault else "")
+        + (f"; fault: {H.esc(fault_reason(fault))}" if fault else "")
         + ".</div>"
     )
     tq = (gains_meta or {}).get("Q")
@@ -68,7 +74,7 @@ def build_report(run_dir: Path, progress: Callable[[str], None] | None = None) -
         ["TVLQR terminal H", (gains_meta or {}).get("H", "-")],
         ["control law", "u = u* − K(t) (x − x*), 1 kHz, α/β errors wrapped into [−π, π)"],
     ]
-    mc = rf.read_montecarlo(run.path)
+    mc = rf.read_montecarlo(run.path)  # unchecked: `rdip montecarlo` rewrites it before this
     mc_png = rf.read_figure(run.path, rf.FIGURE_MONTECARLO) if mc is not None else None
     body = [
         f"<h1>{H.esc(title)}</h1>",

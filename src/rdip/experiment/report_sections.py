@@ -1,14 +1,23 @@
 """The sections of `report.html` (rdip.experiment.report): each a function of the run folder's
-data (already read by rdip.experiment.runfolder) returning HTML."""
+data (already read and checked by rdip.experiment.runfolder) returning HTML. A figure the summary
+lacks, or holds as anything but a number (a folder of an older rdip), is shown as '-'."""
 
 from __future__ import annotations
 
 import json
+import math
 import platform
 
 from rdip import __version__
 from rdip.core.params import Params
 from rdip.experiment import report_html as H
+
+
+def _num(d: dict, key: str, fmt: str) -> str:
+    """d[key] formatted, or '-' when it is absent or no finite number."""
+    v = d.get(key)
+    ok = isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+    return format(v, fmt) if ok else "-"
 
 
 def transition_table(summary: dict, sidecars: dict[int, dict]) -> str:
@@ -30,11 +39,11 @@ def transition_table(summary: dict, sidecars: dict[int, dict]) -> str:
                 H.num(use.get("theta"), ".1f"),
                 H.num(use.get("theta_dot"), ".1f"),
                 H.num(use.get("u"), ".1f"),
-                f"{m['max_abs_alpha_error_rad']:.3f}",
-                f"{m['max_abs_beta_error_rad']:.3f}",
-                f"{m['last_second_max_error_rad']:.4f}",
-                f"{m['peak_abs_theta_rad']:.3f}",
-                f"{m['peak_abs_u']:.1f}",
+                _num(m, "max_abs_alpha_error_rad", ".3f"),
+                _num(m, "max_abs_beta_error_rad", ".3f"),
+                _num(m, "last_second_max_error_rad", ".4f"),
+                _num(m, "peak_abs_theta_rad", ".3f"),
+                _num(m, "peak_abs_u", ".1f"),
                 H.ok_cell(m["success"]),
             ]
         )
@@ -67,14 +76,15 @@ def transition_table(summary: dict, sidecars: dict[int, dict]) -> str:
 def gains_table(summary: dict) -> str:
     rows = [
         [
-            g["number"],
-            f"{g['max_abs_K_d']:.0f}",
-            f"{g['t_max_abs_K_d']:.3f}",
-            f"{g['max_eig_P_d']:.3g}",
+            g.get("number", "-"),
+            _num(g, "max_abs_K_d", ".0f"),
+            _num(g, "t_max_abs_K_d", ".3f"),
+            _num(g, "max_eig_P_d", ".3g"),
             H.percent(g.get("discrete_vs_continuous_median_rel"), ".2f"),
             H.percent(g.get("discrete_vs_continuous_max_rel"), ".1f"),
         ]
         for g in summary.get("gains", [])
+        if isinstance(g, dict)
     ]
     head = ["#", "max |K_d|", "at t [s]", "max eig P_d", "K_d vs K_c median [%]", "max [%]"]
     return H.table(head, rows, tid="gains")
@@ -146,7 +156,7 @@ def provenance(summary: dict, sidecars: dict[int, dict], gains_meta: dict | None
         ["parameter hash (simulated rig)", summary.get("plant_params_hash", "-")],
         ["plant profile", json.dumps(summary.get("profile", {}))],
         ["seed of the rig's mismatch", summary.get("seed", "-")],
-        ["fault", summary.get("fault") or "none"],
+        ["fault", fault_text(summary.get("fault"))],
         [
             "timings",
             ", ".join(f"{k} {v:.2f}" for k, v in t.items() if isinstance(v, int | float)) or "-",
@@ -193,4 +203,33 @@ def provenance(summary: dict, sidecars: dict[int, dict], gains_meta: dict | None
         H.table(["item", "value"], facts, left=(0, 1), tid="provenance")
         + "<p>Feedforward solves (from the trajectory sidecars):</p>"
         + H.table(head, rows, left=(1, 2, 3, 4), tid="solvers")
+    )
+
+
+def fault_reason(fault) -> str:
+    """The reason of a summary's fault: a safe-stop record, or an older run's plain string."""
+    return str(fault.get("reason", "-")) if isinstance(fault, dict) else str(fault)
+
+
+def fault_text(fault) -> str:
+    """One line on the fault and the safe stop (rdip.experiment.loop.fault_record)."""
+    if not fault:
+        return "none"
+    if not isinstance(fault, dict):
+        return str(fault)
+
+    def num(key: str, fmt: str) -> str:
+        v = fault.get(key)
+        return format(v, fmt) if isinstance(v, int | float) else "-"
+
+    rest = (
+        f"arm at rest at t = {num('at_rest_s', '.3f')} s"
+        if fault.get("at_rest_s") is not None
+        else "arm not at rest when the run ended"
+    )
+    return (
+        f"{fault_reason(fault)}; found at t = {num('time_s', '.3f')} s, brake from "
+        f"{num('brake_start_s', '.3f')} s, {rest}; peak |θ| after the fault "
+        f"{num('peak_abs_theta_after_fault_rad', '.3f')} rad (limit + margin "
+        f"{num('theta_limit_rad', 'g')} rad), arm rate from {fault.get('arm_rate_source', '-')}"
     )

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import json
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -18,7 +19,15 @@ import numpy as np
 from rdip.core.equilibria import equilibria
 from rdip.core.fileio import atomic_write_text
 from rdip.core.model import STATE_NAMES
-from rdip.core.outputs import output_folder, verify_folder, write_marker
+from rdip.core.outputs import (
+    MARKER,
+    OutputError,
+    check_output_folder,
+    output_folder,
+    read_marker,
+    verify_folder,
+    write_marker,
+)
 from rdip.core.params import Params
 from rdip.experiment import runfolder as rf
 
@@ -149,6 +158,50 @@ def montecarlo_doc(study: MonteCarloStudy, params: Params, profile) -> dict:
     }
 
 
+def is_run_folder(out: Path) -> bool:
+    """`out` is a run folder a robustness study is added to (it has summary.json)."""
+    return (Path(out) / rf.SUMMARY).is_file()
+
+
+def check_montecarlo_out(
+    out: Path, params: Params, force: bool = False, cache_dir=None, inputs=()
+) -> None:
+    """Refuse, with one line, an `rdip montecarlo --out` rdip must not write, before any trial
+    runs. A run folder (it has summary.json) takes the study beside its files: it must be a
+    real folder, unchanged since rdip wrote it (`verify_folder`), of the same parameters, and
+    every study file already there must be one rdip wrote (a user's file of that name is
+    replaced only with `force`). Anything else is a study folder of its own
+    (`check_output_folder`, kind montecarlo)."""
+    out = Path(out)
+    if out.is_symlink() or not is_run_folder(out):
+        check_output_folder(out, rf.MONTECARLO_KIND, force, cache_dir, inputs)
+        return
+    if read_marker(out) is None:
+        raise OutputError(
+            f"{out}: a run folder without the rdip marker {MARKER} (an older rdip wrote it), so "
+            "rdip cannot verify it: re-run it, or give the study a folder of its own"
+        )
+    run_hash = rf.read_params(out).content_hash()
+    if run_hash != params.content_hash():
+        raise rf.RunFolderError(
+            f"{out}: a run folder for parameters {run_hash}; this study is for "
+            f"{params.content_hash()}: write it to a folder of its own"
+        )
+    verify_folder(out, rf.KIND)  # never sign a tampered run folder anew
+    listed = read_marker(out)["files"]
+    for name in (*rf.MONTECARLO_FILES, rf.REPORT):
+        path = out / name
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            raise OutputError(f"{path}: is a link or not a regular file; rdip does not replace it")
+        if path.exists() and name not in listed and not force:
+            raise OutputError(
+                f"{path}: was not written by rdip; adding the study to {out} would overwrite "
+                "it: move it away, choose another --out, or pass --force"
+            )
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise OutputError(f"{out}: the run folder is not writable")
+
+
 def write_montecarlo(
     out: Path,
     study: MonteCarloStudy,
@@ -157,10 +210,13 @@ def write_montecarlo(
     profile,
     text: str,
     force: bool = False,
+    cache_dir=None,
 ) -> list[str]:
     """A robustness study's files (`runfolder.MONTECARLO_FILES`; `text`: the table). Into a new or
     earlier study folder: staged, complete or absent. Into a run folder (it has summary.json):
-    each file atomically beside the run's files, and report.html rebuilt to show the study."""
+    each file atomically beside the run's files, and report.html rebuilt to show the study; the
+    marker then lists the run's files and these (never a file the user put there). What `out`
+    may be: `check_montecarlo_out`."""
     from rdip.experiment.report import write_report
     from rdip.viz.experiment import figure_montecarlo
     from rdip.viz.feedforward import save_figure
@@ -178,18 +234,14 @@ def write_montecarlo(
         fig = figure_montecarlo(study.levels, study.rates)
         save_figure(fig, folder / rf.FIGURE_MONTECARLO)
 
-    if (out / rf.SUMMARY).is_file():
-        run_hash = rf.read_params(out).content_hash()
-        if run_hash != params.content_hash():
-            raise rf.RunFolderError(
-                f"{out}: a run folder for parameters {run_hash}; this study is for "
-                f"{params.content_hash()}: write it to a folder of its own"
-            )
-        verify_folder(out, rf.KIND)  # never sign a tampered run folder anew
+    check_montecarlo_out(out, params, force, cache_dir)
+    if is_run_folder(out) and not out.is_symlink():
+        names = [*rf.MONTECARLO_FILES, rf.REPORT]
+        listed = set(read_marker(out)["files"])
         write(out)
         write_report(out, out / rf.REPORT)
-        write_marker(out, rf.KIND)
-        return [*rf.MONTECARLO_FILES, rf.REPORT]
-    with output_folder(out, rf.MONTECARLO_KIND, force) as stage:
+        write_marker(out, rf.KIND, names=listed | set(names))
+        return names
+    with output_folder(out, rf.MONTECARLO_KIND, force, cache_dir) as stage:
         write(stage)
     return list(rf.MONTECARLO_FILES)

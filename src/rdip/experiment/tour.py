@@ -181,7 +181,7 @@ def summary_dict(res: RunResult) -> dict:
         "profile": res.profile.as_dict(),
         "plant": res.plant_kind,
         "seed": res.seed,
-        "fault": res.log.fault_reason,
+        "fault": res.log.fault,  # the safe stop (rdip.experiment.loop.fault_record) or None
         "params_hash": res.params.content_hash(),
         "plant_params_hash": res.plant_params.content_hash(),
         "rdip_version": __version__,
@@ -193,6 +193,20 @@ def summary_dict(res: RunResult) -> dict:
         "showcase_transition": res.showcase,
         "tour_duration_s": res.tour_duration_s,
     }
+
+
+def _safe_stop_text(f: dict) -> str:
+    """The safe stop in one clause: when found, when the arm was at rest, its peak |theta|."""
+    rest = (
+        f"at rest at t = {f['at_rest_s']:.3f} s"
+        if f["at_rest_s"] is not None
+        else "not at rest when the run ended"
+    )
+    return (
+        f" (found at t = {f['time_s']:.3f} s; arm braked, {rest}; peak |theta| after the "
+        f"fault {f['peak_abs_theta_after_fault_rad']:.3f} rad, limit + margin "
+        f"{f['theta_limit_rad']:g} rad)"
+    )
 
 
 def summary_text(res: RunResult) -> str:
@@ -214,6 +228,7 @@ def summary_text(res: RunResult) -> str:
         f"{res.tour_duration_s:g} s tour, plant {res.plant_kind}, profile '{res.profile.name}', "
         f"seed {res.seed}: {res.n_succeeded}/{len(res.metrics)} transitions succeeded"
         + (f"; FAULT: {res.log.fault_reason}" if res.log.fault_reason else "")
+        + (_safe_stop_text(res.log.fault) if res.log.fault else "")
     )
     table = format_table(
         (

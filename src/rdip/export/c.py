@@ -18,6 +18,7 @@ from rdip.core.model import STATE_NAMES, STATE_UNITS
 from rdip.core.outputs import output_folder
 from rdip.export.tables import RunTables
 
+KIND = "export-c"  # the kind in the folder marker (rdip.core.outputs)
 HEADER_NAME = "rdip_tables.h"
 SOURCE_NAME = "rdip_tables.c"
 
@@ -295,6 +296,6 @@ float rdip_control(const float *x_ref, float u_ref, const float *K, const float 
 
 def write(tables: RunTables, out: Path, force: bool = False) -> None:
     header, source = header_text(tables), source_text(tables)
-    with output_folder(Path(out), "export-c", force) as stage:
+    with output_folder(Path(out), KIND, force) as stage:
         atomic_write_text(stage / HEADER_NAME, header)
         atomic_write_text(stage / SOURCE_NAME, source)

@@ -25,6 +25,7 @@ from rdip.core.model import STATE_NAMES
 from rdip.core.outputs import output_folder
 from rdip.export.tables import RunTables
 
+KIND = "export-csv"  # the kind in the folder marker (rdip.core.outputs)
 KS = [f"K{i}" for i in range(1, 8)]
 TRANSITION_HEADER = ",".join(["k", "t", *STATE_NAMES, "u", *KS])
 
@@ -92,7 +93,7 @@ def write(tables: RunTables, out: Path, force: bool = False) -> None:
         "hold_gains.csv": "hold LQR gain per equilibrium (K discrete 1 kHz; Kc continuous)",
         "schedule.csv": "every hold and transition phase of the tour",
     }
-    with output_folder(Path(out), "export-csv", force) as stage:
+    with output_folder(Path(out), KIND, force) as stage:
         for tr in tables.transitions:
             atomic_write_text(stage / f"transition_{tr.number:02d}.csv", transition_csv(tr))
         atomic_write_text(stage / "transitions.csv", transitions_csv(tables))

@@ -4,7 +4,9 @@ controller runs; every export format writes these same tables.
 Sources, read through rdip.experiment.runfolder (which owns the layout): the controller's
 parameters, each transition's feedforward x*, u* and discrete 1 kHz TVLQR gains, the hold LQR
 gains the run designed and ran (a folder of an older rdip without them is refused: re-run), and
-the summary (flight order and start times).
+the summary (flight order and start times). Every file is checked against the run folder's
+checksum manifest and for consistency before it is used (rdip.experiment.runfolder's `RunRecord`):
+a swapped sidecar, an edited trajectory row or gain row is refused with the file named.
 
 Sampling (what the controller of `rdip.feedback.controller` does): transition step k = 0..n-1 runs over
 [t_k, t_k + dt), t_k = k dt, with x*_k, u*_k from the trajectory CSV row k and K_k from the gains
@@ -16,6 +18,8 @@ target's hold gain. The law is `u = u* - K (x - x*)` with the alpha and beta err
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -149,30 +153,26 @@ class RunTables:
         }
 
 
-def load_run_folder(run_dir: Path) -> RunTables:
-    """Read and cross-check a run folder; raises RunFolderError (an RdipError) on any gap."""
-    run = rf.open_run(Path(run_dir))
+def load_run_folder(run_dir: Path, warn: Callable[[str], None] | None = None) -> RunTables:
+    """Read and cross-check a run folder; raises RunFolderError (an RdipError) on any gap.
+    Every file is checked against the folder's checksum manifest before it is read (a folder
+    of an older rdip without one: a warning line on `warn`, default stderr) and for
+    consistency (rdip.experiment.runfolder); the flight order must chain (each transition
+    starts at the equilibrium the previous one ended at, the last returns to the first) with
+    the summary's start times after each other."""
+    run = rf.open_run(Path(run_dir), warn)
     params = run.params
     transitions = []
     tracking_Q = tracking_R = None
     dt = SAMPLE_PERIOD
     for m in run.summary["transitions"]:
         number = int(m["number"])
-        stored = rf.read_trajectory(run.path, number, params)
-        gains = rf.read_gains(run.path, number)
-        gpath = run.path / rf.gains_name(number)
+        stored = run.trajectory(number)
+        gains = run.gains(number, stored)
         tk, K = gains.t, gains.K
         dt = float(gains.meta.get("dt_s", SAMPLE_PERIOD))
         s = stored.sampled
         n = K.shape[0]
-        if s.t.size != n + 1 or np.max(np.abs(s.t[:n] - tk)) > 1e-9:
-            raise RunFolderError(
-                f"{gpath}: {n} gain rows do not match the {s.t.size} samples of "
-                f"{rf.trajectory_name(number)} (expected one gain row per control step, "
-                "T / dt = n)"
-            )
-        if np.max(np.abs(np.diff(tk) - dt)) > 1e-9:
-            raise RunFolderError(f"{gpath}: times are not spaced by dt = {dt} s")
         tr = stored.meta["transition"]
         transitions.append(
             TransitionTable(
@@ -193,7 +193,8 @@ def load_run_folder(run_dir: Path) -> RunTables:
         )
         tracking_Q = np.diag(gains.meta.get("Q", [np.nan] * 7))
         tracking_R = np.atleast_2d(gains.meta.get("R", [np.nan]))
-    holds = tuple(_hold_table(h, dt, run.path) for h in rf.read_holds(run.path, params))
+    _check_chain(transitions, run.path, run.tour_duration_s)
+    holds = tuple(_hold_table(h, dt, run.path) for h in run.holds())
     phases = _phases(transitions, run.tour_duration_s, dt)
     return RunTables(
         run.path,
@@ -207,6 +208,31 @@ def load_run_folder(run_dir: Path) -> RunTables:
         tracking_Q,
         tracking_R,
     )
+
+
+def _check_chain(trs: list[TransitionTable], run_dir: Path, end_s: float) -> None:
+    """The flown order chains (as `rdip.feedforward.catalogue.Catalogue.chain_problems` asks of
+    a tour), no transition starts before the previous one ended, and the tour (`end_s`) ends
+    after the last one."""
+    last = trs[-1]
+    if not end_s >= last.start_s + last.T - 1e-9:
+        raise RunFolderError(
+            f"{run_dir / rf.SUMMARY}: the tour ends at {end_s:g} s, before transition "
+            f"{last.number} ends"
+        )
+    for prev, nxt in zip(trs, trs[1:] + trs[:1], strict=True):
+        if equilibrium_by_name(nxt.start).index != equilibrium_by_name(prev.end).index:
+            raise RunFolderError(
+                f"{run_dir / rf.trajectory_sidecar_name(nxt.number)}: transition {nxt.number} "
+                f"starts at {nxt.start}, but transition {prev.number} before it ends at "
+                f"{prev.end}"
+            )
+    for prev, nxt in itertools.pairwise(trs):
+        if nxt.start_s < prev.start_s + prev.T - 1e-9:
+            raise RunFolderError(
+                f"{run_dir / rf.SUMMARY}: transition {nxt.number} starts at {nxt.start_s:g} s, "
+                f"before transition {prev.number} ends"
+            )
 
 
 def _hold_table(h: rf.StoredHold, dt: float, run_dir: Path) -> HoldTable:

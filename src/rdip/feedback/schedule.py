@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from rdip.core.equilibria import Equilibrium
+from rdip.core.equilibria import Equilibrium, wrap_angle
+from rdip.core.errors import RdipError
 from rdip.core.hardware import ENCODER_RESOLUTION, SAMPLE_PERIOD
 from rdip.core.params import Params
 from rdip.feedback.discretize import zoh
@@ -34,6 +35,9 @@ from rdip.feedforward.catalogue import Catalogue, Transition
 from rdip.feedforward.trajectory import Trajectory
 
 FIRST_START = 5.0  # s: the hold before the first transition
+# How far [rad, rad/s] a trajectory's first and last knots may be from the phases around it
+# (alpha, beta modulo 2 pi): another transition's trajectory is off by pi or more.
+REFERENCE_TOL = 1e-4
 CYCLE = 5.0  # s: from one transition's start to the next
 
 
@@ -206,6 +210,7 @@ def build_schedule(
             _hold_phase(ep, x_hold, k, k_start - k, hold_of(ep), V, W, u_max, tr.limits.theta_max)
         )
         traj = trajectories[tr.number]
+        check_reference(tr, traj, x_hold, phases[-1].label)
         hd = hold_of(tr.end)
         if designs is not None and tr.number in designs:
             d = designs[tr.number]
@@ -242,6 +247,37 @@ def build_schedule(
     for i, ph in enumerate(phases):
         index[ph.start : ph.start + ph.n] = i
     return Schedule(tuple(phases), n_total, dt, index, cycle)
+
+
+class ScheduleError(RdipError, ValueError):
+    """A schedule that must not be flown; the message names the transition."""
+
+
+def check_reference(tr: Transition, traj: Trajectory, x_before: np.ndarray, before: str) -> None:
+    """Refuse, before flying, a trajectory that does not start where the phase before it
+    (`before`, reference x_before) ends or does not end at the transition's end state: another
+    transition's trajectory in this one's slot would make the reference jump. Angles of the
+    pendulums modulo 2 pi (the controller wraps them); theta and the rates as they are."""
+
+    def off(a: np.ndarray, b: np.ndarray) -> float:
+        d = np.asarray(a[:NE], float) - np.asarray(b[:NE], float)
+        d[1:3] = wrap_angle(d[1:3])
+        return float(np.abs(d).max())
+
+    def fmt(x) -> str:
+        return "(" + ", ".join(f"{v:.3f}" for v in x[:3]) + ")"
+
+    x = np.asarray(traj.x)
+    for what, knot, want, where in (
+        ("starts", x[0], x_before, f"{before} ends"),
+        ("ends", x[-1], tr.xT, f"transition {tr.number} ({tr.start.name} -> {tr.end.name}) ends"),
+    ):
+        if not off(knot, want) <= REFERENCE_TOL:
+            raise ScheduleError(
+                f"transition {tr.number}: its trajectory {what} at (theta, alpha, beta) = "
+                f"{fmt(knot)} rad but {where} at {fmt(want)} rad (another transition's "
+                "trajectory?); refusing to fly it"
+            )
 
 
 def _steady_prior(Ad: np.ndarray, W: np.ndarray, V: np.ndarray) -> np.ndarray:

@@ -1,4 +1,10 @@
-"""Solve many transitions: cache, parallel workers, atomic output folder."""
+"""Solve many transitions: cache, parallel workers, atomic output folder.
+
+Each transition is looked up in the solve cache (`rdip.feedforward.cache`: an entry is used only
+when its checksums match and the independent re-check passes; otherwise one warning line and a
+new solve). Each solve is stored in the cache as soon as it is solved and verified, not at the
+end of the batch: a failure in a later transition or a Ctrl-C keeps the earlier solves. The
+reverse pass may then replace an entry with a better solve."""
 
 from __future__ import annotations
 
@@ -12,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rdip.core.params import Params
-from rdip.feedforward.cache import cache_key, cache_lookup, cache_store
+from rdip.feedforward.cache import cache_key, open_cache
 from rdip.feedforward.catalogue import Transition
 from rdip.feedforward.files import (
     StoredTrajectory,
@@ -65,9 +71,7 @@ def _log(msg: str) -> None:
 
 
 def _solve_one(job: SolveJob) -> SolveOutcome:
-    problem = TransitionProblem(job.transition, job.params)
-    if job.min_time:
-        problem = problem.minimum_time()
+    problem = _problem(job.transition, job.params, job.min_time)
     settings = job.settings
     if job.guesses:  # the reverse pass: only the given starting points
         settings = dataclasses.replace(settings, explore=(), starts=0)
@@ -110,6 +114,11 @@ def _reverse_jobs(todo: list[SolveJob], items, params) -> list[SolveJob]:
     return jobs
 
 
+def _problem(tr: Transition, params: Params, min_time: bool) -> TransitionProblem:
+    problem = TransitionProblem(tr, params)
+    return problem.minimum_time() if min_time else problem
+
+
 def solve_transitions(
     transitions: list[Transition],
     params: Params,
@@ -120,19 +129,31 @@ def solve_transitions(
     progress=_log,
     min_time: bool = False,
 ) -> list[BatchItem]:
-    """Solve (or take from the cache) every transition. Raises the first SolveError; what was
-    solved before it stays in the cache. Returns the items in the given order."""
+    """Solve (or take from the cache) every transition. Raises the first SolveError; every
+    transition solved before it is in the cache already (stored as each is verified). A cache
+    that cannot be used, or an entry that fails its checks, is one warning line on `progress`
+    (solving without it). Returns the items in the given order."""
     t0 = time.perf_counter()
+    cache = open_cache(cache_dir, progress)
     items: dict[int, BatchItem] = {}
     todo = []
     for tr in transitions:
         key = cache_key(params, tr, {**settings.as_dict(), "min_time": min_time})
-        hit = cache_lookup(cache_dir, key, params, tr)
+        hit = cache.lookup(key, _problem(tr, params, min_time), settings) if cache else None
         if hit is not None:
             items[tr.number] = BatchItem(hit, True, 0.0)
-            progress(f"transition {tr.label}: from cache (key {key})")
+            progress(
+                f"transition {tr.label}: from cache (key {key}; checksums and re-check "
+                f"{1e3 * cache.last_check_s:.0f} ms)"
+            )
         else:
             todo.append(SolveJob(tr, params, settings, key, verbose, min_time))
+    keys = {job.transition.number: job.key for job in todo}
+
+    def store(scratch: Path, number: int) -> None:
+        if cache is not None:
+            cache.store(keys[number], scratch, number)
+
     with tempfile.TemporaryDirectory(prefix="rdip-solve-") as scratch:
         scratch = Path(scratch)
         first = {}
@@ -141,6 +162,7 @@ def solve_transitions(
             first[out.number] = BatchItem(
                 read_trajectory(scratch / csv_name(out.number)), False, out.seconds
             )
+            store(scratch, out.number)
         reverse = _reverse_jobs(todo, first, params)
         if reverse:
             progress(
@@ -169,9 +191,8 @@ def solve_transitions(
                     False,
                     first[number].wall_time + elapsed,
                 )
-        for number, item in first.items():
-            cache_store(cache_dir, item.stored.meta["cache_key"], scratch, number)
-            items[number] = item
+                store(scratch, number)
+        items.update(first)
     progress(
         f"{len(transitions)} transitions ready in {time.perf_counter() - t0:.1f} s "
         f"({sum(1 for i in items.values() if i.from_cache)} from cache)"

@@ -20,6 +20,19 @@ from rdip.core.equilibria import Equilibrium, equilibria, equilibrium_by_name, w
 from rdip.core.errors import CatalogueError
 
 SCHEMA_VERSION = 1
+
+# Physically meaningful bounds of a catalogue entry (a value outside is a CatalogueError naming the
+# transition, the field and the range). A swing-up takes seconds: T up to a minute. Full turns
+# added to a boundary angle: at most 10 either way. The arm within 10 turns, and so the angle
+# bounds within 11 turns of 0. Rates up to 1000 rad/s (about 10,000 rpm, beyond any arm motor
+# under load); the arm's acceleration up to 1e4 rad/s^2 (1000 g at a 0.1 m pivot radius).
+MAX_NUMBER = 999  # transition numbers 1..999
+T_MAX = 60.0  # s
+MAX_TURNS = 10
+THETA_MAX = 2 * math.pi * MAX_TURNS  # rad
+ANGLE_BOUND = 2 * math.pi * (MAX_TURNS + 1)  # rad
+RATE_MAX = 1000.0  # rad/s
+U_MAX = 1e4  # rad/s^2
 _REQUIRED = ("number", "start", "end", "T", "theta_max", "theta_dot_max", "u_max")
 _OPTIONAL = (
     "start_turns",
@@ -184,11 +197,13 @@ def load_catalogue(path: str | Path | None = None) -> Catalogue:
 def parse_catalogue(data: dict[str, Any], source: str) -> Catalogue:
     unknown = sorted(set(data) - {"schema", "name", "transition"})
     if unknown:
-        raise CatalogueError(f"{source}: unknown top-level key '{unknown[0]}'")
-    if data.get("schema") != SCHEMA_VERSION:
+        raise CatalogueError(f"{source}: unknown top-level key {_show(unknown[0])}")
+    if isinstance(data.get("schema"), bool) or data.get("schema") != SCHEMA_VERSION:
         raise CatalogueError(
-            f"{source}: 'schema' must be {SCHEMA_VERSION}, got {data.get('schema')!r}"
+            f"{source}: 'schema' must be {SCHEMA_VERSION}, got {_show(data.get('schema'))}"
         )
+    if not isinstance(data.get("name", ""), str):
+        raise CatalogueError(f"{source}: 'name' must be a string, got {_show(data['name'])}")
     entries = data.get("transition")
     if not isinstance(entries, list) or not entries:
         raise CatalogueError(f"{source}: expected at least one [[transition]] table")
@@ -204,17 +219,19 @@ def _parse_transition(entry: Any, i: int, source: str) -> Transition:
     where = f"{source}: transition #{i + 1}"
     if not isinstance(entry, dict):
         raise CatalogueError(f"{where}: expected a table")
-    if isinstance(entry.get("number"), int) and not isinstance(entry.get("number"), bool):
-        where = f"{source}: transition {entry['number']}"
+    number = entry.get("number")
+    if isinstance(number, int) and not isinstance(number, bool) and 1 <= number <= MAX_NUMBER:
+        where = f"{source}: transition {number}"
     unknown = sorted(set(entry) - set(_REQUIRED) - set(_OPTIONAL))
     if unknown:
-        raise CatalogueError(f"{where}: unknown key '{unknown[0]}'")
+        raise CatalogueError(f"{where}: unknown key {_show(unknown[0])}")
     missing = [k for k in _REQUIRED if k not in entry]
     if missing:
         raise CatalogueError(f"{where}: missing key '{missing[0]}'")
-    number = entry["number"]
-    if isinstance(number, bool) or not isinstance(number, int) or number < 1:
-        raise CatalogueError(f"{where}: 'number' must be an integer >= 1, got {number!r}")
+    if isinstance(number, bool) or not isinstance(number, int) or not 1 <= number <= MAX_NUMBER:
+        raise CatalogueError(
+            f"{where}: 'number' must be an integer in [1, {MAX_NUMBER}], got {_show(number)}"
+        )
     eps = {}
     for key in ("start", "end"):
         try:
@@ -233,19 +250,26 @@ def _parse_transition(entry: Any, i: int, source: str) -> Transition:
             or len(turns) != 3
             or any(isinstance(v, bool) or not isinstance(v, int) for v in turns)
         ):
-            raise CatalogueError(f"{where}: '{key}_turns' must be three integers, got {turns!r}")
+            raise CatalogueError(
+                f"{where}: '{key}_turns' must be three integers, got {_show(turns)}"
+            )
+        if any(abs(v) > MAX_TURNS for v in turns):
+            raise CatalogueError(
+                f"{where}: '{key}_turns' = {_show(turns)}: each must be a whole number of turns in "
+                f"[-{MAX_TURNS}, {MAX_TURNS}]"
+            )
         x = eps[key].state.copy()
         x[:3] += 2 * np.pi * np.array(turns, dtype=float)
         states[key] = x
-    T = _positive(entry, "T", where, "s")
+    T = _positive(entry, "T", where, "s", T_MAX)
     limits = Limits(
-        theta_max=_positive(entry, "theta_max", where, "rad"),
-        theta_dot_max=_positive(entry, "theta_dot_max", where, "rad/s"),
-        u_max=_positive(entry, "u_max", where, "rad/s^2"),
+        theta_max=_positive(entry, "theta_max", where, "rad", THETA_MAX),
+        theta_dot_max=_positive(entry, "theta_dot_max", where, "rad/s", RATE_MAX),
+        u_max=_positive(entry, "u_max", where, "rad/s^2", U_MAX),
         alpha_bounds=_bounds(entry, "alpha_bounds", where),
         beta_bounds=_bounds(entry, "beta_bounds", where),
-        alpha_dot_max=_positive(entry, "alpha_dot_max", where, "rad/s", optional=True),
-        beta_dot_max=_positive(entry, "beta_dot_max", where, "rad/s", optional=True),
+        alpha_dot_max=_positive(entry, "alpha_dot_max", where, "rad/s", RATE_MAX, optional=True),
+        beta_dot_max=_positive(entry, "beta_dot_max", where, "rad/s", RATE_MAX, optional=True),
     )
     for key, x in states.items():
         if abs(x[0]) > limits.theta_max:
@@ -260,15 +284,32 @@ def _parse_transition(entry: Any, i: int, source: str) -> Transition:
     return Transition(number, eps["start"], eps["end"], states["start"], states["end"], T, limits)
 
 
-def _positive(entry: dict, key: str, where: str, unit: str, optional: bool = False):
+def _positive(entry: dict, key: str, where: str, unit: str, hi: float, optional: bool = False):
+    """entry[key] as a float in (0, hi] [unit]."""
     if key not in entry:
         if optional:
             return None
         raise CatalogueError(f"{where}: missing key '{key}'")
     v = entry[key]
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-        raise CatalogueError(f"{where}: '{key}' must be a positive number in {unit}, got {v!r}")
+    if isinstance(v, bool) or not isinstance(v, int | float) or not (_finite(v) and 0 < v <= hi):
+        raise CatalogueError(
+            f"{where}: '{key}' must be a positive number in (0, {hi:g}] {unit}, got {_show(v)}"
+        )
     return float(v)
+
+
+def _show(v: Any, n: int = 40) -> str:
+    """repr(v) for a one-line message, clipped to n characters."""
+    text = repr(v)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def _finite(v: int | float) -> bool:
+    """True for a finite float or an int within the float range (TOML integers are unbounded)."""
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
 
 
 def _bounds(entry: dict, key: str, where: str):
@@ -278,10 +319,15 @@ def _bounds(entry: dict, key: str, where: str):
     if (
         not isinstance(b, list)
         or len(b) != 2
-        or any(
-            isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in b
-        )
+        or any(isinstance(v, bool) or not isinstance(v, int | float) or not _finite(v) for v in b)
         or b[0] >= b[1]
     ):
-        raise CatalogueError(f"{where}: '{key}' must be [lo, hi] in rad with lo < hi, got {b!r}")
+        raise CatalogueError(
+            f"{where}: '{key}' must be [lo, hi] in rad with lo < hi, got {_show(b)}"
+        )
+    if max(abs(b[0]), abs(b[1])) > ANGLE_BOUND:
+        raise CatalogueError(
+            f"{where}: '{key}' = {_show(b)}: lo and hi must be within [-{ANGLE_BOUND:.2f}, "
+            f"{ANGLE_BOUND:.2f}] rad ({MAX_TURNS + 1} turns)"
+        )
     return (float(b[0]), float(b[1]))

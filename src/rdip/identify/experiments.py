@@ -25,7 +25,15 @@ from pathlib import Path
 import numpy as np
 
 from rdip.core.hardware import SAMPLE_PERIOD
+from rdip.feedforward.catalogue import U_MAX
 from rdip.identify.recording import RecordingError, check_time, read_table
+
+# What an experiment may be: at most an hour (3.6 million commands at 1 kHz), frequencies up to
+# a tenth of the sample rate (10 commands per period), the arm's acceleration in a command file
+# within the catalogue's physically meaningful bound.
+MAX_DURATION = 3600.0  # s
+MAX_FREQUENCY = 0.1 / SAMPLE_PERIOD  # Hz
+MAX_COMMAND = U_MAX  # rad/s^2
 
 
 @dataclass(frozen=True)
@@ -95,8 +103,8 @@ def _envelope(t: np.ndarray, T: float, ramp: float):
 
 
 def _grid(duration: float) -> np.ndarray:
-    if not duration > 0:
-        raise RecordingError(f"duration must be > 0 s, got {duration}")
+    if not 0 < duration <= MAX_DURATION:
+        raise RecordingError(f"the duration must be in (0, {MAX_DURATION:g}] s, got {duration}")
     return np.arange(int(round(duration / SAMPLE_PERIOD)) + 1) * SAMPLE_PERIOD
 
 
@@ -110,14 +118,20 @@ def _held(kind: str, t: np.ndarray, u: np.ndarray, settings: dict) -> Excitation
 
 
 def _sinusoidal(kind, amplitude, f0, f1, duration, ramp, settle) -> Excitation:
-    if not amplitude > 0:
-        raise RecordingError(f"amplitude must be > 0 rad, got {amplitude}")
-    if not (f0 > 0 and f1 > 0):
-        raise RecordingError("frequencies must be > 0 Hz")
+    if not 0 < duration <= MAX_DURATION:
+        raise RecordingError(f"the duration must be in (0, {MAX_DURATION:g}] s, got {duration}")
+    if not (amplitude > 0 and math.isfinite(amplitude)):
+        raise RecordingError(f"the amplitude must be a finite number > 0 rad, got {amplitude}")
+    if not (0 < f0 <= MAX_FREQUENCY and 0 < f1 <= MAX_FREQUENCY):
+        raise RecordingError(
+            f"the frequencies must be in (0, {MAX_FREQUENCY:g}] Hz, got {f0:g} and {f1:g}"
+        )
     if not 0 < 2 * ramp <= duration:
-        raise RecordingError(f"ramp must be > 0 and at most half the duration, got {ramp} s")
-    if settle < 0:
-        raise RecordingError(f"settle must be >= 0 s, got {settle}")
+        raise RecordingError(
+            f"the ramp must be > 0 s and at most half the duration ({duration:g} s), got {ramp} s"
+        )
+    if not 0 <= settle <= MAX_DURATION:
+        raise RecordingError(f"the settle time must be in [0, {MAX_DURATION:g}] s, got {settle}")
     t = _grid(duration + settle)
     tm = np.minimum(t + SAMPLE_PERIOD / 2, duration)  # u_k = theta''(middle of sample k)
     e, e1, e2 = _envelope(tm, duration, ramp)
@@ -184,7 +198,15 @@ def write_commands(path: str | Path, exc: Excitation, limits: ArmLimits | None =
 
 
 def read_commands(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """(t, u) of a command file (t from 0 [s], u [rad/s^2] held per sample)."""
+    """(t, u) of a command file (t from 0 [s], u [rad/s^2] held per sample, |u| <= MAX_COMMAND)."""
     data, linenos = read_table(Path(path), ("t", "u"))
     check_time(path, data["t"], linenos)
-    return data["t"] - data["t"][0], data["u"]
+    u = data["u"]
+    big = np.flatnonzero(np.abs(u) > MAX_COMMAND)
+    if big.size:
+        k = int(big[0])
+        raise RecordingError(
+            f"{path}: line {linenos[k]}: u = {u[k]:g} rad/s^2 is beyond any arm "
+            f"(|u| <= {MAX_COMMAND:g} rad/s^2)"
+        )
+    return data["t"] - data["t"][0], u

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +24,12 @@ from rdip.core.hardware import ENCODER_CPR
 
 ANGLES = ("theta", "alpha", "beta")
 MIN_SAMPLES = 100
+# The finest sampling a recording may have: 100 kHz, a hundred times the rig's rate (a finer step
+# means t is not in seconds).
+MIN_STEP = 1e-5  # s
+# An experiment for identification moves the pendulum it identifies by more than this many
+# encoder counts peak to peak (a still pendulum reads within a count or two).
+MIN_MOTION_COUNTS = 5
 # No identification experiment turns a pendulum or the arm by more than two revolutions; larger
 # values are degrees or counts.
 MAX_ANGLE = 4 * math.pi
@@ -81,32 +88,55 @@ def parse_cpr(text: str | None) -> tuple[int, int, int] | None:
 
 
 def read_table(path: Path, required: tuple[str, ...], optional: tuple[str, ...] = ()):
-    """Numeric columns of a headed CSV: {name: (K,) array}, with line numbers in every error."""
+    """Numeric columns of a headed CSV: {name: (K,) array}, with line numbers in every error.
+
+    A UTF-8 byte-order mark (a spreadsheet's "CSV UTF-8" export) is accepted. A file separated
+    by semicolons or tabs, or with decimal commas (a spreadsheet in a European locale), a file
+    without a header line and a header with a repeated name are each refused by name."""
     path = Path(path)
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = path.read_bytes().decode("utf-8-sig")
     except FileNotFoundError:
         raise RecordingError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise RecordingError(f"{path}: is a folder, not a CSV file") from None
     except OSError as e:
         raise RecordingError(f"{path}: cannot read ({e.strerror})") from None
     except UnicodeDecodeError:
         raise RecordingError(f"{path}: not a text (UTF-8) CSV file") from None
+    want = ",".join(required) + "".join(f"[,{o}]" for o in optional)
+    if "\x00" in text:
+        raise RecordingError(f"{path}: contains NUL bytes: not a text CSV file (expected {want})")
     lines = [(i + 1, ln) for i, ln in enumerate(text.splitlines())]
     lines = [(i, ln) for i, ln in lines if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
-        raise RecordingError(f"{path}: empty (expected a header {','.join(required + optional)})")
-    rows = list(csv.reader([ln for _, ln in lines]))
+        raise RecordingError(
+            f"{path}: empty: no header and no data (expected a header line {want}, then one "
+            "line of numbers per sample)"
+        )
+    try:
+        rows = list(csv.reader([ln for _, ln in lines]))
+    except csv.Error as e:
+        raise RecordingError(f"{path}: not readable as CSV ({e})") from None
     header = [h.strip() for h in rows[0]]
-    want = ",".join(required) + "".join(f"[,{o}]" for o in optional)
-    if len(set(header)) != len(header):
-        raise RecordingError(f"{path}: line {lines[0][0]}: repeated column name in the header")
+    first = lines[0][0]
+    _check_separator(path, header, lines, required, want)
+    if all(_is_number(h) for h in header):
+        raise RecordingError(
+            f"{path}: line {first}: no header line: the first line is already numbers "
+            f"({_clip(lines[0][1])}); add the header {want} above the data"
+        )
     for name in required:
         if name not in header:
-            if all(_is_number(h) for h in header):
-                raise RecordingError(f"{path}: no header line (the first line must be {want})")
             raise RecordingError(
-                f"{path}: missing column '{name}' (header is {','.join(header)}; expected {want})"
+                f"{path}: line {first}: missing column '{name}' (header is "
+                f"{_clip(','.join(header))}; expected {want})"
             )
+    repeated = sorted({h for h in header if header.count(h) > 1 and h in (*required, *optional)})
+    if repeated:
+        raise RecordingError(
+            f"{path}: line {first}: column '{repeated[0]}' appears more than once in the header"
+        )
     use = [n for n in (*required, *optional) if n in header]
     idx = {n: header.index(n) for n in use}
     data = {n: np.empty(len(rows) - 1) for n in use}
@@ -118,16 +148,58 @@ def read_table(path: Path, required: tuple[str, ...], optional: tuple[str, ...] 
             )
         for n in use:
             cell = row[idx[n]].strip()
+            if not cell:
+                raise RecordingError(f"{path}: line {lineno}: {n} is empty (expected a number)")
             try:
                 v = float(cell)
             except ValueError:
+                hint = (
+                    " (a decimal comma? rdip needs decimal points: 0.5, not 0,5)"
+                    if _DECIMAL_COMMA.fullmatch(cell)
+                    else ""
+                )
                 raise RecordingError(
-                    f"{path}: line {lineno}: {n} = {cell!r} is not a number"
+                    f"{path}: line {lineno}: {n} = {_clip(cell)!r} is not a number{hint}"
                 ) from None
             if not math.isfinite(v):
-                raise RecordingError(f"{path}: line {lineno}: {n} is {cell} (NaN or infinite)")
+                raise RecordingError(
+                    f"{path}: line {lineno}: {n} is {_clip(cell)} (NaN or infinite; every "
+                    "sample must be a finite number)"
+                )
             data[n][k] = v
     return data, [lines[k + 1][0] for k in range(len(rows) - 1)]
+
+
+# separator: (its name, where such files come from)
+_SEPARATORS = {
+    ";": ("semicolons", "a spreadsheet's CSV export in a decimal-comma locale?"),
+    "\t": ("tabs", "a spreadsheet's tab-separated text export?"),
+    " ": ("spaces", "a plain-text table?"),
+}
+_DECIMAL_COMMA = re.compile(r"[-+]?\d+,\d+")
+
+
+def _check_separator(path, header, lines, required, want) -> None:
+    """Refuse a file whose first line splits into more fields at ';' or a tab than at commas,
+    or is one field that names the columns when split at spaces."""
+    raw = lines[0][1].strip()
+    for sep, (what, origin) in _SEPARATORS.items():
+        fields = [h.strip() for h in raw.split(sep) if h.strip()]
+        if sep == " " and not (len(header) == 1 and set(required) <= set(fields)):
+            continue
+        if len(fields) > len(header):
+            sample = lines[1][1] if len(lines) > 1 and fields[0] in required else raw
+            commas = any(_DECIMAL_COMMA.fullmatch(c.strip()) for c in sample.split(sep))
+            raise RecordingError(
+                f"{path}: line {lines[0][0]}: the columns are separated by {what}"
+                + (" and the numbers have decimal commas" if commas else "")
+                + f" ({origin}); rdip reads comma-separated "
+                f"values with decimal points: a header {want}, then lines like 0.001,0,-3.1416"
+            )
+
+
+def _clip(text: str, n: int = 40) -> str:
+    return text if len(text) <= n else text[: n - 3] + "..."
 
 
 def _is_number(s: str) -> bool:
@@ -140,9 +212,15 @@ def _is_number(s: str) -> bool:
 
 def check_time(path, t: np.ndarray, linenos: list[int]) -> None:
     """Strictly increasing, uniform up to jitter, no gaps, in seconds."""
+    if t.size == 0:
+        raise RecordingError(
+            f"{path}: a header but no data lines; at least {MIN_SAMPLES} samples are needed"
+        )
     if t.size < MIN_SAMPLES:
-        raise RecordingError(f"{path}: only {t.size} samples; at least {MIN_SAMPLES} are needed")
-    dt = np.diff(t)
+        what = "1 sample" if t.size == 1 else f"{t.size} samples"
+        raise RecordingError(f"{path}: only {what}; at least {MIN_SAMPLES} are needed")
+    with np.errstate(all="ignore"):  # differences of values near the float limit overflow
+        dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0)
     if bad.size:
         k = bad[0] + 1
@@ -154,6 +232,11 @@ def check_time(path, t: np.ndarray, linenos: list[int]) -> None:
     if step >= 0.5:
         raise RecordingError(
             f"{path}: the time step is {step:g}: t looks like milliseconds (it must be seconds)"
+        )
+    if step < MIN_STEP:
+        raise RecordingError(
+            f"{path}: the time step is {step:.3g} s ({1 / step if step > 0 else math.inf:.3g} "
+            f"Hz, finer than {MIN_STEP:g} s): t must be in seconds"
         )
     if step > 0.01:
         raise RecordingError(
@@ -199,6 +282,12 @@ def read_recording(path: str | Path, cpr: tuple[int, int, int] | None = None) ->
                     "--cpr says the angles are encoder counts (omit --cpr for radians)"
                 )
             v = v * resolution[i]
+            if np.abs(v).max() > MAX_ANGLE:
+                k = int(np.argmax(np.abs(v)))
+                raise RecordingError(
+                    f"{path}: line {linenos[k]}: {name} = {data[name][k]:g} counts is "
+                    f"{v[k]:.4g} rad at {cpr[i]} CPR, more than two turns (wrong --cpr?)"
+                )
         elif np.abs(v).max() > MAX_ANGLE:
             k = int(np.argmax(np.abs(v)))
             raise RecordingError(
@@ -230,12 +319,36 @@ def check_hanging(rec: Recording) -> None:
         )
 
 
+def check_motion(rec: Recording, pendulum: int) -> None:
+    """The pendulum to identify must move: alpha (pendulum 1) or beta (pendulum 2) must span
+    more than MIN_MOTION_COUNTS encoder counts, else there is nothing to fit."""
+    name, i = ("alpha", 1) if pendulum == 1 else ("beta", 2)
+    v = rec.angles((name,))[:, 0]
+    span = float(np.ptp(v))
+    counts = span / rec.resolution[i]
+    if counts <= MIN_MOTION_COUNTS:
+        raise RecordingError(
+            f"{rec.source}: {name} never moves more than {counts:.0f} encoder count(s) "
+            f"({span:.2g} rad peak to peak): pendulum {pendulum} did not swing, so there is "
+            "nothing to identify; deflect it and release it (free decay) or drive the arm with "
+            "`rdip excite`, and record again"
+        )
+
+
 def write_recording(path: str | Path, rec: Recording, comment: str = "") -> None:
-    """Write a recording in the format read_recording accepts (radians, atomically)."""
+    """Write a recording in the format read_recording accepts (radians, atomically). Refuses
+    NaN or infinite samples (a diverged simulation), which no reader would accept."""
     from rdip.core.fileio import atomic_write_text
 
     cols = ["t", "theta", "alpha"] + (["beta"] if rec.beta is not None else [])
     arrays = [rec.t, rec.theta, rec.alpha] + ([rec.beta] if rec.beta is not None else [])
+    for name, a in zip(cols, arrays, strict=True):
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:
+            raise RecordingError(
+                f"{path}: not written: {name} is {a[bad[0]]} at t = {rec.t[bad[0]]:.4g} s "
+                f"({bad.size} non-finite sample(s)); the simulation diverged"
+            )
     lines = [f"# {ln}" for ln in comment.splitlines()] + [",".join(cols)]
     table = np.column_stack(arrays)
     lines += [",".join(f"{v:.10g}" for v in row) for row in table]

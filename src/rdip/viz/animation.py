@@ -5,6 +5,9 @@ read through rdip.experiment.runfolder) at `fps` frames per second of simulated 
 seconds ahead of its start to `after` seconds past its end, so the first frame shows the
 equilibrium it leaves and the last the one it reaches.
 
+`load_run` checks the run folder's checksum manifest and the log's consistency with the
+summary first (rdip.experiment.runfolder) and refuses a changed file with its name.
+
 Writers: .gif with Pillow (always available through Matplotlib); .mp4 by piping raw RGB frames
 to `ffmpeg` (libx264, yuv420p), which must be on PATH.
 """
@@ -13,7 +16,7 @@ from __future__ import annotations
 
 import shutil
 import subprocess
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,19 +42,31 @@ class RunAngles:
     showcase: int | None = None
 
 
-def load_run(run_dir: str | Path) -> RunAngles:
+def load_run(run_dir: str | Path, warn: Callable[[str], None] | None = None) -> RunAngles:
+    """The true angles of a run folder's experiment log. Its files are checked first
+    (rdip.experiment.runfolder): the folder's checksum manifest for experiment.csv,
+    plant_params.toml and summary.json (a folder without a manifest: one warning line on
+    `warn`, default stderr), and the log flies only the summary's transitions. A folder with
+    no summary.json (an experiment log alone) shows the first transition flown."""
     from rdip.experiment import runfolder as rf
 
     run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise rf.RunFolderError(f"{run_dir}: no such run folder")
     names = ("t", "transition", "theta_true", "alpha_true", "beta_true")
-    c = rf.read_experiment_columns(run_dir, names)
-    params = rf.read_plant_params(run_dir) or Params()
-    transition = c["transition"].astype(int)
-    try:
-        showcase = rf.open_run(run_dir).showcase_transition
-    except rf.RunFolderError:  # no (readable) summary: the first transition flown
-        flown = transition[transition != 0]
+    if (run_dir / rf.SUMMARY).is_file():
+        run = rf.open_run(run_dir, warn)
+        c = run.experiment_columns(names)
+        params = run.plant_params or Params()
+        showcase = run.showcase_transition
+    else:
+        manifest = rf.run_manifest(run_dir, warn)
+        rf.verify_run_files(run_dir, manifest, (rf.EXPERIMENT, rf.PLANT_PARAMS, rf.SUMMARY))
+        c = rf.read_experiment_columns(run_dir, names)
+        params = rf.read_plant_params(run_dir) or Params()
+        flown = c["transition"][c["transition"] != 0]
         showcase = int(flown[0]) if flown.size else None
+    transition = c["transition"].astype(int)
     angles = np.column_stack([c["theta_true"], c["alpha_true"], c["beta_true"]])
     return RunAngles(c["t"], transition, angles, params, showcase)
 
