@@ -19,15 +19,15 @@ from rdip.experiment.loop import (
     run_experiment,
     transition_metrics,
 )
-from rdip.feedback.controller import (
+from rdip.feedback.controller import TransitionController
+from rdip.feedback.schedule import Schedule, build_schedule
+from rdip.feedback.supervisor import (
     BRAKE_TAU,
     REST_RATE,
     REST_SAMPLES,
-    TransitionController,
     brake_distance,
     brake_time,
 )
-from rdip.feedback.schedule import Schedule, build_schedule
 from rdip.feedforward.catalogue import Catalogue, load_catalogue
 from rdip.feedforward.pipeline import SolverSettings, solve_transition
 from rdip.feedforward.problem import TransitionProblem

@@ -34,6 +34,7 @@ from rdip.core.outputs import MARKER, folder_problems, read_marker, write_marker
 from rdip.core.params import Params
 from rdip.experiment import runfolder as rf
 from rdip.experiment.report import build_report
+from rdip.experiment.runfolder_checks import check_run_file
 from rdip.export.tables import RunFolderError, load_run_folder
 from rdip.feedforward.batch import solve_transitions
 from rdip.feedforward.cache import KIND, SolveCache, cache_key, default_cache_dir, open_cache
@@ -611,7 +612,7 @@ def test_identify_refuses_a_changed_params_toml_of_a_run_folder(folder, tmp_path
     (folder / MARKER).unlink()
     warnings: list[str] = []
     with pytest.raises(RunFolderError, match=r"params\.toml: has parameters .* records"):
-        rf.check_run_file(folder / rf.PARAMS, warnings.append)
+        check_run_file(folder / rf.PARAMS, warnings.append)
     assert len(warnings) == 1 and "cannot be checked" in warnings[0]
 
 

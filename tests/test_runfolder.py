@@ -20,6 +20,7 @@ from rdip.core.outputs import MARKER, folder_problems, read_marker
 from rdip.experiment import runfolder as rf
 from rdip.experiment.loop import MODES
 from rdip.experiment.montecarlo import MonteCarloStudy, TrialResult, write_montecarlo
+from rdip.experiment.runfolder_record import open_run
 from rdip.export.tables import load_run_folder
 from rdip.feedback.hold import Q_HOLD, R_HOLD, design_hold
 from rdip.feedforward.catalogue import load_catalogue
@@ -145,7 +146,7 @@ def test_stored_hold_gains_are_the_ones_the_controller_ran(run):
 
 def test_summary_round_trip(run):
     res, run_dir = run
-    rec = rf.open_run(run_dir)
+    rec = open_run(run_dir)
     cat = load_catalogue()
     assert rec.order == [11, 12] == [m["number"] for m in res.metrics]
     assert rec.showcase_transition == res.showcase == cat.showcase().number == 11
@@ -177,7 +178,7 @@ def test_older_summary_without_the_new_keys(run, tmp_path):
         m["start_s"] = 5.0 * (i + 1)
     (old / rf.SUMMARY).write_text(json.dumps(summary))
     warnings = []
-    rec = rf.open_run(old, warnings.append)
+    rec = open_run(old, warnings.append)
     assert rec.showcase_transition == 11
     assert rec.order == [12, 11]
     assert rec.tour_duration_s == 15.0 and rec.manifest is None

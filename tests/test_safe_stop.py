@@ -17,17 +17,18 @@ import pytest
 from rdip.cli.main import main
 from rdip.core.hardware import ENCODER_RESOLUTION
 from rdip.core.params import Params
+from rdip.experiment import fault_cases as FC
 from rdip.experiment.loop import FAULT_MODES, MODES, run_experiment, transition_metrics
-from rdip.feedback.controller import (
+from rdip.feedback.controller import TransitionController
+from rdip.feedback.schedule import ScheduleError, build_schedule
+from rdip.feedback.supervisor import (
     BRAKE_TAU,
     ENCODER_GATE,
     REST_RATE,
     REST_SAMPLES,
-    TransitionController,
     brake_distance,
     brake_time,
 )
-from rdip.feedback.schedule import ScheduleError, build_schedule
 from rdip.feedforward.catalogue import Catalogue, load_catalogue
 from rdip.feedforward.pipeline import SolverSettings
 from rdip.feedforward.trajectory import Trajectory
@@ -183,19 +184,19 @@ EXPECT = {
 
 
 def test_every_case_has_an_expectation():
-    assert set(EXPECT) == {c.name for c in F.FAULT_CASES}
+    assert set(EXPECT) == {c.name for c in FC.FAULT_CASES}
 
 
 @pytest.fixture(scope="module")
 def reference_flight(trajectories):
-    return F.fly_fault_case(F.fault_case("none"), CAT, 11, trajectories, PARAMS)
+    return FC.fly_fault_case(FC.fault_case("none"), CAT, 11, trajectories, PARAMS)
 
 
-@pytest.mark.parametrize("name", [c.name for c in F.FAULT_CASES])
+@pytest.mark.parametrize("name", [c.name for c in FC.FAULT_CASES])
 def test_fault_case(name, trajectories, reference_flight):
-    case = F.fault_case(name)
+    case = FC.fault_case(name)
     want = EXPECT[name]
-    res = F.fly_fault_case(case, CAT, 11, trajectories, PARAMS, solve=_solve, keep_log=True)
+    res = FC.fly_fault_case(case, CAT, 11, trajectories, PARAMS, solve=_solve, keep_log=True)
     assert res.problems == [], res.problems
     if want.get("refused"):
         assert res.refused.startswith("transition 11: its trajectory starts at")
@@ -231,25 +232,25 @@ def test_fault_case(name, trajectories, reference_flight):
     assert not np.any(np.isin(log.mode[:k_f], FAULT_MODES))
     assert np.abs(log.u[k_f:]).max() <= res.brake_u_max
     np.testing.assert_array_equal(log.u[k_rest:], 0.0)
-    assert res.rest_after_s <= F.STOP_BOUND_S
-    assert np.abs(log.x_true[k_rest:, 3]).max() <= F.RESIDUAL_RATE
+    assert res.rest_after_s <= FC.STOP_BOUND_S
+    assert np.abs(log.x_true[k_rest:, 3]).max() <= FC.RESIDUAL_RATE
     assert log.fault["peak_abs_theta_after_fault_rad"] <= log.fault["theta_limit_rad"]
 
 
 def test_a_frozen_theta_encoder_is_never_trusted_again(trajectories):
     """The frozen encoder reads still: the brake must not believe the arm is at rest. It
     reckons the arm from the commands to the end, and the arm really stops."""
-    res = F.fly_fault_case(
-        F.fault_case("theta-frozen"), CAT, 11, trajectories, PARAMS, keep_log=True
+    res = FC.fly_fault_case(
+        FC.fault_case("theta-frozen"), CAT, 11, trajectories, PARAMS, keep_log=True
     )
     assert res.arm_rate_source == "dead reckoning"
     k_f = round(res.detected_s / DT)
     assert abs(res.log.x_true[k_f, 3]) > 2.0  # it was turning fast when found
-    assert res.residual_rate_rad_s < F.RESIDUAL_RATE
+    assert res.residual_rate_rad_s < FC.RESIDUAL_RATE
 
 
 def test_after_a_theta_jump_the_encoder_is_trusted_again(trajectories):
-    res = F.fly_fault_case(F.fault_case("theta-jump"), CAT, 11, trajectories, PARAMS)
+    res = FC.fly_fault_case(FC.fault_case("theta-jump"), CAT, 11, trajectories, PARAMS)
     assert res.arm_rate_source == "dead reckoning, then theta encoder again"
     assert res.residual_rate_rad_s < REST_RATE
 
@@ -309,7 +310,7 @@ def test_summary_records_the_safe_stop_and_the_run_folder_keeps_it(tour, tmp_pat
 
     res, _ = tour
     s = res.schedule
-    k_inj = F.injection_step(s, 11)
+    k_inj = FC.injection_step(s, 11)
     rng = np.random.default_rng(res.seed)
     plant = SimulatedRig(res.plant_params, res.profile, CAT.get(11).x0, rng)
     plant = F.EncoderJump(plant, k_inj, "beta", 200)

@@ -19,8 +19,9 @@ import numpy as np
 
 from rdip.core.equilibria import wrap_angle
 from rdip.core.model import NX
-from rdip.feedback.controller import SAFE_STOP_MODES, TransitionController
+from rdip.feedback.controller import TransitionController
 from rdip.feedback.schedule import Schedule
+from rdip.feedback.supervisor import SAFE_STOP_MODES
 from rdip.rig.plant import Plant, PlantProfile
 
 SUCCESS_TOL = 0.05  # rad

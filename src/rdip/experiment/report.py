@@ -10,7 +10,7 @@ the run's showcase transition. Figures are embedded as base64 PNG; there is no s
 stylesheet link and no network reference: it opens from disk anywhere. The page is written
 atomically (complete or absent). HTML helpers: report_html; sections: report_sections.
 
-Every run file the page uses is checked first (rdip.experiment.runfolder's `RunRecord`: the
+Every run file the page uses is checked first (rdip.experiment.runfolder_record's `RunRecord`: the
 folder's checksum manifest, then consistency): a changed or inconsistent file is refused with
 RunFolderError naming it. A folder without a manifest (an older rdip, or the staging folder the
 writer builds the page in before it signs it) is read with its consistency checks; the line
@@ -29,6 +29,7 @@ from rdip.experiment import report_sections as S
 from rdip.experiment import runfolder as rf
 from rdip.experiment.report_sections import fault_reason
 from rdip.experiment.runfolder import PNG_SIGNATURE
+from rdip.experiment.runfolder_record import open_run
 
 __all__ = ["PNG_SIGNATURE", "build_report", "write_report"]
 
@@ -38,7 +39,7 @@ def build_report(run_dir: Path, progress: Callable[[str], None] | None = None) -
     from rdip.viz.feedforward import figure_inputs, figure_states
 
     say = progress or (lambda _m: None)
-    run = rf.open_run(Path(run_dir), warn=say)
+    run = open_run(Path(run_dir), warn=say)
     summary, params = run.summary, run.params
     numbers = run.order
     say(f"report: reading {len(numbers)} trajectories")

@@ -5,8 +5,9 @@ Sources, read through rdip.experiment.runfolder (which owns the layout): the con
 parameters, each transition's feedforward x*, u* and discrete 1 kHz TVLQR gains, the hold LQR
 gains the run designed and ran (a folder of an older rdip without them is refused: re-run), and
 the summary (flight order and start times). Every file is checked against the run folder's
-checksum manifest and for consistency before it is used (rdip.experiment.runfolder's `RunRecord`):
-a swapped sidecar, an edited trajectory row or gain row is refused with the file named.
+checksum manifest and for consistency before it is used (the `RunRecord` of
+rdip.experiment.runfolder_record): a swapped sidecar, an edited trajectory row or gain row is
+refused with the file named.
 
 Sampling (what the controller of `rdip.feedback.controller` does): transition step k = 0..n-1 runs over
 [t_k, t_k + dt), t_k = k dt, with x*_k, u*_k from the trajectory CSV row k and K_k from the gains
@@ -32,6 +33,7 @@ from rdip.core.model import STATE_NAMES, STATE_UNITS
 from rdip.core.params import Params
 from rdip.experiment import runfolder as rf
 from rdip.experiment.runfolder import GAINS_HEADER, SIGN_CONVENTION, RunFolderError
+from rdip.experiment.runfolder_record import open_run
 
 __all__ = ["GAINS_HEADER", "SIGN_CONVENTION", "RunFolderError", "RunTables", "load_run_folder"]
 
@@ -160,7 +162,7 @@ def load_run_folder(run_dir: Path, warn: Callable[[str], None] | None = None) ->
     consistency (rdip.experiment.runfolder); the flight order must chain (each transition
     starts at the equilibrium the previous one ended at, the last returns to the first) with
     the summary's start times after each other."""
-    run = rf.open_run(Path(run_dir), warn)
+    run = open_run(Path(run_dir), warn)
     params = run.params
     transitions = []
     tracking_Q = tracking_R = None

@@ -51,12 +51,11 @@ from rdip.core.errors import RdipError
 from rdip.core.outputs import MARKER, MARKER_FORMAT, write_marker
 from rdip.core.params import Params
 from rdip.feedforward.catalogue import Transition
+from rdip.feedforward.file_checks import COST_RTOL, objective_weights
 from rdip.feedforward.files import (
-    COST_RTOL,
     FORMAT_VERSION,
     StoredTrajectory,
     csv_name,
-    objective_weights,
     parse_trajectory,
     sidecar_name,
     transition_record,

@@ -49,19 +49,21 @@ def load_run(run_dir: str | Path, warn: Callable[[str], None] | None = None) -> 
     `warn`, default stderr), and the log flies only the summary's transitions. A folder with
     no summary.json (an experiment log alone) shows the first transition flown."""
     from rdip.experiment import runfolder as rf
+    from rdip.experiment.runfolder_checks import run_manifest, verify_run_files
+    from rdip.experiment.runfolder_record import open_run
 
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise rf.RunFolderError(f"{run_dir}: no such run folder")
     names = ("t", "transition", "theta_true", "alpha_true", "beta_true")
     if (run_dir / rf.SUMMARY).is_file():
-        run = rf.open_run(run_dir, warn)
+        run = open_run(run_dir, warn)
         c = run.experiment_columns(names)
         params = run.plant_params or Params()
         showcase = run.showcase_transition
     else:
-        manifest = rf.run_manifest(run_dir, warn)
-        rf.verify_run_files(run_dir, manifest, (rf.EXPERIMENT, rf.PLANT_PARAMS, rf.SUMMARY))
+        manifest = run_manifest(run_dir, warn)
+        verify_run_files(run_dir, manifest, (rf.EXPERIMENT, rf.PLANT_PARAMS, rf.SUMMARY))
         c = rf.read_experiment_columns(run_dir, names)
         params = rf.read_plant_params(run_dir) or Params()
         flown = c["transition"][c["transition"] != 0]
