@@ -180,3 +180,30 @@ def test_falls_back_to_the_line_drawing_without_a_backend(tmp_path, monkeypatch,
     cap = capsys.readouterr()
     assert "falling back to the Matplotlib line drawing" in cap.err
     assert "renderer lines" in cap.out and out.is_file()
+
+
+def test_the_animation_never_writes_through_a_link_or_a_fixed_temporary_name(tmp_path):
+    """A user's file at the old fixed temporary name and a link as --out are both left alone."""
+    from rdip.core.errors import RdipError
+    from rdip.viz.animation import write_frames
+
+    frames = [np.full((8, 8, 3), v, dtype=np.uint8) for v in (0, 128, 255)]
+    out = tmp_path / "a.gif"
+    mine = tmp_path / "a.gif.part"
+    mine.write_text("the user's file")
+    assert write_frames(frames, out, 10.0) == 3
+    assert out.read_bytes()[:6] in (b"GIF87a", b"GIF89a")
+    assert mine.read_text() == "the user's file"
+    target = tmp_path / "target.txt"
+    target.write_text("keep")
+    link = tmp_path / "link.gif"
+    link.symlink_to(target)
+    with pytest.raises(RdipError, match="link"):
+        write_frames(frames, link, 10.0)
+    assert target.read_text() == "keep"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "a.gif",
+        "a.gif.part",
+        "link.gif",
+        "target.txt",
+    ]

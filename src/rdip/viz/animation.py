@@ -14,8 +14,11 @@ to `ffmpeg` (libx264, yuv420p), which must be on PATH.
 
 from __future__ import annotations
 
+import io
+import os
 import shutil
 import subprocess
+import tempfile
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from rdip.core.errors import RdipError
+from rdip.core.fileio import atomic_write_bytes
 from rdip.core.params import Params
 
 FORMATS = (".gif", ".mp4")
@@ -115,16 +119,16 @@ def _write_gif(frames, out: Path, fps: float) -> int:
     images = [Image.fromarray(np.asarray(f, dtype=np.uint8)) for f in frames]
     if not images:
         raise RdipError("no frames to write")
-    tmp = out.with_name(out.name + ".part")
+    buf = io.BytesIO()
     images[0].save(
-        tmp,
+        buf,
         format="GIF",
         save_all=True,
         append_images=images[1:],
         duration=int(round(1000 / fps)),
         loop=0,
     )
-    tmp.replace(out)
+    atomic_write_bytes(out, buf.getvalue())  # never through a link, never half-written
     return len(images)
 
 
@@ -137,22 +141,29 @@ def _write_mp4(frames, out: Path, fps: float) -> int:
     if first is None:
         raise RdipError("no frames to write")
     h, w = first.shape[:2]
-    tmp = out.with_name(out.stem + ".part" + out.suffix)
+    # ffmpeg writes into a file of our own (unique, hidden); the result goes through the atomic
+    # writer, which never writes through a link or into anything but a regular file.
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".part.mp4")
+    os.close(fd)
+    tmp = Path(name)
     cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24"]
     cmd += ["-s", f"{w}x{h}", "-r", f"{fps:g}", "-i", "-", "-an", "-vcodec", "libx264"]
     cmd += ["-pix_fmt", "yuv420p", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2", str(tmp)]
-    proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
-    n = 0
     try:
-        for f in [first, *it]:
-            proc.stdin.write(np.ascontiguousarray(f, dtype=np.uint8).tobytes())
-            n += 1
+        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+        n = 0
+        try:
+            for f in [first, *it]:
+                proc.stdin.write(np.ascontiguousarray(f, dtype=np.uint8).tobytes())
+                n += 1
+        finally:
+            proc.stdin.close()
+            err = proc.stderr.read().decode(errors="replace")
+            code = proc.wait()
+        if code != 0:
+            raise RdipError(f"ffmpeg failed ({code}): {err.strip()}")
+        atomic_write_bytes(out, tmp.read_bytes())
     finally:
-        proc.stdin.close()
-        err = proc.stderr.read().decode(errors="replace")
-        code = proc.wait()
-    if code != 0:
         tmp.unlink(missing_ok=True)
-        raise RdipError(f"ffmpeg failed ({code}): {err.strip()}")
-    tmp.replace(out)
     return n
