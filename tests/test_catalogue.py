@@ -14,6 +14,7 @@ import pytest
 import rdip
 from rdip import CatalogueError
 from rdip.feedforward.catalogue import Catalogue, Limits, load_catalogue
+from toml_text import toml_value
 
 PI = np.pi
 # The paper's Tables 2-4: number, start, end, x*(0), x*(T) (theta, alpha, beta), T, theta_lim,
@@ -35,24 +36,6 @@ SPEC_TRANSITIONS = [
 
 
 # ---- writing catalogue files by hand ----------------------------------------------------------
-
-
-def toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    raise TypeError(v)
 
 
 def write_catalogue(

@@ -10,7 +10,6 @@ derandomised (the same ones every run) and nothing is stored outside the test's 
 from __future__ import annotations
 
 import io
-import json
 import math
 import tempfile
 from contextlib import redirect_stderr, redirect_stdout
@@ -30,6 +29,7 @@ from rdip.feedforward import catalogue as catalogue_module
 from rdip.feedforward.catalogue import load_catalogue
 from rdip.identify.experiments import read_commands
 from rdip.identify.recording import MAX_ANGLE, RecordingError, read_recording
+from toml_text import toml_key, toml_value
 
 FUZZ = settings(
     max_examples=100,
@@ -48,30 +48,6 @@ SCHEMA_KEYS = (
 
 
 # ---- helpers ------------------------------------------------------------------------------------
-
-
-def toml_key(k: str) -> str:
-    return json.dumps(k)  # a quoted key is valid TOML for any text (or a TOML error: fine too)
-
-
-def toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{toml_key(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(v)
 
 
 def write(folder: Path, name: str, content: str | bytes) -> Path:

@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from rdip.core.errors import RdipError
-from rdip.core.hardware import SAMPLE_PERIOD
 from rdip.core.params import Params
 from rdip.identify import (
     DOUBLE,
@@ -29,9 +28,7 @@ from rdip.identify import (
     write_recording,
 )
 from rdip.identify.experiments import write_commands
-from rdip.identify.synthetic import pendulum2_removed, synthesise
-from rdip.rig.kinds import make_plant
-from rdip.rig.plant import PlantProfile
+from rdip.identify.synthetic import synthesise
 
 # "A user's rig": not the paper's values, which serve as the prior.
 TRUE = Params().replace(Ixx1=1.1e-3, c1=3.0e-6, Ixx2=9.3e-4, c2=1.5e-6)
@@ -152,22 +149,9 @@ def test_standard_errors_agree_with_the_scatter_over_noise_seeds():
 def _record_on_mujoco(params, exc, alpha0, beta0=0.0, single=False) -> Recording:
     """Record `exc` on the MuJoCo plant (rdip.rig.mujoco) with quantised encoders, from rest at
     (0, alpha0, beta0); sample k is read before u_k is applied (as `synthesise` does)."""
-    rig_params = pendulum2_removed(params) if single else params
-    profile = PlantProfile("identification", quantise=True)
-    x0 = np.array([0.0, alpha0, beta0, 0.0, 0.0, 0.0, 0.0])
-    rig = make_plant("mujoco", rig_params, profile, x0, np.random.default_rng(0))
-    assert type(rig).__name__ == "MujocoRig"
-    y = np.empty((exc.t.size, 3))
-    for k in range(exc.t.size):
-        y[k] = rig.measure()
-        rig.step(float(exc.u[k]))
-    return Recording(
-        t=np.arange(exc.t.size) * SAMPLE_PERIOD,
-        theta=y[:, 0],
-        alpha=y[:, 1],
-        beta=None if single else y[:, 2],
-        source=f"MuJoCo {exc.kind}",
-    )
+    rec = synthesise(params, exc, alpha0, beta0, single=single, plant="mujoco")
+    assert rec.source.startswith("MuJoCo")
+    return rec
 
 
 MUJOCO_EXPERIMENTS = {

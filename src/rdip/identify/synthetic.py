@@ -1,4 +1,4 @@
-"""Synthetic recordings from the package's own simulated rig (rdip.rig.simulated.SimulatedRig).
+"""Synthetic recordings from a simulated rig: the package's own (rdip.rig.simulated) or MuJoCo.
 
 The rig integrates the full double-pendulum model (RK4, 4 substeps per 1 ms sample) under the
 commands held per sample and reads the three encoders (quantised to 2 pi / CPR, optionally with
@@ -18,8 +18,8 @@ from rdip.core.params import Params
 from rdip.identify.experiments import Excitation
 from rdip.identify.recording import Recording
 from rdip.identify.reduced import PENDULUM2_FIELDS
+from rdip.rig.kinds import make_plant
 from rdip.rig.plant import PlantProfile
-from rdip.rig.simulated import SimulatedRig
 
 REMOVED_SCALE = 1e-9
 
@@ -39,14 +39,16 @@ def synthesise(
     noise_std: float = 0.0,
     quantise: bool = True,
     single: bool = False,
+    plant: str = "builtin",
 ) -> Recording:
     """Record `exc` on the simulated rig from rest at (0, alpha0, beta0). Sample k is read at
-    t_k = k dt, before u_k is applied. `single`: pendulum 2 removed, no beta column."""
+    t_k = k dt, before u_k is applied. `single`: pendulum 2 removed, no beta column. `plant`:
+    a kind of `rdip.rig.kinds` ('mujoco' records on the independent MuJoCo rig)."""
     rig_params = pendulum2_removed(params) if single else params
     profile = PlantProfile("identification", quantise=quantise, noise_std=noise_std)
     rng = rng if rng is not None else np.random.default_rng(0)
     x0 = np.array([0.0, alpha0, beta0, 0.0, 0.0, 0.0, 0.0])
-    rig = SimulatedRig(rig_params, profile, x0, rng)
+    rig = make_plant(plant, rig_params, profile, x0, rng)
     y = np.empty((exc.t.size, 3))
     for k in range(exc.t.size):
         y[k] = rig.measure()
@@ -56,5 +58,5 @@ def synthesise(
         theta=y[:, 0],
         alpha=y[:, 1],
         beta=None if single else y[:, 2],
-        source=f"synthetic {exc.kind}",
+        source=f"{'MuJoCo' if plant == 'mujoco' else 'synthetic'} {exc.kind}",
     )
