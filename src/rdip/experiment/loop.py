@@ -115,7 +115,10 @@ def fault_record(controller: TransitionController, x_true: np.ndarray) -> dict |
         "phase": f.phase,
         "brake_start_s": t(f.brake_start),
         "at_rest_s": None if f.at_rest is None else t(f.at_rest),
-        "peak_abs_theta_after_fault_rad": float(np.abs(x_true[f.step :, 0]).max()),
+        # A log may end at the fault (a rig that stopped): then its last sample is the peak.
+        "peak_abs_theta_after_fault_rad": float(
+            np.abs(x_true[min(f.step, len(x_true) - 1) :, 0]).max()
+        ),
         "theta_limit_rad": f.theta_limit,
         "brake_u_max": f.u_max,
         "arm_rate_source": f.arm_rate,
@@ -127,23 +130,31 @@ def transition_metrics(
     log: ExperimentLog, schedule: Schedule, cycle: float | None = None
 ) -> list[dict]:
     """Per transition: tracking errors during it, the error at the end of its cycle (default
-    `schedule.cycle`), peaks, and the success verdict over the last second of its cycle."""
+    `schedule.cycle`), peaks, and the success verdict over the last second of its cycle. A log
+    that ends early (a run on a rig that stopped) fails the transitions it did not finish;
+    those it never reached have None for every figure."""
     dt = schedule.dt
     cycle = schedule.cycle if cycle is None else cycle
     out = []
     fault_k = np.flatnonzero(np.isin(log.mode, FAULT_MODES))
     first_fault = int(fault_k[0]) if fault_k.size else None
+    n_log = len(log.t)
     for ph in schedule.phases:
         if ph.kind != "transition":
             continue
-        a, b = ph.start, ph.start + ph.n
-        cycle_end = min(int(round((ph.start * dt + cycle) / dt)), schedule.n_steps)
+        a, b = ph.start, min(ph.start + ph.n, n_log)
+        full_end = min(int(round((ph.start * dt + cycle) / dt)), schedule.n_steps)
+        cycle_end = min(full_end, n_log)
+        if a >= n_log:
+            out.append(_not_flown(ph, dt))
+            continue
         last = slice(max(cycle_end - int(round(1.0 / dt)), a), cycle_end)
         err = wrap_angle(log.x_true[:, 1:3] - log.x_ref[:, 1:3])
         target = ph.equilibrium.state[1:3]
         end_err = wrap_angle(log.x_true[last, 1:3] - target)
         faulted = first_fault is not None and first_fault < cycle_end
         ok = bool(np.all(np.abs(end_err) < SUCCESS_TOL)) and not faulted
+        ok = ok and cycle_end == full_end  # a cycle cut short is not a success
         out.append(
             {
                 "number": ph.transition,
@@ -161,3 +172,27 @@ def transition_metrics(
             }
         )
     return out
+
+
+METRIC_FIGURES = (
+    "max_abs_alpha_error_rad",
+    "max_abs_beta_error_rad",
+    "end_of_cycle_alpha_error_rad",
+    "end_of_cycle_beta_error_rad",
+    "last_second_max_error_rad",
+    "peak_abs_theta_rad",
+    "peak_abs_u",
+)
+
+
+def _not_flown(ph, dt: float) -> dict:
+    """The metrics of a transition the log never reached."""
+    return {
+        "number": ph.transition,
+        "start_s": ph.start * dt,
+        "duration_s": ph.n * dt,
+        "success": False,
+        **dict.fromkeys(METRIC_FIGURES),
+        "faulted": True,
+        "flown": False,
+    }

@@ -60,11 +60,17 @@ def build_report(run_dir: Path, progress: Callable[[str], None] | None = None) -
     profile = summary.get("profile", {}).get("name", "?")
     fault = summary.get("fault")
     title = f"rdip run report: {ok}/{total} transitions succeeded"
+    link = rf.read_link_timing(run.path)
+    where = (
+        f"on the rig over the link {H.esc(link.get('address', '?'))}"
+        if summary.get("plant") == "hil" and link is not None
+        else f"on the simulated rig (profile '{H.esc(profile)}', seed "
+        f"{H.esc(summary.get('seed', '-'))})"
+    )
     banner = (
         f'<div class="banner {"ok" if success else "bad"}" id="result">'
         f"{'Success' if success else 'Failure'}: {ok} of {total} transitions reached "
-        f"their target on the simulated rig (profile '{H.esc(profile)}', seed "
-        f"{H.esc(summary.get('seed', '-'))})"
+        f"their target {where}"
         + (f"; fault: {H.esc(fault_reason(fault))}" if fault else "")
         + ".</div>"
     )
@@ -77,6 +83,7 @@ def build_report(run_dir: Path, progress: Callable[[str], None] | None = None) -
     ]
     mc = rf.read_montecarlo(run.path)  # unchecked: `rdip montecarlo` rewrites it before this
     mc_png = rf.read_figure(run.path, rf.FIGURE_MONTECARLO) if mc is not None else None
+    link_png = rf.read_figure(run.path, rf.FIGURE_LINK) if link is not None else None
     body = [
         f"<h1>{H.esc(title)}</h1>",
         f'<p class="note">Parameters {H.esc(params.content_hash())}; run written by rdip '
@@ -105,6 +112,11 @@ def build_report(run_dir: Path, progress: Callable[[str], None] | None = None) -
             "Figure 11: the tour, reference (solid) against the closed loop on the simulated rig "
             "(dotted); transitions shaded",
             f"{rf.FIGURE_TOUR} is missing from the run folder",
+        ),
+        *(
+            ['<h2 id="sec-link">The link to the rig</h2>', S.link_section(link, link_png)]
+            if link is not None
+            else []
         ),
         '<h2 id="sec-robustness">Robustness</h2>',
         S.montecarlo_section(mc, mc_png),

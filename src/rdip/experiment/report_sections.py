@@ -233,3 +233,53 @@ def fault_text(fault) -> str:
         f"{num('peak_abs_theta_after_fault_rad', '.3f')} rad (limit + margin "
         f"{num('theta_limit_rad', 'g')} rad), arm rate from {fault.get('arm_rate_source', '-')}"
     )
+
+
+def link_section(doc: dict, png: bytes | None) -> str:
+    """A run over a link (`rdip hil`): the rig's handshake, the frames, the host's loop
+    latency and how the run ended, from link_timing.json; `png` its latency figure."""
+    rig = doc.get("rig", {})
+    lat = doc.get("latency_us", {})
+    stop = doc.get("stop")
+    rows = [
+        ["address", doc.get("address", "-")],
+        [
+            "rig",
+            f"{'virtual' if rig.get('simulated') else 'hardware'}, "
+            f"{'lockstep' if rig.get('lockstep') else 'real time'}, period "
+            f"{rig.get('period_us', '-')} us, CPR {rig.get('cpr', '-')}, watchdog "
+            f"{rig.get('watchdog_ms', '-')} ms",
+        ],
+        [
+            "samples received / commands sent",
+            f"{doc.get('samples', '-')} / {doc.get('commands', '-')}",
+        ],
+        [
+            "frames lost / corrupt / out of order / late",
+            " / ".join(
+                str(doc.get(k, "-"))
+                for k in ("frames_lost", "frames_corrupt", "frames_out_of_order", "frames_late")
+            ),
+        ],
+        ["commands the rig missed (its deadline)", str(doc.get("rig_missed_commands", "-"))],
+        ["host deadline misses (latency > period)", str(doc.get("host_deadline_misses", "-"))],
+        [
+            "host loop latency median / 99th / 99.9th percentile / max [us]",
+            " / ".join(_num(lat, k, ".0f") for k in ("median", "p99", "p99_9", "max")),
+        ],
+        [
+            "how it ended",
+            "the tour was flown"
+            if stop is None
+            else f"stopped at t = {stop.get('time_s')} s by the {stop.get('by')}: "
+            f"{stop.get('reason')}",
+        ],
+    ]
+    fig = H.figure(
+        "figure-link",
+        png,
+        "Host loop latency (a SAMPLE decoded to its COMMAND written) and the interval between "
+        "SAMPLEs",
+        "the latency figure is missing from the run folder",
+    )
+    return H.table(["item", "value"], rows, left=(0, 1), tid="link") + fig

@@ -16,6 +16,9 @@
   report.html                            one self-contained page (rdip.experiment.report)
   montecarlo.json, montecarlo.txt, trials.csv, figure_montecarlo.png
                                          a robustness study (`rdip montecarlo --out`), optional
+  link_timing.json, figure_link_latency.png
+                                         a run over a link (`rdip hil`): the rig's handshake,
+                                         frames lost/corrupt/late, loop latency, how it ended
   .rdip-output.json                      the folder marker: writer, time, version, SHA-256 of
                                          every file (rdip.core.outputs)
 
@@ -66,6 +69,8 @@ MONTECARLO = "montecarlo.json"
 MONTECARLO_TEXT = "montecarlo.txt"
 TRIALS = "trials.csv"
 FIGURE_MONTECARLO = "figure_montecarlo.png"
+LINK_TIMING = "link_timing.json"  # a run over a link (`rdip hil`): rdip.experiment.hil_run
+FIGURE_LINK = "figure_link_latency.png"
 MONTECARLO_FILES = (MONTECARLO_TEXT, MONTECARLO, TRIALS, FIGURE_MONTECARLO)
 
 SIGN_CONVENTION = "u = u* - K (x - x*)"
@@ -370,6 +375,17 @@ def read_figure(run_dir: Path, name: str) -> bytes | None:
     except FileNotFoundError:
         return None
     return data if data.startswith(PNG_SIGNATURE) else None
+
+
+def read_link_timing(run_dir: Path) -> dict | None:
+    """link_timing.json of a run over a link (`rdip hil`), or None for a simulated run."""
+    path = Path(run_dir) / LINK_TIMING
+    if not path.is_file():
+        return None
+    doc = _read_json(path)
+    if not isinstance(doc, dict):
+        raise RunFolderError(f"{path}: expected a JSON object")
+    return doc
 
 
 def read_montecarlo(run_dir: Path) -> dict | None:

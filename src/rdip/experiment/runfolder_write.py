@@ -99,10 +99,12 @@ def write_run_folder(
     gains_figure,
     force: bool = False,
     cache_dir: Path | None = None,
+    extra=None,
 ) -> None:
     """Write the whole run folder atomically (complete or absent), report.html last (built from
     the staged files). `summary` / `summary_text`: summary.json / summary.txt; the figures are
-    Matplotlib figures of Figure 11 (the tour) and Figure 10 (the showcase's gains)."""
+    Matplotlib figures of Figure 11 (the tour) and Figure 10 (the showcase's gains);
+    `extra(stage)` writes a run's further files (a HIL run's link timing) before the report."""
     from rdip.experiment.loop import MODES
     from rdip.experiment.report import write_report
     from rdip.feedforward.batch import write_items
@@ -141,6 +143,8 @@ def write_run_folder(
         atomic_write_text(stage / rf.SUMMARY_TEXT, summary_text + "\n")
         save_figure(tour_figure, stage / rf.FIGURE_TOUR)
         save_figure(gains_figure, stage / rf.FIGURE_GAINS)
+        if extra is not None:
+            extra(stage)
         write_report(stage, stage / rf.REPORT)
 
 

@@ -71,20 +71,34 @@ def _design(args):
     return design_tracking(traj, params, H_c, H_d, continuous=continuous)
 
 
-def run_tour(
+@dataclass(frozen=True)
+class TourDesign:
+    """What flies a tour, before any plant: the verified trajectories (`items`), the hold
+    designs, the tracking designs and the 1 kHz schedule built from them; `timings` of the
+    feedforward and the gain design [s]."""
+
+    params: Params
+    catalogue: Catalogue
+    items: list[BatchItem]
+    holds: dict[str, HoldDesign]
+    designs: dict[int, TrackingDesign]
+    schedule: Schedule
+    timings: dict
+
+
+def design_tour(
     params: Params,
     catalogue: Catalogue,
-    profile: PlantProfile,
-    seed: int,
     settings: SolverSettings,
     cache_dir: Path | None,
     workers: int,
+    quantised: bool,
+    noise_std: float = 0.0,
     continuous_gains: bool = True,
     progress=print,
-    plant_kind: str = "builtin",
-) -> RunResult:
-    """Everything of one run, in memory. `plant_kind`: 'builtin' (the package's model) or
-    'mujoco' (MuJoCo integrates the rig, rdip.rig.mujoco)."""
+) -> TourDesign:
+    """Solve (or load) the catalogue's trajectories, design every gain and build the schedule.
+    `quantised` / `noise_std` [rad]: what the estimator's measurement noise assumes."""
     problems = catalogue.chain_problems()
     if problems:
         raise RdipError(f"{catalogue.source}: the flight order does not chain: {problems[0]}")
@@ -110,8 +124,8 @@ def run_tour(
         catalogue,
         trajs,
         params,
-        quantised=profile.quantise,
-        noise_std=profile.noise_std,
+        quantised=quantised,
+        noise_std=noise_std,
         designs=designs,
     )
     timings["gain_design_s"] = time.perf_counter() - t1
@@ -120,6 +134,35 @@ def run_tour(
         f"{' and continuous' if continuous_gains else ''}) and Kalman tables for "
         f"{len(catalogue)} transitions in {timings['gain_design_s']:.2f} s"
     )
+    return TourDesign(params, catalogue, items, holds, designs, schedule, timings)
+
+
+def run_tour(
+    params: Params,
+    catalogue: Catalogue,
+    profile: PlantProfile,
+    seed: int,
+    settings: SolverSettings,
+    cache_dir: Path | None,
+    workers: int,
+    continuous_gains: bool = True,
+    progress=print,
+    plant_kind: str = "builtin",
+) -> RunResult:
+    """Everything of one run, in memory. `plant_kind`: 'builtin' (the package's model) or
+    'mujoco' (MuJoCo integrates the rig, rdip.rig.mujoco)."""
+    d = design_tour(
+        params,
+        catalogue,
+        settings,
+        cache_dir,
+        workers,
+        quantised=profile.quantise,
+        noise_std=profile.noise_std,
+        continuous_gains=continuous_gains,
+        progress=progress,
+    )
+    schedule, timings = d.schedule, dict(d.timings)
     rng = np.random.default_rng(seed)
     plant_params = perturbed_params(params, profile.mismatch, rng)
     plant = make_plant(plant_kind, plant_params, profile, catalogue.transitions[0].x0, rng)
@@ -142,13 +185,13 @@ def run_tour(
         plant_params=plant_params,
         profile=profile,
         seed=seed,
-        items=items,
+        items=d.items,
         schedule=schedule,
-        designs=designs,
+        designs=d.designs,
         log=log,
         metrics=metrics,
         timings=timings,
-        holds=holds,
+        holds=d.holds,
         showcase=catalogue.showcase().number,
         plant_kind=plant_kind,
     )
@@ -212,15 +255,18 @@ def _safe_stop_text(f: dict) -> str:
 def summary_text(res: RunResult) -> str:
     from rdip.core.textable import format_table
 
+    def f(v, spec):  # None: a transition the run never reached
+        return "-" if v is None else format(v, spec)
+
     rows = [
         (
             m["number"],
-            "yes" if m["success"] else "NO",
-            f"{m['max_abs_alpha_error_rad']:.3f}",
-            f"{m['max_abs_beta_error_rad']:.3f}",
-            f"{m['last_second_max_error_rad']:.4f}",
-            f"{m['peak_abs_theta_rad']:.3f}",
-            f"{m['peak_abs_u']:.1f}",
+            "yes" if m["success"] else ("NO" if m.get("flown", True) else "not flown"),
+            f(m["max_abs_alpha_error_rad"], ".3f"),
+            f(m["max_abs_beta_error_rad"], ".3f"),
+            f(m["last_second_max_error_rad"], ".4f"),
+            f(m["peak_abs_theta_rad"], ".3f"),
+            f(m["peak_abs_u"], ".1f"),
         )
         for m in res.metrics
     ]

@@ -135,6 +135,17 @@ class TransitionController:
         self.arm.command(k, u)
         return u
 
+    def stop(self, k: int, reason: str) -> None:
+        """A fault found outside the controller (the link to the rig, an operator) at step k:
+        record it like the supervisor's own and brake from the next step on. No-op after a
+        fault."""
+        if self.fault is not None:
+            return
+        ph, _ = self.schedule.at(k)
+        if not self.arm.theta:  # nothing measured yet: the arm is where it started, at rest
+            self.arm.observe(k, float(ph.ref(0)[0][0]))
+        self._fault(k, ph, reason, None, False)
+
     def _track(self, k: int, y: np.ndarray) -> float:
         ph, j = self.schedule.at(k)
         x_ref, u_ref = ph.ref(j)

@@ -2,7 +2,9 @@
 
 A frame on the wire is COBS(payload || CRC-16(payload), little-endian) followed by one 0x00;
 over UDP each datagram carries exactly one frame. Every integer and float is little-endian;
-floats are IEEE-754 binary32. The first payload byte is the message type:
+the arm command u and u_applied are IEEE-754 binary64 (so a lockstep run over the link
+reproduces the simulation's commands exactly), the limits binary32. The first payload byte is
+the message type:
 
     HELLO     0x01  host -> rig   protocol version and what the host expects (CPRs, period,
                                   limits, rig watchdog timeout)
@@ -72,8 +74,8 @@ VERDICT_NAMES = {
 
 _HELLO = struct.Struct("<BBI3IffH")  # type, version, period_us, cpr[3], theta_limit, u_max, wd_ms
 _RIG_INFO = struct.Struct("<BBI3IffHBB")  # ... + flags, verdict
-_SAMPLE = struct.Struct("<BIQ3ifH")  # type, seq, rig_time_us, counts[3], u_applied, status
-_COMMAND = struct.Struct("<BIfB")  # type, seq, u, mode
+_SAMPLE = struct.Struct("<BIQ3idH")  # type, seq, rig_time_us, counts[3], u_applied, status
+_COMMAND = struct.Struct("<BIdB")  # type, seq, u (binary64), mode
 
 
 class FrameError(ValueError):
@@ -158,7 +160,7 @@ class Sample:
 
 @dataclass(frozen=True)
 class Command:
-    """host -> rig, the answer to SAMPLE seq: u [rad/s^2] (float32) and mode (MODE_*)."""
+    """host -> rig, the answer to SAMPLE seq: u [rad/s^2] (binary64) and mode (MODE_*)."""
 
     seq: int
     u: float
