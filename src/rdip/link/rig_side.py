@@ -14,7 +14,8 @@ States (`RigSide.state`):
 
 The watchdog: in idle, run and hold, when no valid command has arrived for `watchdog_ms`, the
 rig latches a stop (ST_WATCHDOG). A valid command answers the last SAMPLE sent (its seq);
-anything else is counted as a bad frame and does not feed the watchdog.
+anything else is counted as a bad frame and does not feed the watchdog; only DISABLE is obeyed
+whenever it comes.
 """
 
 from __future__ import annotations
@@ -68,7 +69,12 @@ class RigSide:
         self.bad_frames += 1
 
     def receive(self, cmd: m.Command, now_us: int) -> bool:
-        """A decoded COMMAND; True if it was valid (answers the last SAMPLE sent)."""
+        """A decoded COMMAND; True if it was valid (answers the last SAMPLE sent). DISABLE
+        is obeyed whenever it comes (switching the drive off is always safe; a host that
+        answers late must still be able to end the run)."""
+        if cmd.mode == m.MODE_DISABLE and self.last_sent is not None:
+            self.state = "disabled"
+            return True
         if self.last_sent is None or cmd.seq != self.last_sent or cmd.seq == self.answered:
             self.bad_frame()
             return False

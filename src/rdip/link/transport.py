@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from rdip.core.errors import RdipError
 from rdip.link import messages as m
 
-BAUD = 2_000_000  # bytes per sample: ~35 up and ~14 down, x 10 bits, x 1 kHz = 0.5 Mbit/s
+BAUD = 2_000_000  # 39 bytes up and 18 down per sample, x 10 bits, x 1 kHz: 0.39 Mbit/s up
 UDP_MAX = 512
 
 
