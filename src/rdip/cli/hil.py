@@ -104,7 +104,7 @@ def register(sub) -> None:
         "--late-ms",
         type=real(0, 60000, "ms", lo_open=True),
         default=None,
-        help="a sample later than this after the previous one stops the run (default 10 ms; "
+        help="a sample later than this after the previous one stops the run (default 20 ms; "
         "2000 ms with a lockstep rig)",
     )
     p.add_argument(

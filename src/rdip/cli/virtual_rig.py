@@ -102,7 +102,12 @@ def cmd_virtual_rig(args) -> int:
             f"'{profile.name}', seed {args.seed}, watchdog {own.watchdog_ms} ms, |theta| <= "
             f"{own.theta_limit:g} rad, |u| <= {own.u_max:g} rad/s^2); address in {link_file}"
         )
-        rep = rig.serve()
+        from rdip.link.realtime import realtime
+
+        with realtime(enabled=not args.lockstep) as conditions:
+            rep = rig.serve()
+        if not args.lockstep:
+            say(f"rdip virtual-rig: ran with {conditions}")
     finally:
         link.close()  # serve() closes it too; not if the link file could not be written
         signal.signal(signal.SIGTERM, old)

@@ -29,6 +29,7 @@ from rdip.feedforward.pipeline import SolverSettings
 from rdip.link import messages as m
 from rdip.link.handshake import handshake, host_hello
 from rdip.link.host import Flight, HostTimeouts, fly
+from rdip.link.realtime import realtime, settle_heap
 from rdip.link.transport import open_host_link
 from rdip.rig.plant import PlantProfile
 
@@ -44,6 +45,7 @@ class HilRun:
     address: str
     rig: m.RigInfo
     timeouts: HostTimeouts
+    host_conditions: str = ""  # the host's scheduler and collector during the flight
 
     def link_doc(self) -> dict:
         """link_timing.json: the address, the rig's handshake, the timeouts, the counters and
@@ -66,6 +68,7 @@ class HilRun:
                 "lost": self.timeouts.lost_s,
                 "stop": self.timeouts.stop_s,
             },
+            "host_conditions": self.host_conditions,
             "stop": self.flight.stop,
             **self.flight.stats.as_dict(r.period_us),
         }
@@ -112,6 +115,7 @@ def run_hil(
     schedule, timings, catalogue = design.schedule, dict(design.timings), design.catalogue
     controller = TransitionController(schedule, delay_steps=1)
     theta_need, u_need = tour_needs(catalogue, controller.theta_margin)
+    settle_heap()  # before the handshake: the rig's watchdog runs from its acceptance
     with open_host_link(address) as link:
         rig = handshake(link, host_hello(theta_need, u_need, watchdog_ms), connect_timeout)
         timeouts = timeouts or (HostTimeouts.lockstep() if rig.lockstep else HostTimeouts())
@@ -129,7 +133,8 @@ def run_hil(
                 )
 
         t0 = time.perf_counter()
-        flight = fly(link, schedule, controller, timeouts, tick)
+        with realtime(enabled=not rig.lockstep) as conditions:
+            flight = fly(link, schedule, controller, timeouts, tick, lockstep=rig.lockstep)
         timings["experiment_s"] = time.perf_counter() - t0
     flown = len(flight.log.t) * schedule.dt
     timings["real_time_factor"] = flown / max(timings["experiment_s"], 1e-9)
@@ -149,7 +154,7 @@ def run_hil(
         showcase=catalogue.showcase().number,
         plant_kind="hil",
     )
-    return HilRun(result, flight, address, rig, timeouts)
+    return HilRun(result, flight, address, rig, timeouts, conditions)
 
 
 def hil_summary(run: HilRun) -> dict:

@@ -44,7 +44,7 @@ class HostTimeouts:
     this long and the link is lost; stop_s: after a stop, how long to wait for the rig to
     report the arm at rest before disabling it anyway [s]."""
 
-    late_s: float = 0.010
+    late_s: float = 0.020  # = the rig watchdog asked for by default: a stall it would not survive
     lost_s: float = 0.100
     stop_s: float = 5.0
 
@@ -73,8 +73,12 @@ def fly(
     controller: TransitionController,
     timeouts: HostTimeouts,
     progress=None,
+    lockstep: bool = False,
 ) -> Flight:
-    """Fly the schedule over `link` (handshake done). `progress(k, n)` about every second."""
+    """Fly the schedule over `link` (handshake done; `lockstep`: the rig waits for each
+    answer). `progress(k, n)` about every second. A real-time rig's samples that queued up
+    while the host was held up are all run through the controller, but only the newest is
+    answered (the rig accepts only the answer to its last sample)."""
     n = schedule.n_steps
     y_log = np.empty((n, 3))
     xe, xr = np.empty((n, NX)), np.empty((n, NX))
@@ -92,6 +96,7 @@ def fly(
     stop_t = 0.0
     at_rest_k = None
     last_arrival = None
+    behind = not lockstep  # a lockstep rig waits for every answer
 
     def halt(by: str, reason: str, k: int) -> None:
         nonlocal stop, stop_t
@@ -189,6 +194,11 @@ def fly(
             cmd = m.Command(k, u, m.MODE_RUN)
         if finished:
             cmd = m.Command(k, 0.0, m.MODE_DISABLE)
+        elif behind and link.waiting():
+            # A newer sample is already queued (the host was held up): the rig accepts only
+            # the answer to its newest, so this one is skipped; the estimator saw it.
+            stats.skipped += 1
+            continue
         link.send(cmd)
         stats.commands += 1
         stats.latency_us.append(1e6 * (time.perf_counter() - now))

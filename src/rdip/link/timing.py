@@ -24,6 +24,7 @@ class LinkStats:
     late: int = 0  # SAMPLEs arriving later than the limit after the previous one
     rig_missed: int = 0  # SAMPLEs whose status says the rig missed our previous command
     rig_bad_frames: int = 0  # SAMPLEs whose status says the rig got a bad frame from us
+    skipped: int = 0  # samples not answered because a newer one was already queued
     latency_us: list[float] = field(default_factory=list)
     interval_us: list[float] = field(default_factory=list)
 
@@ -52,6 +53,7 @@ class LinkStats:
             "frames_late": self.late,
             "rig_missed_commands": self.rig_missed,
             "rig_bad_frames": self.rig_bad_frames,
+            "samples_skipped": self.skipped,
             "host_deadline_misses": self.host_deadline_misses(period_us),
             "period_us": period_us,
             "latency_us": {k: (None if v is None else float(v)) for k, v in pct(lat).items()},

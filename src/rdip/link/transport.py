@@ -110,6 +110,10 @@ class Link:
         """The next frame's bytes (no delimiter), or None after `timeout` [s]."""
         raise NotImplementedError
 
+    def waiting(self) -> bool:
+        """Is more input already there (a frame, or bytes of one)? Never blocks."""
+        raise NotImplementedError
+
     def _write(self, frame: bytes) -> None:
         raise NotImplementedError
 
@@ -146,6 +150,12 @@ class _StreamLink(Link):
     def _read_some(self, timeout: float) -> bytes:
         raise NotImplementedError
 
+    def waiting(self) -> bool:
+        return bool(self._deframer.frames) or bool(select.select([self._fileno()], [], [], 0)[0])
+
+    def _fileno(self) -> int:
+        raise NotImplementedError
+
 
 class FdLink(_StreamLink):
     """Frames over a file descriptor (the virtual rig's side of a pseudo-terminal)."""
@@ -154,6 +164,9 @@ class FdLink(_StreamLink):
         super().__init__()
         self.fd = fd
         self.address = address
+
+    def _fileno(self) -> int:
+        return self.fd
 
     def _read_some(self, timeout: float) -> bytes:
         r, _, _ = select.select([self.fd], [], [], timeout)
@@ -186,6 +199,9 @@ class SerialLink(_StreamLink):
             self._port = serial.Serial(path, baudrate=baud, timeout=0, write_timeout=1.0)
         except (serial.SerialException, OSError, ValueError) as e:
             raise LinkError(f"{path}: cannot open the serial port ({e})") from None
+
+    def _fileno(self) -> int:
+        return self._port.fileno()
 
     def _read_some(self, timeout: float) -> bytes:
         import serial
@@ -241,6 +257,9 @@ class UdpLink(Link):
             raise LinkError(f"udp://{host}:{port}: cannot listen ({e.strerror or e})") from None
         host, port = sock.getsockname()
         return cls(sock, None, f"udp://{host}:{port}")
+
+    def waiting(self) -> bool:
+        return bool(select.select([self._sock], [], [], 0)[0])
 
     def recv_frame(self, timeout: float) -> bytes | None:
         deadline = time.monotonic() + max(timeout, 0.0)

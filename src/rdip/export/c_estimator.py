@@ -1,0 +1,278 @@
+"""The controller's part of the C export: in `rdip_tables.h` the phase table type, the
+controller's settings and the supervisor's constants; in `rdip_tables.c` the estimator tables
+(Ad, Bd, L per transition step and per hold), the phase table and its lookups. Tables from
+`rdip.export.estimator` (the Python controller's schedule, rebuilt from the run folder).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rdip.core.hardware import ENCODER_CPR, ENCODER_RESOLUTION
+from rdip.export.estimator import EstimatorTables
+from rdip.export.tables import RunTables
+from rdip.feedback import supervisor as S
+from rdip.feedback.schedule import NE
+from rdip.feedback.supervisor import ENCODER_NAMES
+
+FLOAT = 4  # bytes
+LAW_FLOATS = 15  # x_ref 7, u_ref 1, K 7 per transition step
+EST_FLOATS = 49 + 7 + 6 * 3  # Ad, Bd, L per step
+# Rows 0, 3, 6 of Ad and Bd (theta, theta_dot, the integral: theta_ddot = u, int' = theta) and
+# column 6 of Ad are the same at every step: rows 1, 2, 4, 5 of Ad (cols 0-5) and of Bd vary.
+VARYING_AD_BD = 4 * 6 + 4
+
+
+def sizes(tables: RunTables, est: EstimatorTables) -> dict[str, int]:
+    """Read-only data [bytes] by part (what the header states)."""
+    n = est.transition_steps
+    n_eq = len(tables.holds)
+    phase_struct = 8 * 4 + 6 * 8  # 8 ints/floats + 6 pointers (64-bit host; 24 on a 32-bit MCU)
+    return {
+        "steps": n,
+        "law": n * LAW_FLOATS * FLOAT,
+        "estimator": n * EST_FLOATS * FLOAT,
+        "estimator_varying": n * (VARYING_AD_BD + NE * 3) * FLOAT,
+        "holds": n_eq * (2 * 7 + EST_FLOATS) * FLOAT,
+        "phases": len(est.schedule.phases) * (phase_struct + 7 * FLOAT),
+    }
+
+
+def f32(v: float) -> str:
+    """A C float literal that reads back as exactly float32(v)."""
+    return _literals(np.asarray([v]))[0]
+
+
+def _literals(a: np.ndarray) -> list[str]:
+    """C float literals of every value of `a` (flattened): 9 significant digits, which read
+    back as exactly float32(value)."""
+    a32 = np.asarray(a, dtype=np.float32).ravel()
+    if not np.isfinite(a32).all():
+        raise ValueError(f"cannot write {a32[~np.isfinite(a32)][0]} as a C float table entry")
+    out = []
+    for v in a32.astype(float).tolist():
+        s = f"{v:.9g}"
+        out.append(s + (".0f" if "." not in s and "e" not in s else "f"))
+    return out
+
+
+def _brace(lits: np.ndarray) -> str:
+    """A fully braced C initializer (-Wmissing-braces) of an array of literals."""
+    if lits.ndim == 1:
+        return "{" + ", ".join(lits.tolist()) + "}"
+    return "{" + ", ".join(_brace(r) for r in lits) + "}"
+
+
+def _block(a: np.ndarray) -> str:
+    a = np.asarray(a)
+    return _brace(np.array(_literals(a), dtype=object).reshape(a.shape))
+
+
+def _rows(a: np.ndarray) -> str:
+    """One braced initializer per leading index, a line each."""
+    a = np.asarray(a)
+    lits = np.array(_literals(a), dtype=object).reshape(a.shape)
+    return ",\n".join(_brace(r) for r in lits)
+
+
+def header_part(tables: RunTables, est: EstimatorTables) -> str:
+    sz = sizes(tables, est)
+    mb = 1e6
+    return f"""
+/* ---- The controller's tables (rdip_controller.h runs them; docs/deployment.md) -----------
+ * Every phase of the tour as rdip.feedback.schedule builds it for the Python controller
+ * (rebuilt from the run's trajectories, parameters and measurement model; its gains checked
+ * against the run's): hold, transition, hold, ... Phase i covers tour steps [start, start + n);
+ * its tables have `rows` rows (n for a transition, 1 for a hold: the same every step), and
+ * local step j uses row min(j, rows - 1):
+ *   x_ref, u_ref, K     the law (a transition's rows are rdip_lookup's)
+ *   Ad (7 x 7), Bd (7)  the ZOH model of the step on the error dx = x - x_ref:
+ *                       dx+ = Ad dx + Bd (u - u_ref)
+ *   L (6 x 3)           the Kalman update of the 6 estimated states (angles, rates) by the
+ *                       innovation of the three angles: dx += L (y - x_ref - dx)[0..2]
+ * Read-only data (4-byte floats) for {sz["steps"]} transition steps:
+ *   law x_ref, u_ref, K      {LAW_FLOATS} floats/step: {sz["law"]} bytes ({sz["law"] / mb:.2f} MB)
+ *   estimator Ad, Bd, L      {EST_FLOATS} floats/step: {sz["estimator"]} bytes ({sz["estimator"] / mb:.2f} MB)
+ *   holds, phases            {sz["holds"] + sz["phases"]} bytes
+ * Little flash: -DRDIP_NO_ESTIMATOR drops the estimator tables (holds' and transitions'; the
+ * phase table's Ad, Bd, L are then NULL and rdip_controller.c refuses to compile: bring an
+ * estimator of your own to rdip_control). Of Ad and Bd only rows 1, 2, 4, 5 (columns 0-5 of Ad)
+ * vary: rows 0, 3, 6 (theta, theta_dot, the integral: theta_ddot = u) and column 6 of Ad are
+ * the same at every step; a port that rebuilds them would store {VARYING_AD_BD + NE * 3} floats per step
+ * ({sz["estimator_varying"]} bytes) instead of {EST_FLOATS}. The controller here reads the full tables.
+ */
+#include <stdint.h>
+
+{_defines(tables, est)}
+
+typedef struct {{
+    int32_t kind;       /* RDIP_HOLD or RDIP_TRANSITION */
+    int32_t transition; /* catalogue number; 0 for a hold */
+    int32_t ep;         /* the held equilibrium (hold) or the target (transition) */
+    int32_t start, n;   /* tour steps [start, start + n) */
+    int32_t rows;       /* table rows: n, or 1 for a hold */
+    float u_max, theta_max;
+    const float (*x_ref)[RDIP_NX];
+    const float *u_ref;
+    const float (*K)[RDIP_NX];
+    const float (*Ad)[RDIP_NX][RDIP_NX];
+    const float (*Bd)[RDIP_NX];
+    const float (*L)[RDIP_NE][3];
+}} rdip_phase_t;
+
+/* Phase i (0 .. RDIP_N_PHASES-1) of the tour, or NULL. */
+const rdip_phase_t *rdip_phase_table(int i);
+
+/* The phase (index) of tour step k, clamped to [0, RDIP_N_TOUR_STEPS), and its local step *j. */
+int rdip_phase_at(int32_t k, int32_t *j);
+"""
+
+
+def _defines(tables: RunTables, est: EstimatorTables) -> str:
+    """The #define lines: the tour, the controller's settings, the supervisor's constants."""
+    s = est.settings
+    checks = s.encoder_gate is not None
+    res = [f32(q) for q in ENCODER_RESOLUTION]
+    rows = [
+        ("RDIP_DT_EXACT", repr(tables.dt), "the run's dt [s] as a double (RDIP_DT: its float)"),
+        ("RDIP_NE", NE, "estimated states: angles and rates"),
+        ("RDIP_N_PHASES", len(est.schedule.phases), "hold, transition, hold, ..."),
+        ("RDIP_N_TOUR_STEPS", est.schedule.n_steps, "the tour: steps 0 .. RDIP_N_TOUR_STEPS-1"),
+        ("RDIP_HOLD", 0, "rdip_phase_t.kind"),
+        ("RDIP_TRANSITION", 1, ""),
+        "The controller's settings as `rdip run` flew it (TransitionController, profile delay).",
+        ("RDIP_DELAY_STEPS", s.delay_steps, "the computation delay [samples]"),
+        ("RDIP_QUANTISED", int(est.quantised), "the Kalman gains assume quantised encoders ..."),
+        ("RDIP_NOISE_STD", f32(est.noise_std), "... and this encoder noise [rad]"),
+        *(
+            (f"RDIP_CPR_{n.upper()}", c, "counts per revolution")
+            for n, c in zip(ENCODER_NAMES, ENCODER_CPR, strict=True)
+        ),
+        *(
+            (f"RDIP_ENC_RES_{n.upper()}", r, "2 pi / CPR [rad]")
+            for n, r in zip(ENCODER_NAMES, res, strict=True)
+        ),
+        ("RDIP_THETA_MARGIN", f32(s.theta_margin), "[rad] beyond theta_max: a fault"),
+        ("RDIP_NEIGHBOURHOOD", f32(s.neighbourhood), "[rad] pendulum error: a fault"),
+        ("RDIP_ENCODER_CHECKS", int(checks), "supervisor checks (3)-(5) on"),
+        ("RDIP_ENCODER_GATE", f32(s.encoder_gate if checks else 0.0), "[counts] innovation gate"),
+        ("RDIP_BRAKE_TAU", f32(s.brake_tau), "[s] the brake's time constant"),
+        ("RDIP_REST_RATE", f32(s.rest_rate), "[rad/s] at rest below"),
+        "The supervisor's constants (rdip.feedback.supervisor; docs/reliability.md).",
+        ("RDIP_GATE_SAMPLES", S.GATE_SAMPLES, "samples running over the gate: a fault"),
+        ("RDIP_GATE_WARMUP", S.GATE_WARMUP, "samples before checks (3)-(5) start"),
+        ("RDIP_REST_SAMPLES", S.REST_SAMPLES, "samples at rest before the drive is disabled"),
+        ("RDIP_RATE_WINDOW", S.RATE_WINDOW, "samples of the arm-rate estimate"),
+        ("RDIP_STOP_LATENCY", f32(S.STOP_LATENCY), "[s] before the brake acts (look-ahead)"),
+        ("RDIP_HISTORY", S.HISTORY, "samples of readings and commands kept"),
+        ("RDIP_FROZEN_SAMPLES", S.FROZEN_SAMPLES, "frozen encoder: samples unchanged, ..."),
+        ("RDIP_FROZEN_RATE", f32(S.FROZEN_RATE), "... reckoned rate beyond [rad/s] ..."),
+        ("RDIP_FROZEN_ANGLE", f32(S.FROZEN_ANGLE), "... or turned beyond [rad] ..."),
+        ("RDIP_FROZEN_DRIFT", f32(S.FROZEN_DRIFT), "... + this [rad/s] x the time"),
+        ("RDIP_DRIVE_WINDOW", S.DRIVE_WINDOW, "drive check: samples, ..."),
+        ("RDIP_DRIVE_GATE", f32(S.DRIVE_GATE), "... rate change off by more [rad/s]"),
+        ("RDIP_RETRUST_RATE", f32(S.RETRUST_RATE), "[rad/s] the encoder trusted again within"),
+    ]
+    width = max(len(f"#define {r[0]} {r[1]}") for r in rows if isinstance(r, tuple)) + 1
+    out = []
+    for r in rows:
+        if isinstance(r, str):
+            out.append(f"\n/* {r} */")
+            continue
+        line = f"#define {r[0]} {r[1]}"
+        out.append(f"{line:<{width}}/* {r[2]} */" if r[2] else line)
+    return "\n".join(out)
+
+
+def source_part(tables: RunTables, est: EstimatorTables) -> str:
+    parts = ["#ifndef RDIP_NO_ESTIMATOR"]
+    for ph in est.schedule.phases:
+        if ph.kind != "transition":
+            continue
+        p, n = f"rdip_t{ph.transition:02d}", ph.n
+        parts += [
+            f"/* transition {ph.transition}: the estimator, {n} steps */",
+            f"static const float {p}_Ad[{n}][RDIP_NX][RDIP_NX] = {{\n{_rows(ph.Ad)}\n}};",
+            f"static const float {p}_Bd[{n}][RDIP_NX] = {{\n{_rows(ph.Bd)}\n}};",
+            f"static const float {p}_L[{n}][RDIP_NE][3] = {{\n{_rows(ph.L)}\n}};",
+        ]
+    n_eq = len(tables.holds)
+    zero = (np.zeros((7, 7)), np.zeros(7), np.zeros((NE, 3)))
+    hold = [est.holds.get(i, zero) for i in range(n_eq)]
+    unused = [tables.holds[i].name for i in range(n_eq) if i not in est.holds]
+    parts += [
+        "/* the estimator of the hold at each equilibrium (index = EP number)"
+        + (f"; {', '.join(unused)}: not held in this tour, zeros" if unused else "")
+        + " */",
+        "static const float rdip_hold_Ad[RDIP_N_EQUILIBRIA][RDIP_NX][RDIP_NX] = {\n"
+        + _rows(np.array([h[0] for h in hold]))
+        + "\n};",
+        "static const float rdip_hold_Bd[RDIP_N_EQUILIBRIA][RDIP_NX] = {\n"
+        + _rows(np.array([h[1] for h in hold]))
+        + "\n};",
+        "static const float rdip_hold_L[RDIP_N_EQUILIBRIA][RDIP_NE][3] = {\n"
+        + _rows(np.array([h[2] for h in hold]))
+        + "\n};",
+        "#define RDIP_EST(tables) tables",
+        "#else",
+        "#define RDIP_EST(tables) 0",
+        "#endif /* RDIP_NO_ESTIMATOR */",
+        "",
+        "static const float rdip_u_zero[1] = {0.0f};",
+    ]
+    rows = []
+    for i, ph in enumerate(est.schedule.phases):
+        ep = ph.equilibrium.index
+        head = (
+            f"    {{{1 if ph.kind == 'transition' else 0}, {ph.transition or 0}, {ep}, {ph.start}, "
+            f"{ph.n}, {ph.K.shape[0]}, {f32(ph.u_max)}, {f32(ph.theta_max)}, "
+        )
+        if ph.kind == "transition":
+            p = f"rdip_t{ph.transition:02d}"
+            rows.append(
+                head + f"{p}_x, {p}_u, {p}_K, RDIP_EST({p}_Ad), RDIP_EST({p}_Bd), RDIP_EST({p}_L)}}"
+            )
+        else:
+            parts.append(
+                f"static const float rdip_p{i:02d}_x[1][RDIP_NX] = {{{_block(ph.x_ref[0])}}};"
+                f" /* {ph.label} */"
+            )
+            rows.append(
+                head + f"rdip_p{i:02d}_x, rdip_u_zero, &rdip_hold_K[{ep}], "
+                f"RDIP_EST(&rdip_hold_Ad[{ep}]), RDIP_EST(&rdip_hold_Bd[{ep}]), "
+                f"RDIP_EST(&rdip_hold_L[{ep}])}}"
+            )
+    parts += [
+        "",
+        "static const rdip_phase_t rdip_phases[RDIP_N_PHASES] = {\n" + ",\n".join(rows) + "\n};",
+        _PHASE_FUNCTIONS,
+    ]
+    return "\n".join(parts)
+
+
+_PHASE_FUNCTIONS = r"""
+const rdip_phase_t *rdip_phase_table(int i)
+{
+    return i >= 0 && i < RDIP_N_PHASES ? &rdip_phases[i] : 0;
+}
+
+int rdip_phase_at(int32_t k, int32_t *j)
+{
+    int lo = 0, hi = RDIP_N_PHASES - 1;
+    if (k >= RDIP_N_TOUR_STEPS) {
+        k = RDIP_N_TOUR_STEPS - 1;
+    } else if (k < 0) {
+        k = 0;
+    }
+    while (lo < hi) { /* the last phase starting at or before k */
+        int mid = (lo + hi + 1) / 2;
+        if (rdip_phases[mid].start <= k) {
+            lo = mid;
+        } else {
+            hi = mid - 1;
+        }
+    }
+    *j = k - rdip_phases[lo].start;
+    return lo;
+}
+"""

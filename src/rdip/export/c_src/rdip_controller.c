@@ -1,0 +1,548 @@
+/* rdip_controller.c: the transition controller (rdip_controller.h says what it does). Each
+ * function follows its namesake in rdip.feedback.controller / rdip.feedback.supervisor line
+ * by line, in float, so that the C and Python controllers agree to float precision. */
+#include "rdip_controller.h"
+
+#define DT RDIP_DT
+#define PI_F 3.14159265358979f
+#define TWO_PI_F 6.28318530717959f
+
+static const float enc_res[3] = {RDIP_ENC_RES_THETA, RDIP_ENC_RES_ALPHA, RDIP_ENC_RES_BETA};
+
+static float absf(float v) { return v < 0.0f ? -v : v; }
+
+static float clipf(float u, float limit)
+{
+    return u < -limit ? -limit : (u > limit ? limit : u);
+}
+
+/* An angle error into [-pi, pi) (inf / nan / absurd values are left to the supervisor). */
+static float wrap(float e)
+{
+    if (!(e > -1e4f && e < 1e4f)) {
+        return e;
+    }
+    while (e >= PI_F) {
+        e -= TWO_PI_F;
+    }
+    while (e < -PI_F) {
+        e += TWO_PI_F;
+    }
+    return e;
+}
+
+/* ---- the supervisor's view of the arm (rdip.feedback.supervisor.ArmMonitor) ------------- */
+
+/* Reading i of the history, 0 = the oldest kept. */
+static float arm_theta(const rdip_arm_t *a, int32_t i)
+{
+    return a->theta[(a->theta_head - (a->theta_len - 1 - i) + RDIP_HISTORY) % RDIP_HISTORY];
+}
+
+/* The command applied over [j, j + 1) (returned at j - delay); 0 before the history. */
+static float arm_applied(const rdip_arm_t *a, int32_t delay, int32_t j)
+{
+    int32_t i = a->u_len - 1 - (a->k_u - (j - delay));
+    if (i < 0 || i >= a->u_len) {
+        return 0.0f;
+    }
+    return a->u[(a->u_head - (a->u_len - 1 - i) + RDIP_HISTORY) % RDIP_HISTORY];
+}
+
+/* Position of step s's reading in the history (< 0: before it). */
+static int32_t arm_index(const rdip_arm_t *a, int32_t s) { return a->theta_len - 1 - (a->k - s); }
+
+/* The arm rate at step `end` from the readings over RATE_WINDOW samples and the commands
+ * applied in between (exact for theta_ddot = u). */
+static float arm_encoder_rate(const rdip_arm_t *a, int32_t delay, int32_t end)
+{
+    int32_t ie = arm_index(a, end), m = ie < RDIP_RATE_WINDOW ? ie : RDIP_RATE_WINDOW, j;
+    float acc = 0.0f;
+    if (m <= 0) {
+        return 0.0f;
+    }
+    for (j = end - m; j < end; ++j) {
+        acc += arm_applied(a, delay, j) * ((float)(j - end + m) + 0.5f);
+    }
+    return (arm_theta(a, ie) - arm_theta(a, ie - m) + DT * DT * acc) / ((float)m * DT);
+}
+
+/* (rate, angle) at step k from the encoder at `start` and the commands applied since. */
+static void arm_reckon(const rdip_arm_t *a, int32_t delay, int32_t start, int32_t k, float *w,
+                       float *theta)
+{
+    int32_t i = arm_index(a, start), j;
+    float ww = arm_encoder_rate(a, delay, start), th = arm_theta(a, i > 0 ? i : 0);
+    for (j = start; j < k; ++j) {
+        float acc = arm_applied(a, delay, j);
+        th += ww * DT + 0.5f * acc * DT * DT;
+        ww += acc * DT;
+    }
+    *w = ww;
+    *theta = th;
+}
+
+/* The step of the first reading of the run of identical readings ending at `before`. */
+static int32_t arm_last_moving(const rdip_arm_t *a, int32_t before)
+{
+    int32_t i = arm_index(a, before);
+    if (i < 0) {
+        i = 0;
+    }
+    while (i > 0 && arm_theta(a, i - 1) == arm_theta(a, i)) {
+        --i;
+    }
+    return a->k - (a->theta_len - 1 - i);
+}
+
+static void arm_observe(rdip_arm_t *a, int32_t delay, int32_t k, float theta)
+{
+    float acc = arm_applied(a, delay, k - 1);
+    if (a->theta_len > 0) {
+        int32_t m, j;
+        float s1 = 0.0f;
+        if (theta == arm_theta(a, a->theta_len - 1)) {
+            a->run += 1;
+        } else {
+            a->run = 0;
+            a->reckoned = 0;
+        }
+        /* The windows gain the interval [k-1, k); their sums are recomputed (no drift). */
+        if (a->win < RDIP_RATE_WINDOW) {
+            a->win += 1;
+        }
+        if (a->drive < RDIP_DRIVE_WINDOW) {
+            a->drive += 1;
+        }
+        a->theta_head = (a->theta_head + 1) % RDIP_HISTORY;
+        a->theta[a->theta_head] = theta;
+        if (a->theta_len < RDIP_HISTORY) {
+            a->theta_len += 1;
+        }
+        m = a->win;
+        for (j = 0; j < m; ++j) { /* oldest first, weights 1/2 .. m - 1/2 */
+            s1 += arm_applied(a, delay, k - m + j) * ((float)j + 0.5f);
+        }
+        a->rate = (theta - arm_theta(a, a->theta_len - 1 - m) + DT * DT * s1) / ((float)m * DT);
+    } else {
+        a->theta_head = 0;
+        a->theta[0] = theta;
+        a->theta_len = 1;
+        a->rate = 0.0f;
+    }
+    a->k = k;
+    a->steps += 1;
+    a->rates_head = (a->rates_head + 1) % (RDIP_DRIVE_WINDOW + 1);
+    a->rates[a->rates_head] = a->rate;
+    if (a->rates_len < RDIP_DRIVE_WINDOW + 1) {
+        a->rates_len += 1;
+    }
+    if (a->run >= RDIP_FROZEN_SAMPLES) {
+        if (!a->reckoned) {
+            arm_reckon(a, delay, k - a->run, k, &a->reck_w, &a->reck_theta);
+            a->reckoned = 1;
+        } else {
+            a->reck_theta += a->reck_w * DT + 0.5f * acc * DT * DT;
+            a->reck_w += acc * DT;
+        }
+    }
+}
+
+static void arm_command(rdip_arm_t *a, int32_t k, float u)
+{
+    a->u_head = (a->u_head + 1) % RDIP_HISTORY;
+    a->u[a->u_head] = u;
+    if (a->u_len < RDIP_HISTORY) {
+        a->u_len += 1;
+    }
+    a->k_u = k;
+}
+
+/* (measured, commanded) change of the arm rate over the last DRIVE_WINDOW samples. */
+static void arm_rate_change(const rdip_arm_t *a, int32_t delay, float *got, float *asked)
+{
+    int32_t oldest = (a->rates_head - (a->rates_len - 1) + RDIP_DRIVE_WINDOW + 1) %
+                     (RDIP_DRIVE_WINDOW + 1);
+    int32_t j;
+    float sum = 0.0f;
+    for (j = a->k - a->drive; j < a->k; ++j) {
+        sum += arm_applied(a, delay, j);
+    }
+    *got = a->rates[a->rates_head] - a->rates[oldest];
+    *asked = sum * DT;
+}
+
+/* How far the arm turning at w and accelerating at accel goes before the brake has it at
+ * rest (rdip.feedback.supervisor.brake_distance). */
+static float brake_distance(float w, float u_max, float tau, float latency, float accel)
+{
+    float w_b = w + accel * latency, a = absf(w_b), knee = u_max * tau, d;
+    d = a <= knee ? a * tau : a * a / (2.0f * u_max) + knee * tau / 2.0f;
+    return w * latency + 0.5f * accel * latency * latency + (w_b >= 0.0f ? d : -d);
+}
+
+/* ---- the controller ------------------------------------------------------------------- */
+
+static int32_t row_of(const rdip_phase_t *ph, int32_t j) { return j < ph->rows ? j : ph->rows - 1; }
+
+void rdip_ctrl_init(rdip_ctrl_t *c)
+{
+    int i;
+    rdip_arm_t *a = &c->arm;
+    c->mode = RDIP_MODE_HOLD;
+    c->phase = 0;
+    c->drive_enabled = 1;
+    for (i = 0; i < RDIP_NX; ++i) {
+        c->x_est[i] = 0.0f;
+        c->x_ref[i] = 0.0f;
+    }
+    c->fault.reason = RDIP_FAULT_NONE;
+    c->fault.step = c->fault.phase = c->fault.brake_start = c->fault.at_rest = -1;
+    c->fault.detail = c->fault.samples = c->fault.rate_source = c->fault.rate_switches = 0;
+    c->fault.u_max = c->fault.theta_limit = c->fault.rate_at_fault = 0.0f;
+    c->fault.value[0] = c->fault.value[1] = c->fault.value[2] = 0.0f;
+    c->delay_steps = RDIP_DELAY_STEPS;
+    c->encoder_checks = RDIP_ENCODER_CHECKS;
+    c->theta_margin = RDIP_THETA_MARGIN;
+    c->neighbourhood = RDIP_NEIGHBOURHOOD;
+    c->encoder_gate = RDIP_ENCODER_GATE;
+    c->brake_tau = RDIP_BRAKE_TAU;
+    c->rest_rate = RDIP_REST_RATE;
+    for (i = 0; i < RDIP_NE; ++i) {
+        c->dx_pred[i] = 0.0f;
+    }
+    c->dx7 = c->u_next = c->w = c->theta = 0.0f;
+    for (i = 0; i < 3; ++i) {
+        c->gate[i] = 0.0f;
+        c->over[i] = c->first_over[i] = 0;
+    }
+    c->cur = -1;
+    c->reckoning = c->rest = 0;
+    c->retrust_from = -1;
+    for (i = 0; i < RDIP_HISTORY; ++i) {
+        a->theta[i] = a->u[i] = 0.0f;
+    }
+    for (i = 0; i < RDIP_DRIVE_WINDOW + 1; ++i) {
+        a->rates[i] = 0.0f;
+    }
+    a->theta_len = a->theta_head = a->u_len = a->u_head = a->rates_len = a->rates_head = 0;
+    a->k = a->k_u = -1;
+    a->steps = a->run = a->win = a->drive = a->reckoned = 0;
+    a->rate = a->reck_w = a->reck_theta = 0.0f;
+}
+
+/* Is this theta reading itself a glitch (far from the filter's prediction)? */
+static int implausible(const rdip_ctrl_t *c, const float innov[3])
+{
+    return c->encoder_checks && c->arm.steps > RDIP_GATE_WARMUP && absf(innov[0]) > c->gate[0];
+}
+
+/* The encoder check: the encoder over the gate on GATE_SAMPLES samples running, else -1. */
+static int encoder_check(rdip_ctrl_t *c, int32_t k, const float innov[3])
+{
+    int i;
+    for (i = 0; i < 3; ++i) {
+        if (absf(innov[i]) > c->gate[i]) {
+            if (c->over[i] == 0) {
+                c->first_over[i] = k;
+            }
+            c->over[i] += 1;
+            if (c->over[i] >= RDIP_GATE_SAMPLES) {
+                return i;
+            }
+        } else {
+            c->over[i] = 0;
+        }
+    }
+    return -1;
+}
+
+#define NONE_SINCE (-2147483647 - 1)
+
+/* The fault rules; fills f (reason, figures) and the step since which the theta encoder is at
+ * fault (NONE_SINCE: it is not) and whether it froze. */
+static int supervise(rdip_ctrl_t *c, int32_t k, const float y[3], const rdip_phase_t *ph,
+                     float d1, float d2, const float innov[3], rdip_fault_t *f,
+                     int32_t *bad_since, int *frozen)
+{
+    rdip_arm_t *a = &c->arm;
+    float lim = ph->theta_max + c->theta_margin, w, a_now, stop;
+    int i;
+    *bad_since = NONE_SINCE;
+    *frozen = 0;
+    if (absf(y[0]) > lim) {
+        f->value[0] = absf(y[0]);
+        *bad_since = implausible(c, innov) ? k : NONE_SINCE;
+        return f->reason = RDIP_FAULT_THETA;
+    }
+    w = a->rate;
+    a_now = arm_applied(a, c->delay_steps, c->delay_steps ? k : k - 1);
+    stop = y[0] + brake_distance(w, ph->u_max, c->brake_tau, RDIP_STOP_LATENCY, a_now);
+    if (absf(stop) > lim) {
+        f->value[0] = y[0];
+        f->value[1] = w;
+        f->value[2] = absf(stop);
+        *bad_since = implausible(c, innov) ? k : NONE_SINCE;
+        return f->reason = RDIP_FAULT_THETA_STOP;
+    }
+    if (absf(d1) > c->neighbourhood || absf(d2) > c->neighbourhood) {
+        f->detail = absf(d1) >= absf(d2) ? 1 : 2;
+        f->value[0] = absf(d1) >= absf(d2) ? absf(d1) : absf(d2);
+        *bad_since = implausible(c, innov) ? k : NONE_SINCE;
+        return f->reason = RDIP_FAULT_PENDULUM;
+    }
+    if (!c->encoder_checks || a->steps <= RDIP_GATE_WARMUP) {
+        return RDIP_FAULT_NONE;
+    }
+    i = encoder_check(c, k, innov);
+    if (i >= 0) {
+        f->detail = i;
+        f->value[0] = absf(innov[i]) / enc_res[i];
+        f->samples = k - c->first_over[i] + 1;
+        *bad_since = i == 0 ? c->first_over[i] : NONE_SINCE;
+        return f->reason = RDIP_FAULT_ENCODER;
+    }
+    if (a->run >= RDIP_FROZEN_SAMPLES) {
+        float moved = absf(a->reck_theta - y[0]);
+        if (absf(a->reck_w) > RDIP_FROZEN_RATE ||
+            moved > RDIP_FROZEN_ANGLE + RDIP_FROZEN_DRIFT * (float)a->run * DT) {
+            f->detail = a->run;
+            f->value[0] = a->reck_theta - y[0];
+            f->value[1] = a->reck_w;
+            *bad_since = k - a->run;
+            *frozen = 1;
+            return f->reason = RDIP_FAULT_FROZEN;
+        }
+    }
+    if (a->steps > RDIP_DRIVE_WINDOW + RDIP_RATE_WINDOW && c->over[0] == 0) {
+        float got, asked;
+        arm_rate_change(a, c->delay_steps, &got, &asked);
+        if (absf(got - asked) > RDIP_DRIVE_GATE) {
+            f->value[0] = got;
+            f->value[1] = asked;
+            return f->reason = RDIP_FAULT_DRIVE;
+        }
+    }
+    return RDIP_FAULT_NONE;
+}
+
+/* u = -clip(w / tau, -u_max, u_max), w predicted to the step the command applies at; at rest
+ * on REST_SAMPLES samples running: stopped, u = 0. */
+static float brake_command(rdip_ctrl_t *c, int32_t k)
+{
+    float w;
+    c->x_est[0] = c->theta;
+    c->x_est[3] = c->w;
+    c->rest = absf(c->w) < c->rest_rate ? c->rest + 1 : 0;
+    if (c->rest >= RDIP_REST_SAMPLES) {
+        c->mode = RDIP_MODE_STOPPED;
+        c->drive_enabled = 0;
+        c->fault.at_rest = k;
+        return 0.0f;
+    }
+    w = c->delay_steps ? c->w + arm_applied(&c->arm, c->delay_steps, k) * DT : c->w;
+    return clipf(-w / c->brake_tau, c->fault.u_max);
+}
+
+/* Reckon the arm from now on; trust the encoder again (retrust_after < 0: never, after a
+ * freeze) once a rate window clear of `retrust_after` agrees. */
+static void distrust(rdip_ctrl_t *c, int32_t retrust_after)
+{
+    c->reckoning = 1;
+    c->retrust_from = retrust_after < 0 ? -1 : retrust_after + RDIP_RATE_WINDOW;
+}
+
+/* Stop tracking at step k (f: why): pick the arm estimate, start braking. */
+static float fault(rdip_ctrl_t *c, int32_t k, int32_t p, const rdip_fault_t *f,
+                   int32_t bad_since, int frozen)
+{
+    const rdip_phase_t *ph = rdip_phase_table(p);
+    rdip_arm_t *a = &c->arm;
+    c->mode = RDIP_MODE_FAULT;
+    c->fault = *f;
+    if (bad_since == NONE_SINCE) {
+        c->w = a->rate;
+        c->theta = arm_theta(a, a->theta_len - 1);
+        c->fault.rate_source = 0;
+    } else {
+        if (frozen && a->reckoned) {
+            c->w = a->reck_w;
+            c->theta = a->reck_theta;
+        } else {
+            arm_reckon(a, c->delay_steps, arm_last_moving(a, bad_since - 1), k, &c->w, &c->theta);
+        }
+        distrust(c, frozen ? -1 : bad_since);
+        c->fault.rate_source = 1;
+    }
+    c->fault.rate_switches = 0;
+    c->fault.step = k;
+    c->fault.phase = p;
+    c->fault.u_max = ph->u_max;
+    c->fault.theta_limit = ph->theta_max + c->theta_margin;
+    c->fault.brake_start = k + c->delay_steps;
+    c->fault.rate_at_fault = c->w;
+    c->fault.at_rest = -1;
+    return brake_command(c, k);
+}
+
+static float brake_step(rdip_ctrl_t *c, int32_t k, const float y[3])
+{
+    rdip_arm_t *a = &c->arm;
+    float acc, w_pred, th_pred;
+    if (c->mode == RDIP_MODE_STOPPED) {
+        return 0.0f;
+    }
+    c->mode = RDIP_MODE_BRAKE;
+    acc = arm_applied(a, c->delay_steps, k - 1);
+    w_pred = c->w + acc * DT;
+    th_pred = c->theta + c->w * DT + 0.5f * acc * DT * DT;
+    if (c->reckoning) {
+        c->w = w_pred;
+        c->theta = th_pred;
+        if (c->retrust_from >= 0 && k >= c->retrust_from && a->run < RDIP_RATE_WINDOW &&
+            absf(a->rate - w_pred) < RDIP_RETRUST_RATE) {
+            c->reckoning = 0;
+            c->fault.rate_switches += 1;
+        }
+    } else if (c->encoder_checks && absf(y[0] - th_pred) > c->gate[0]) {
+        /* The reading left the arm's own kinematics: a glitch after the fault. */
+        c->w = w_pred;
+        c->theta = th_pred;
+        distrust(c, k);
+        c->fault.rate_switches += 1;
+    }
+    if (!c->reckoning) {
+        c->w = a->rate;
+        c->theta = y[0];
+    }
+    return brake_command(c, k);
+}
+
+/* The encoder gates in radians (from the settings, which the caller may change). */
+static void set_gates(rdip_ctrl_t *c)
+{
+    int i;
+    for (i = 0; i < 3; ++i) {
+        c->gate[i] = c->encoder_gate * enc_res[i];
+    }
+}
+
+static float track(rdip_ctrl_t *c, int32_t k, const float y[3])
+{
+    int32_t j, jn, p = rdip_phase_at(k, &j), pn, r, rn, i, m;
+    const rdip_phase_t *ph = rdip_phase_table(p), *phn;
+    const float *x_ref, *K, *Kn, *Bd;
+    float u_ref, d[3], innov[3], full[RDIP_NX], nxt[RDIP_NX], u = 0.0f, du, un_ref;
+    int32_t bad_since;
+    int frozen;
+    rdip_fault_t f = c->fault;
+    r = row_of(ph, j);
+    x_ref = ph->x_ref[r];
+    u_ref = ph->u_ref[r];
+    if (p != c->cur) {
+        c->cur = p;
+        c->phase = p;
+        c->dx7 = 0.0f;
+        c->mode = ph->kind == RDIP_HOLD ? RDIP_MODE_HOLD : RDIP_MODE_TRANSITION;
+    }
+    K = ph->K[r];
+    Bd = ph->Bd[r];
+    d[0] = y[0] - x_ref[0];
+    d[1] = wrap(y[1] - x_ref[1]);
+    d[2] = wrap(y[2] - x_ref[2]);
+    for (i = 0; i < 3; ++i) {
+        innov[i] = d[i] - c->dx_pred[i];
+    }
+    for (i = 0; i < RDIP_NE; ++i) {
+        const float *Li = ph->L[r][i];
+        full[i] = c->dx_pred[i] + (Li[0] * innov[0] + Li[1] * innov[1] + Li[2] * innov[2]);
+    }
+    full[RDIP_NE] = c->dx7;
+    for (i = 0; i < RDIP_NX; ++i) {
+        c->x_ref[i] = x_ref[i];
+        c->x_est[i] = x_ref[i] + full[i];
+    }
+    if (supervise(c, k, y, ph, d[1], d[2], innov, &f, &bad_since, &frozen) != RDIP_FAULT_NONE) {
+        return fault(c, k, p, &f, bad_since, frozen);
+    }
+    if (c->delay_steps == 0) {
+        float kx = 0.0f;
+        for (i = 0; i < RDIP_NX; ++i) {
+            kx += K[i] * full[i];
+        }
+        u = clipf(u_ref - kx, ph->u_max);
+        du = u - u_ref;
+    } else {
+        du = c->u_next - u_ref; /* what is applied over [k, k+1) */
+    }
+    for (i = 0; i < RDIP_NX; ++i) {
+        const float *Ai = ph->Ad[r][i];
+        float s = 0.0f;
+        for (m = 0; m < RDIP_NX; ++m) {
+            s += Ai[m] * full[m];
+        }
+        nxt[i] = s + Bd[i] * du;
+    }
+    if (c->delay_steps != 0) {
+        float kx = 0.0f;
+        pn = rdip_phase_at(k + 1, &jn);
+        phn = rdip_phase_table(pn);
+        if (pn != p) {
+            nxt[RDIP_NE] = 0.0f; /* the next phase restarts the integral */
+        }
+        rn = row_of(phn, jn);
+        un_ref = phn->u_ref[rn];
+        Kn = phn->K[rn];
+        for (i = 0; i < RDIP_NX; ++i) {
+            kx += Kn[i] * nxt[i];
+        }
+        u = clipf(un_ref - kx, phn->u_max);
+        c->u_next = u;
+    }
+    for (i = 0; i < RDIP_NE; ++i) {
+        c->dx_pred[i] = nxt[i];
+    }
+    c->dx7 = nxt[RDIP_NE];
+    return u;
+}
+
+float rdip_ctrl_step(rdip_ctrl_t *c, int32_t k, const float y[3], int *mode)
+{
+    float u;
+    set_gates(c);
+    arm_observe(&c->arm, c->delay_steps, k, y[0]);
+    u = c->fault.reason != RDIP_FAULT_NONE ? brake_step(c, k, y) : track(c, k, y);
+    arm_command(&c->arm, k, u);
+    if (mode) {
+        *mode = (int)c->mode;
+    }
+    return u;
+}
+
+float rdip_ctrl_step_counts(rdip_ctrl_t *c, int32_t k, const int32_t counts[3], int *mode)
+{
+    float y[3];
+    int i;
+    for (i = 0; i < 3; ++i) {
+        y[i] = (float)counts[i] * enc_res[i];
+    }
+    return rdip_ctrl_step(c, k, y, mode);
+}
+
+void rdip_ctrl_stop(rdip_ctrl_t *c, int32_t k)
+{
+    int32_t j, p;
+    rdip_fault_t f = c->fault;
+    if (c->fault.reason != RDIP_FAULT_NONE) {
+        return;
+    }
+    set_gates(c);
+    p = rdip_phase_at(k, &j);
+    if (c->arm.theta_len == 0) { /* nothing measured yet: the arm is where it started */
+        arm_observe(&c->arm, c->delay_steps, k, rdip_phase_table(p)->x_ref[0][0]);
+    }
+    f.reason = RDIP_FAULT_EXTERNAL;
+    (void)fault(c, k, p, &f, NONE_SINCE, 0);
+}
+
+size_t rdip_ctrl_size(void) { return sizeof(rdip_ctrl_t); }
