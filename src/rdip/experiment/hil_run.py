@@ -160,6 +160,7 @@ def run_hil(
 def hil_summary(run: HilRun) -> dict:
     """summary.json of a HIL run: `rdip run`'s, with the link's figures under 'link'."""
     doc = summary_dict(run.result)
+    doc["seed"] = None  # no simulated mismatch was drawn
     doc["link"] = {
         k: v for k, v in run.link_doc().items() if k not in ("latency_histogram", "interval_us")
     }

@@ -130,10 +130,16 @@ def write_run_folder(
         }
         atomic_write_text(stage / rf.HOLDS, _json(holds))
         res.params.to_toml(stage / rf.PARAMS, {"role": "controller model"})
-        res.plant_params.to_toml(
-            stage / rf.PLANT_PARAMS,
-            {"role": "simulated rig", "profile": res.profile.name, "seed": res.seed},
+        plant_meta = (
+            {
+                "role": "the rig's parameters are unknown (a run over a link): the controller's "
+                "model repeated",
+                "profile": res.profile.name,
+            }
+            if res.plant_kind == "hil"
+            else {"role": "simulated rig", "profile": res.profile.name, "seed": res.seed}
         )
+        res.plant_params.to_toml(stage / rf.PLANT_PARAMS, plant_meta)
         log = res.log
         cols = [log.t, log.mode, log.transition, log.y, log.x_est, log.x_ref, log.x_true]
         text = _csv(rf.EXPERIMENT_HEADER, [*cols, log.u, log.u_actual], rf.EXPERIMENT_FMT)

@@ -270,9 +270,14 @@ def summary_text(res: RunResult) -> str:
         )
         for m in res.metrics
     ]
+    where = (
+        "over a link to the rig"
+        if res.plant_kind == "hil"
+        else f"plant {res.plant_kind}, profile '{res.profile.name}', seed {res.seed}"
+    )
     head = (
-        f"{res.tour_duration_s:g} s tour, plant {res.plant_kind}, profile '{res.profile.name}', "
-        f"seed {res.seed}: {res.n_succeeded}/{len(res.metrics)} transitions succeeded"
+        f"{res.tour_duration_s:g} s tour, {where}: "
+        f"{res.n_succeeded}/{len(res.metrics)} transitions succeeded"
         + (f"; FAULT: {res.log.fault_reason}" if res.log.fault_reason else "")
         + (_safe_stop_text(res.log.fault) if res.log.fault else "")
     )

@@ -191,40 +191,48 @@ class CController:
     def _reason(self, f: _Fault) -> str:
         """The Python supervisor's sentence for the C fault record."""
         pub, ph = self._pub, self._phases[f.phase]
-        label, v = self.label(f.phase), [float(x) for x in f.value]
-        limit = f"the limit {float(ph.theta_max):g} rad + margin {float(pub.theta_margin):g} rad"
-        if f.reason == 1:
-            return f"{label}: |theta| = {v[0]:.3f} rad exceeds {limit}"
-        if f.reason == 2:
-            return (
-                f"{label}: the arm (theta = {v[0]:.3f} rad at {v[1]:.2f} rad/s) could not be "
-                f"braked at {float(ph.u_max):g} rad/s^2 before |theta| = {v[2]:.3f} rad, beyond "
-                f"{limit}"
-            )
-        if f.reason == 3:
-            which = "pendulum 1 (alpha)" if f.detail == 1 else "pendulum 2 (beta)"
-            return (
-                f"{label}: {which} is {v[0]:.2f} rad from its reference "
-                f"(> {float(pub.neighbourhood):g} rad)"
-            )
-        if f.reason == 4:
-            i = f.detail
-            return (
-                f"{label}: the {ENCODER_NAMES[i]} encoder reads {v[0]:.0f} counts from the "
-                f"estimator's prediction on {f.samples} samples running (gate "
-                f"{float(pub.encoder_gate):g} counts of {ENCODER_CPR[i]} CPR): an encoder fault "
-                "or a model far off"
-            )
-        if f.reason == 5:
-            return (
-                f"{label}: the theta encoder reading has not changed for {f.detail} samples "
-                f"while the commands applied since would have turned the arm by {v[0]:+.3f} "
-                f"rad, to {v[1]:+.2f} rad/s: a frozen encoder"
-            )
-        if f.reason == 6:
-            return (
-                f"{label}: over {DRIVE_WINDOW} ms the arm's rate changed by {v[0]:+.2f} rad/s "
-                f"where the commands asked for {v[1]:+.2f} rad/s: the drive does not deliver "
-                "(saturated, weak or failing)"
-            )
-        return self._stop_reason or f"{label}: stopped from outside the controller"
+        return fault_sentence(
+            f, self.label(f.phase), float(ph.theta_max), float(ph.u_max), float(pub.theta_margin),
+            float(pub.neighbourhood), float(pub.encoder_gate), self._stop_reason,
+        )  # fmt: skip
+
+
+def fault_sentence(
+    f, label: str, theta_max: float, u_max: float, theta_margin: float, neighbourhood: float,
+    encoder_gate: float, stop_reason: str | None = None,
+) -> str:  # fmt: skip
+    """The Python supervisor's sentence for a C fault record `f` (rdip_fault_t: reason, detail,
+    samples, value) in phase `label`, with the phase's limits and the controller's settings."""
+    v = [float(x) for x in f.value]
+    limit = f"the limit {theta_max:g} rad + margin {theta_margin:g} rad"
+    if f.reason == 1:
+        return f"{label}: |theta| = {v[0]:.3f} rad exceeds {limit}"
+    if f.reason == 2:
+        return (
+            f"{label}: the arm (theta = {v[0]:.3f} rad at {v[1]:.2f} rad/s) could not be "
+            f"braked at {u_max:g} rad/s^2 before |theta| = {v[2]:.3f} rad, beyond {limit}"
+        )
+    if f.reason == 3:
+        which = "pendulum 1 (alpha)" if f.detail == 1 else "pendulum 2 (beta)"
+        return f"{label}: {which} is {v[0]:.2f} rad from its reference (> {neighbourhood:g} rad)"
+    if f.reason == 4:
+        i = f.detail
+        return (
+            f"{label}: the {ENCODER_NAMES[i]} encoder reads {v[0]:.0f} counts from the "
+            f"estimator's prediction on {f.samples} samples running (gate "
+            f"{encoder_gate:g} counts of {ENCODER_CPR[i]} CPR): an encoder fault "
+            "or a model far off"
+        )
+    if f.reason == 5:
+        return (
+            f"{label}: the theta encoder reading has not changed for {f.detail} samples "
+            f"while the commands applied since would have turned the arm by {v[0]:+.3f} "
+            f"rad, to {v[1]:+.2f} rad/s: a frozen encoder"
+        )
+    if f.reason == 6:
+        return (
+            f"{label}: over {DRIVE_WINDOW} ms the arm's rate changed by {v[0]:+.2f} rad/s "
+            f"where the commands asked for {v[1]:+.2f} rad/s: the drive does not deliver "
+            "(saturated, weak or failing)"
+        )
+    return stop_reason or f"{label}: stopped from outside the controller"

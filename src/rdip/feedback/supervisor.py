@@ -181,7 +181,11 @@ class ArmMonitor:
         if m <= 0:
             return 0.0
         th, dt = self.theta, SAMPLE_PERIOD
-        acc = sum(self.applied(j) * (j - end + m + 0.5) for j in range(end - m, end))
+        # A plain left-to-right sum (Python >= 3.12's sum() compensates; the compiled loop
+        # and the C controller add in this order).
+        acc = 0.0
+        for j in range(end - m, end):
+            acc += self.applied(j) * (j - end + m + 0.5)
         return (th[ie] - th[ie - m] + dt * dt * acc) / (m * dt)
 
     def reckon(self, start: int, k: int) -> tuple[float, float]:

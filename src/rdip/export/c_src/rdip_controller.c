@@ -1,24 +1,41 @@
 /* rdip_controller.c: the transition controller (rdip_controller.h says what it does). Each
  * function follows its namesake in rdip.feedback.controller / rdip.feedback.supervisor line
- * by line, in float, so that the C and Python controllers agree to float precision. */
+ * by line, in float, so that the C and Python controllers agree to float precision; built with
+ * RDIP_SIM (double), in the Python's own order of operations, so that they agree bit for bit. */
 #include "rdip_controller.h"
+#ifdef RDIP_SIM
+#include <math.h>
+#endif
 
 #define DT RDIP_DT
 #define PI_F 3.14159265358979f
 #define TWO_PI_F 6.28318530717959f
 
-static const float enc_res[3] = {RDIP_ENC_RES_THETA, RDIP_ENC_RES_ALPHA, RDIP_ENC_RES_BETA};
+static const rdip_real enc_res[3] = {RDIP_ENC_RES_THETA, RDIP_ENC_RES_ALPHA, RDIP_ENC_RES_BETA};
 
-static float absf(float v) { return v < 0.0f ? -v : v; }
+static rdip_real absf(rdip_real v) { return v < 0.0f ? -v : v; }
 
-static float clipf(float u, float limit)
+static rdip_real clipf(rdip_real u, rdip_real limit)
 {
     return u < -limit ? -limit : (u > limit ? limit : u);
 }
 
 /* An angle error into [-pi, pi) (inf / nan / absurd values are left to the supervisor). */
-static float wrap(float e)
+static rdip_real wrap(rdip_real e)
 {
+#ifdef RDIP_SIM
+    /* Python's (e + pi) % (2 pi) - pi on float64 (numpy's npy_divmod: fmod, then the sign). */
+    const double pi = 3.141592653589793, two_pi = 2.0 * 3.141592653589793;
+    double m = fmod(e + pi, two_pi);
+    if (m != 0.0) {
+        if (m < 0.0) {
+            m += two_pi;
+        }
+    } else {
+        m = copysign(0.0, two_pi);
+    }
+    return m - pi;
+#endif
     if (!(e > -1e4f && e < 1e4f)) {
         return e;
     }
@@ -34,13 +51,13 @@ static float wrap(float e)
 /* ---- the supervisor's view of the arm (rdip.feedback.supervisor.ArmMonitor) ------------- */
 
 /* Reading i of the history, 0 = the oldest kept. */
-static float arm_theta(const rdip_arm_t *a, int32_t i)
+static rdip_real arm_theta(const rdip_arm_t *a, int32_t i)
 {
     return a->theta[(a->theta_head - (a->theta_len - 1 - i) + RDIP_HISTORY) % RDIP_HISTORY];
 }
 
 /* The command applied over [j, j + 1) (returned at j - delay); 0 before the history. */
-static float arm_applied(const rdip_arm_t *a, int32_t delay, int32_t j)
+static rdip_real arm_applied(const rdip_arm_t *a, int32_t delay, int32_t j)
 {
     int32_t i = a->u_len - 1 - (a->k_u - (j - delay));
     if (i < 0 || i >= a->u_len) {
@@ -54,27 +71,27 @@ static int32_t arm_index(const rdip_arm_t *a, int32_t s) { return a->theta_len -
 
 /* The arm rate at step `end` from the readings over RATE_WINDOW samples and the commands
  * applied in between (exact for theta_ddot = u). */
-static float arm_encoder_rate(const rdip_arm_t *a, int32_t delay, int32_t end)
+static rdip_real arm_encoder_rate(const rdip_arm_t *a, int32_t delay, int32_t end)
 {
     int32_t ie = arm_index(a, end), m = ie < RDIP_RATE_WINDOW ? ie : RDIP_RATE_WINDOW, j;
-    float acc = 0.0f;
+    rdip_real acc = 0.0f;
     if (m <= 0) {
         return 0.0f;
     }
     for (j = end - m; j < end; ++j) {
-        acc += arm_applied(a, delay, j) * ((float)(j - end + m) + 0.5f);
+        acc += arm_applied(a, delay, j) * ((rdip_real)(j - end + m) + 0.5f);
     }
-    return (arm_theta(a, ie) - arm_theta(a, ie - m) + DT * DT * acc) / ((float)m * DT);
+    return (arm_theta(a, ie) - arm_theta(a, ie - m) + DT * DT * acc) / ((rdip_real)m * DT);
 }
 
 /* (rate, angle) at step k from the encoder at `start` and the commands applied since. */
-static void arm_reckon(const rdip_arm_t *a, int32_t delay, int32_t start, int32_t k, float *w,
-                       float *theta)
+static void arm_reckon(const rdip_arm_t *a, int32_t delay, int32_t start, int32_t k, rdip_real *w,
+                       rdip_real *theta)
 {
     int32_t i = arm_index(a, start), j;
-    float ww = arm_encoder_rate(a, delay, start), th = arm_theta(a, i > 0 ? i : 0);
+    rdip_real ww = arm_encoder_rate(a, delay, start), th = arm_theta(a, i > 0 ? i : 0);
     for (j = start; j < k; ++j) {
-        float acc = arm_applied(a, delay, j);
+        rdip_real acc = arm_applied(a, delay, j);
         th += ww * DT + 0.5f * acc * DT * DT;
         ww += acc * DT;
     }
@@ -95,18 +112,39 @@ static int32_t arm_last_moving(const rdip_arm_t *a, int32_t before)
     return a->k - (a->theta_len - 1 - i);
 }
 
-static void arm_observe(rdip_arm_t *a, int32_t delay, int32_t k, float theta)
+static void arm_observe(rdip_arm_t *a, int32_t delay, int32_t k, rdip_real theta)
 {
-    float acc = arm_applied(a, delay, k - 1);
+    rdip_real acc = arm_applied(a, delay, k - 1);
     if (a->theta_len > 0) {
         int32_t m, j;
-        float s1 = 0.0f;
+        rdip_real s1 = 0.0f;
         if (theta == arm_theta(a, a->theta_len - 1)) {
             a->run += 1;
         } else {
             a->run = 0;
             a->reckoned = 0;
         }
+#ifdef RDIP_SIM
+        /* The Python's running sums, updated as it does (the window's oldest command is the
+         * one applied RATE_WINDOW steps ago, still in the history). */
+        if (a->win == RDIP_RATE_WINDOW) {
+            rdip_real old = arm_applied(a, delay, k - 1 - RDIP_RATE_WINDOW);
+            a->s1 += 0.5 * old - a->s0;
+            a->s0 -= old;
+        } else {
+            a->win += 1;
+        }
+        a->s1 += acc * ((rdip_real)a->win - 0.5);
+        a->s0 += acc;
+        if (a->drive == RDIP_DRIVE_WINDOW) {
+            a->drive_sum -= arm_applied(a, delay, k - 1 - RDIP_DRIVE_WINDOW);
+        } else {
+            a->drive += 1;
+        }
+        a->drive_sum += acc;
+        s1 = a->s1;
+        (void)j;
+#else
         /* The windows gain the interval [k-1, k); their sums are recomputed (no drift). */
         if (a->win < RDIP_RATE_WINDOW) {
             a->win += 1;
@@ -114,16 +152,19 @@ static void arm_observe(rdip_arm_t *a, int32_t delay, int32_t k, float theta)
         if (a->drive < RDIP_DRIVE_WINDOW) {
             a->drive += 1;
         }
+#endif
         a->theta_head = (a->theta_head + 1) % RDIP_HISTORY;
         a->theta[a->theta_head] = theta;
         if (a->theta_len < RDIP_HISTORY) {
             a->theta_len += 1;
         }
         m = a->win;
+#ifndef RDIP_SIM
         for (j = 0; j < m; ++j) { /* oldest first, weights 1/2 .. m - 1/2 */
-            s1 += arm_applied(a, delay, k - m + j) * ((float)j + 0.5f);
+            s1 += arm_applied(a, delay, k - m + j) * ((rdip_real)j + 0.5f);
         }
-        a->rate = (theta - arm_theta(a, a->theta_len - 1 - m) + DT * DT * s1) / ((float)m * DT);
+#endif
+        a->rate = (theta - arm_theta(a, a->theta_len - 1 - m) + DT * DT * s1) / ((rdip_real)m * DT);
     } else {
         a->theta_head = 0;
         a->theta[0] = theta;
@@ -148,7 +189,7 @@ static void arm_observe(rdip_arm_t *a, int32_t delay, int32_t k, float theta)
     }
 }
 
-static void arm_command(rdip_arm_t *a, int32_t k, float u)
+static void arm_command(rdip_arm_t *a, int32_t k, rdip_real u)
 {
     a->u_head = (a->u_head + 1) % RDIP_HISTORY;
     a->u[a->u_head] = u;
@@ -159,24 +200,30 @@ static void arm_command(rdip_arm_t *a, int32_t k, float u)
 }
 
 /* (measured, commanded) change of the arm rate over the last DRIVE_WINDOW samples. */
-static void arm_rate_change(const rdip_arm_t *a, int32_t delay, float *got, float *asked)
+static void arm_rate_change(const rdip_arm_t *a, int32_t delay, rdip_real *got, rdip_real *asked)
 {
     int32_t oldest = (a->rates_head - (a->rates_len - 1) + RDIP_DRIVE_WINDOW + 1) %
                      (RDIP_DRIVE_WINDOW + 1);
     int32_t j;
-    float sum = 0.0f;
+    rdip_real sum = 0.0f;
+#ifdef RDIP_SIM
+    sum = a->drive_sum; /* the Python's running sum */
+    (void)j;
+    (void)delay;
+#else
     for (j = a->k - a->drive; j < a->k; ++j) {
         sum += arm_applied(a, delay, j);
     }
+#endif
     *got = a->rates[a->rates_head] - a->rates[oldest];
     *asked = sum * DT;
 }
 
 /* How far the arm turning at w and accelerating at accel goes before the brake has it at
  * rest (rdip.feedback.supervisor.brake_distance). */
-static float brake_distance(float w, float u_max, float tau, float latency, float accel)
+static rdip_real brake_distance(rdip_real w, rdip_real u_max, rdip_real tau, rdip_real latency, rdip_real accel)
 {
-    float w_b = w + accel * latency, a = absf(w_b), knee = u_max * tau, d;
+    rdip_real w_b = w + accel * latency, a = absf(w_b), knee = u_max * tau, d;
     d = a <= knee ? a * tau : a * a / (2.0f * u_max) + knee * tau / 2.0f;
     return w * latency + 0.5f * accel * latency * latency + (w_b >= 0.0f ? d : -d);
 }
@@ -229,16 +276,19 @@ void rdip_ctrl_init(rdip_ctrl_t *c)
     a->k = a->k_u = -1;
     a->steps = a->run = a->win = a->drive = a->reckoned = 0;
     a->rate = a->reck_w = a->reck_theta = 0.0f;
+#ifdef RDIP_SIM
+    a->s0 = a->s1 = a->drive_sum = 0.0;
+#endif
 }
 
 /* Is this theta reading itself a glitch (far from the filter's prediction)? */
-static int implausible(const rdip_ctrl_t *c, const float innov[3])
+static int implausible(const rdip_ctrl_t *c, const rdip_real innov[3])
 {
     return c->encoder_checks && c->arm.steps > RDIP_GATE_WARMUP && absf(innov[0]) > c->gate[0];
 }
 
 /* The encoder check: the encoder over the gate on GATE_SAMPLES samples running, else -1. */
-static int encoder_check(rdip_ctrl_t *c, int32_t k, const float innov[3])
+static int encoder_check(rdip_ctrl_t *c, int32_t k, const rdip_real innov[3])
 {
     int i;
     for (i = 0; i < 3; ++i) {
@@ -261,12 +311,12 @@ static int encoder_check(rdip_ctrl_t *c, int32_t k, const float innov[3])
 
 /* The fault rules; fills f (reason, figures) and the step since which the theta encoder is at
  * fault (NONE_SINCE: it is not) and whether it froze. */
-static int supervise(rdip_ctrl_t *c, int32_t k, const float y[3], const rdip_phase_t *ph,
-                     float d1, float d2, const float innov[3], rdip_fault_t *f,
+static int supervise(rdip_ctrl_t *c, int32_t k, const rdip_real y[3], const rdip_phase_t *ph,
+                     rdip_real d1, rdip_real d2, const rdip_real innov[3], rdip_fault_t *f,
                      int32_t *bad_since, int *frozen)
 {
     rdip_arm_t *a = &c->arm;
-    float lim = ph->theta_max + c->theta_margin, w, a_now, stop;
+    rdip_real lim = ph->theta_max + c->theta_margin, w, a_now, stop;
     int i;
     *bad_since = NONE_SINCE;
     *frozen = 0;
@@ -303,9 +353,9 @@ static int supervise(rdip_ctrl_t *c, int32_t k, const float y[3], const rdip_pha
         return f->reason = RDIP_FAULT_ENCODER;
     }
     if (a->run >= RDIP_FROZEN_SAMPLES) {
-        float moved = absf(a->reck_theta - y[0]);
+        rdip_real moved = absf(a->reck_theta - y[0]);
         if (absf(a->reck_w) > RDIP_FROZEN_RATE ||
-            moved > RDIP_FROZEN_ANGLE + RDIP_FROZEN_DRIFT * (float)a->run * DT) {
+            moved > RDIP_FROZEN_ANGLE + RDIP_FROZEN_DRIFT * (rdip_real)a->run * DT) {
             f->detail = a->run;
             f->value[0] = a->reck_theta - y[0];
             f->value[1] = a->reck_w;
@@ -315,7 +365,7 @@ static int supervise(rdip_ctrl_t *c, int32_t k, const float y[3], const rdip_pha
         }
     }
     if (a->steps > RDIP_DRIVE_WINDOW + RDIP_RATE_WINDOW && c->over[0] == 0) {
-        float got, asked;
+        rdip_real got, asked;
         arm_rate_change(a, c->delay_steps, &got, &asked);
         if (absf(got - asked) > RDIP_DRIVE_GATE) {
             f->value[0] = got;
@@ -328,9 +378,9 @@ static int supervise(rdip_ctrl_t *c, int32_t k, const float y[3], const rdip_pha
 
 /* u = -clip(w / tau, -u_max, u_max), w predicted to the step the command applies at; at rest
  * on REST_SAMPLES samples running: stopped, u = 0. */
-static float brake_command(rdip_ctrl_t *c, int32_t k)
+static rdip_real brake_command(rdip_ctrl_t *c, int32_t k)
 {
-    float w;
+    rdip_real w;
     c->x_est[0] = c->theta;
     c->x_est[3] = c->w;
     c->rest = absf(c->w) < c->rest_rate ? c->rest + 1 : 0;
@@ -353,7 +403,7 @@ static void distrust(rdip_ctrl_t *c, int32_t retrust_after)
 }
 
 /* Stop tracking at step k (f: why): pick the arm estimate, start braking. */
-static float fault(rdip_ctrl_t *c, int32_t k, int32_t p, const rdip_fault_t *f,
+static rdip_real fault(rdip_ctrl_t *c, int32_t k, int32_t p, const rdip_fault_t *f,
                    int32_t bad_since, int frozen)
 {
     const rdip_phase_t *ph = rdip_phase_table(p);
@@ -385,10 +435,10 @@ static float fault(rdip_ctrl_t *c, int32_t k, int32_t p, const rdip_fault_t *f,
     return brake_command(c, k);
 }
 
-static float brake_step(rdip_ctrl_t *c, int32_t k, const float y[3])
+static rdip_real brake_step(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
 {
     rdip_arm_t *a = &c->arm;
-    float acc, w_pred, th_pred;
+    rdip_real acc, w_pred, th_pred;
     if (c->mode == RDIP_MODE_STOPPED) {
         return 0.0f;
     }
@@ -427,12 +477,12 @@ static void set_gates(rdip_ctrl_t *c)
     }
 }
 
-static float track(rdip_ctrl_t *c, int32_t k, const float y[3])
+static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
 {
     int32_t j, jn, p = rdip_phase_at(k, &j), pn, r, rn, i, m;
     const rdip_phase_t *ph = rdip_phase_table(p), *phn;
-    const float *x_ref, *K, *Kn, *Bd;
-    float u_ref, d[3], innov[3], full[RDIP_NX], nxt[RDIP_NX], u = 0.0f, du, un_ref;
+    const rdip_real *x_ref, *K, *Kn, *Bd;
+    rdip_real u_ref, d[3], innov[3], full[RDIP_NX], nxt[RDIP_NX], u = 0.0f, du, un_ref;
     int32_t bad_since;
     int frozen;
     rdip_fault_t f = c->fault;
@@ -453,10 +503,17 @@ static float track(rdip_ctrl_t *c, int32_t k, const float y[3])
     for (i = 0; i < 3; ++i) {
         innov[i] = d[i] - c->dx_pred[i];
     }
+#ifdef RDIP_SIM
+    rdip_sim_gemv(RDIP_NE, 3, &ph->L[r][0][0], innov, nxt); /* numpy's L @ innov */
     for (i = 0; i < RDIP_NE; ++i) {
-        const float *Li = ph->L[r][i];
+        full[i] = c->dx_pred[i] + nxt[i];
+    }
+#else
+    for (i = 0; i < RDIP_NE; ++i) {
+        const rdip_real *Li = ph->L[r][i];
         full[i] = c->dx_pred[i] + (Li[0] * innov[0] + Li[1] * innov[1] + Li[2] * innov[2]);
     }
+#endif
     full[RDIP_NE] = c->dx7;
     for (i = 0; i < RDIP_NX; ++i) {
         c->x_ref[i] = x_ref[i];
@@ -466,25 +523,37 @@ static float track(rdip_ctrl_t *c, int32_t k, const float y[3])
         return fault(c, k, p, &f, bad_since, frozen);
     }
     if (c->delay_steps == 0) {
-        float kx = 0.0f;
+        rdip_real kx = 0.0f;
+#ifdef RDIP_SIM
+        kx = rdip_sim_dot(RDIP_NX, K, full);
+#else
         for (i = 0; i < RDIP_NX; ++i) {
             kx += K[i] * full[i];
         }
+#endif
         u = clipf(u_ref - kx, ph->u_max);
         du = u - u_ref;
     } else {
         du = c->u_next - u_ref; /* what is applied over [k, k+1) */
     }
+#ifdef RDIP_SIM
+    rdip_sim_gemv(RDIP_NX, RDIP_NX, &ph->Ad[r][0][0], full, nxt); /* numpy's Ad @ full */
     for (i = 0; i < RDIP_NX; ++i) {
-        const float *Ai = ph->Ad[r][i];
-        float s = 0.0f;
+        nxt[i] = nxt[i] + Bd[i] * du;
+    }
+    (void)m;
+#else
+    for (i = 0; i < RDIP_NX; ++i) {
+        const rdip_real *Ai = ph->Ad[r][i];
+        rdip_real s = 0.0f;
         for (m = 0; m < RDIP_NX; ++m) {
             s += Ai[m] * full[m];
         }
         nxt[i] = s + Bd[i] * du;
     }
+#endif
     if (c->delay_steps != 0) {
-        float kx = 0.0f;
+        rdip_real kx = 0.0f;
         pn = rdip_phase_at(k + 1, &jn);
         phn = rdip_phase_table(pn);
         if (pn != p) {
@@ -493,9 +562,13 @@ static float track(rdip_ctrl_t *c, int32_t k, const float y[3])
         rn = row_of(phn, jn);
         un_ref = phn->u_ref[rn];
         Kn = phn->K[rn];
+#ifdef RDIP_SIM
+        kx = rdip_sim_dot(RDIP_NX, Kn, nxt);
+#else
         for (i = 0; i < RDIP_NX; ++i) {
             kx += Kn[i] * nxt[i];
         }
+#endif
         u = clipf(un_ref - kx, phn->u_max);
         c->u_next = u;
     }
@@ -506,9 +579,9 @@ static float track(rdip_ctrl_t *c, int32_t k, const float y[3])
     return u;
 }
 
-float rdip_ctrl_step(rdip_ctrl_t *c, int32_t k, const float y[3], int *mode)
+rdip_real rdip_ctrl_step(rdip_ctrl_t *c, int32_t k, const rdip_real y[3], int *mode)
 {
-    float u;
+    rdip_real u;
     set_gates(c);
     arm_observe(&c->arm, c->delay_steps, k, y[0]);
     u = c->fault.reason != RDIP_FAULT_NONE ? brake_step(c, k, y) : track(c, k, y);
@@ -519,12 +592,12 @@ float rdip_ctrl_step(rdip_ctrl_t *c, int32_t k, const float y[3], int *mode)
     return u;
 }
 
-float rdip_ctrl_step_counts(rdip_ctrl_t *c, int32_t k, const int32_t counts[3], int *mode)
+rdip_real rdip_ctrl_step_counts(rdip_ctrl_t *c, int32_t k, const int32_t counts[3], int *mode)
 {
-    float y[3];
+    rdip_real y[3];
     int i;
     for (i = 0; i < 3; ++i) {
-        y[i] = (float)counts[i] * enc_res[i];
+        y[i] = (rdip_real)counts[i] * enc_res[i];
     }
     return rdip_ctrl_step(c, k, y, mode);
 }

@@ -41,6 +41,19 @@
 
 #include "rdip_tables.h"
 
+/* The arithmetic: float (a microcontroller's); -DRDIP_REAL_DOUBLE makes it double. RDIP_SIM
+ * (with RDIP_REAL_DOUBLE; rdip/experiment/c_loop) is the simulator's build: the tables come at
+ * run time and every operation follows the Python controller's, in its order, so the two
+ * agree bit for bit (rdip.experiment.fastloop). */
+#ifdef RDIP_REAL_DOUBLE
+typedef double rdip_real;
+#else
+typedef float rdip_real;
+#endif
+#if defined(RDIP_SIM) != defined(RDIP_REAL_DOUBLE)
+#error "RDIP_SIM and RDIP_REAL_DOUBLE go together (double arithmetic reads double tables)"
+#endif
+
 #ifdef RDIP_NO_ESTIMATOR
 #error "rdip_controller.c needs the estimator tables: compile rdip_tables.c without RDIP_NO_ESTIMATOR"
 #endif
@@ -73,19 +86,22 @@ typedef struct {
     int32_t rate_source;   /* the brake's arm rate came first from 0 the theta encoder or
                               1 dead reckoning ... */
     int32_t rate_switches; /* ... and switched between the two this often since */
-    float u_max;           /* the brake's limit (the faulted phase's) [rad/s^2] */
-    float theta_limit;     /* theta_max + margin [rad] */
-    float rate_at_fault;   /* [rad/s] */
-    float value[3];
+    rdip_real u_max;           /* the brake's limit (the faulted phase's) [rad/s^2] */
+    rdip_real theta_limit;     /* theta_max + margin [rad] */
+    rdip_real rate_at_fault;   /* [rad/s] */
+    rdip_real value[3];
 } rdip_fault_t;
 
 typedef struct {
-    float theta[RDIP_HISTORY]; /* ring of readings, newest at theta_head */
-    float u[RDIP_HISTORY];     /* ring of the commands returned, newest at u_head */
-    float rates[RDIP_DRIVE_WINDOW + 1];
+    rdip_real theta[RDIP_HISTORY]; /* ring of readings, newest at theta_head */
+    rdip_real u[RDIP_HISTORY];     /* ring of the commands returned, newest at u_head */
+    rdip_real rates[RDIP_DRIVE_WINDOW + 1];
     int32_t theta_len, theta_head, u_len, u_head, rates_len, rates_head;
     int32_t k, k_u, steps, run, win, drive, reckoned;
-    float rate, reck_w, reck_theta;
+    rdip_real rate, reck_w, reck_theta;
+#ifdef RDIP_SIM
+    rdip_real s0, s1, drive_sum; /* the Python ArmMonitor's running sums */
+#endif
 } rdip_arm_t;
 
 typedef struct {
@@ -93,16 +109,16 @@ typedef struct {
     int32_t mode;            /* RDIP_MODE_* */
     int32_t phase;           /* the phase of the last tracked step (rdip_phase_table) */
     int32_t drive_enabled;   /* 0 once stopped */
-    float x_est[RDIP_NX];    /* the state estimate at the last step (after a fault: theta and
+    rdip_real x_est[RDIP_NX];    /* the state estimate at the last step (after a fault: theta and
                                 theta_dot are the brake's) */
-    float x_ref[RDIP_NX];    /* the reference at the last tracked step */
+    rdip_real x_ref[RDIP_NX];    /* the reference at the last tracked step */
     rdip_fault_t fault;
     /* Settings, set from rdip_tables.h by rdip_ctrl_init (change before the first step): */
     int32_t delay_steps;     /* 0 or 1 */
     int32_t encoder_checks;  /* checks (3)-(5) on (1) or off (0) */
-    float theta_margin, neighbourhood, encoder_gate, brake_tau, rest_rate;
+    rdip_real theta_margin, neighbourhood, encoder_gate, brake_tau, rest_rate;
     /* Internal: */
-    float dx_pred[RDIP_NE], dx7, u_next, w, theta, gate[3];
+    rdip_real dx_pred[RDIP_NE], dx7, u_next, w, theta, gate[3];
     int32_t cur, over[3], first_over[3], reckoning, retrust_from, rest;
     rdip_arm_t arm;
 } rdip_ctrl_t;
@@ -112,10 +128,10 @@ void rdip_ctrl_init(rdip_ctrl_t *c);
 
 /* Step k: encoder angles y[3] = (theta, alpha, beta) [rad] -> u [rad/s^2]; *mode (if not
  * NULL) = c->mode. */
-float rdip_ctrl_step(rdip_ctrl_t *c, int32_t k, const float y[3], int *mode);
+rdip_real rdip_ctrl_step(rdip_ctrl_t *c, int32_t k, const rdip_real y[3], int *mode);
 
 /* The same from raw encoder counts (angle = count * 2 pi / CPR, CPR of rdip_tables.h). */
-float rdip_ctrl_step_counts(rdip_ctrl_t *c, int32_t k, const int32_t counts[3], int *mode);
+rdip_real rdip_ctrl_step_counts(rdip_ctrl_t *c, int32_t k, const int32_t counts[3], int *mode);
 
 /* A fault found outside the controller at step k (a link, an operator): recorded as
  * RDIP_FAULT_EXTERNAL, the arm braked from the next step on. No-op after a fault. */

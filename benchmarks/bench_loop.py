@@ -1,0 +1,118 @@
+"""Benchmark of the closed loop, median of --repeats runs in this process, on the 65 s 'rig'
+tour (seed 1, as `rdip run` flies it; solving excluded):
+
+  loop        real-time factor (tour length / wall time) of the Python loop
+              (rdip.experiment.loop.run_experiment: SimulatedRig + TransitionController) and
+              of the compiled loop (rdip.experiment.fastloop.run_experiment_compiled, with the
+              matrix products through numpy's OpenBLAS and in the built-in kernel order), and
+              their ratio; the compiled log is checked equal to the Python one
+  controller  median time of one controller step [us]: TransitionController.step and the
+              compiled rdip_ctrl_step (RDIP_SIM build), on the Python flight's readings
+
+Needs the 12 trajectories: it solves them first (or takes them from the cache).
+
+    python benchmarks/bench_loop.py --repeats 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core: tiny products, no threads
+
+import numpy as np
+
+from rdip.core.params import Params
+from rdip.experiment.fastloop import replay_compiled, run_experiment_compiled
+from rdip.experiment.loop import run_experiment
+from rdip.feedback.controller import TransitionController
+from rdip.feedback.schedule import build_schedule
+from rdip.feedforward.batch import solve_transitions
+from rdip.feedforward.cache import default_cache_dir
+from rdip.feedforward.catalogue import load_catalogue
+from rdip.feedforward.pipeline import SolverSettings
+from rdip.rig.plant import get_profile, perturbed_params
+from rdip.rig.simulated import SimulatedRig
+
+
+def median_time(fn, repeats):
+    times, out = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--cache", default=None, help="trajectory cache (default: the user's)")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    params, cat = Params(), load_catalogue()
+    cache = args.cache or default_cache_dir()
+    items = solve_transitions(
+        list(cat), params, SolverSettings(), cache, args.workers, progress=lambda m: None
+    )
+    trajs = {it.stored.number: it.stored.knots for it in items}
+    profile = get_profile("rig")
+    sch = build_schedule(cat, trajs, params)
+    x0 = cat.transitions[0].x0
+
+    def rig():
+        rng = np.random.default_rng(1)
+        return perturbed_params(params, profile.mismatch, rng), rng
+
+    def python_loop():
+        pp, rng = rig()
+        ctl = TransitionController(sch, delay_steps=profile.delay_steps)
+        return run_experiment(sch, SimulatedRig(pp, profile, x0, rng), ctl, profile)
+
+    def compiled(blas):
+        def run():
+            pp, rng = rig()
+            return run_experiment_compiled(sch, pp, profile, x0, rng, blas=blas)
+
+        return run
+
+    compiled(True)()  # build the library (cached on disk) outside the timing
+    t_py, log_py = median_time(python_loop, args.repeats)
+    dur = sch.duration
+    print(f"tour: {dur:g} s, {sch.n_steps} steps; median of {args.repeats} runs")
+    print(f"Python loop      {t_py:8.3f} s  {dur / t_py:8.1f} x real time")
+    for blas, name in ((True, "numpy OpenBLAS"), (False, "kernel order")):
+        t_c, log_c = median_time(compiled(blas), args.repeats)
+        diff = max(
+            float(np.abs(getattr(log_c, f) - getattr(log_py, f)).max())
+            for f in ("y", "x_true", "x_est", "x_ref", "u", "u_actual")
+        )
+        print(
+            f"compiled ({name:14s}) {t_c:8.3f} s  {dur / t_c:8.1f} x real time  "
+            f"({t_py / t_c:.0f} x the Python loop; max |log difference| {diff:.3g})"
+        )
+
+    ctl = TransitionController(sch, delay_steps=profile.delay_steps)
+    ns = np.empty(sch.n_steps, dtype=np.int64)
+    clock = time.perf_counter_ns
+    for k in range(sch.n_steps):
+        t0 = clock()
+        ctl.step(k, log_py.y[k])
+        ns[k] = clock() - t0
+    print(
+        f"controller step: Python {np.median(ns) / 1e3:.2f} us (p99 {np.percentile(ns, 99) / 1e3:.1f})"
+    )
+    for blas, name in ((True, "numpy OpenBLAS"), (False, "kernel order")):
+        u, ns_c = replay_compiled(sch, log_py.y, blas=blas)
+        assert np.array_equal(u, log_py.u)
+        print(
+            f"controller step: compiled ({name}) {np.median(ns_c) / 1e3:.3f} us "
+            f"(p99 {np.percentile(ns_c, 99) / 1e3:.2f}; incl. ~0.02 us of clock reads)"
+        )
+
+
+if __name__ == "__main__":
+    main()

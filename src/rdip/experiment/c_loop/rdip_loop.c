@@ -1,0 +1,193 @@
+/* rdip_loop.c: the closed loop of rdip.experiment.loop.run_experiment in one native call:
+ * per 1 kHz step the encoders (noise drawn beforehand, then quantisation), the controller
+ * (rdip_controller.c, RDIP_SIM), the loop's computation delay and drive cut-off and the plant
+ * step (CasADi's generated C of rdip.rig.simulated._step_function, plant_step.c), logged into
+ * the caller's arrays. rdip.experiment.fastloop drives it. */
+#include <math.h>
+#include <stddef.h>
+#include <time.h>
+
+#include "rdip_controller.h"
+
+typedef long long casadi_int;
+int plant_step(const double **arg, double **res, casadi_int *iw, double *w, int mem);
+
+/* numpy's OpenBLAS (cblas, 64-bit integers), or NULL: then the order its kernels use. */
+typedef double (*ddot_fn)(casadi_int n, const double *x, casadi_int incx, const double *y,
+                          casadi_int incy);
+typedef void (*dgemv_fn)(int order, int trans, casadi_int m, casadi_int n, double alpha,
+                         const double *a, casadi_int lda, const double *x, casadi_int incx,
+                         double beta, double *y, casadi_int incy);
+
+typedef struct {
+    /* the schedule */
+    const rdip_phase_t *phases;
+    int32_t n_phases, n_steps;
+    /* the controller's settings (TransitionController's) */
+    int32_t delay_steps, encoder_checks;
+    double theta_margin, neighbourhood, encoder_gate, brake_tau, rest_rate;
+    /* the plant (PlantProfile, Params.vector()) */
+    const double *p;
+    double tau, accel_limit;
+    int32_t with_lag, quantise, loop_delay;
+    const double *noise; /* (n_steps, 3) [rad] or NULL */
+    double res[3];       /* encoder resolution [rad] */
+    double z[8];         /* x (7), u_actual: the start, then the end state */
+    double *w;           /* CasADi work vectors */
+    casadi_int *iw;
+    ddot_fn ddot;
+    dgemv_fn dgemv;
+    /* the log, (n_steps, .) each */
+    double *y, *x_true, *x_est, *x_ref, *u, *u_actual;
+    int8_t *mode;
+} rdip_loop_t;
+
+static _Thread_local const rdip_loop_t *cur; /* the run's tables (one run per thread) */
+
+const rdip_phase_t *rdip_phase_table(int i)
+{
+    return i >= 0 && i < cur->n_phases ? &cur->phases[i] : 0;
+}
+
+int rdip_phase_at(int32_t k, int32_t *j) /* Schedule.at: clamped, the last phase at or before k */
+{
+    int lo = 0, hi = cur->n_phases - 1;
+    k = k >= cur->n_steps ? cur->n_steps - 1 : (k < 0 ? 0 : k);
+    while (lo < hi) {
+        int mid = (lo + hi + 1) / 2;
+        if (cur->phases[mid].start <= k) {
+            lo = mid;
+        } else {
+            hi = mid - 1;
+        }
+    }
+    *j = k - cur->phases[lo].start;
+    return lo;
+}
+
+/* numpy calls cblas_dgemv(ColMajor, Trans, cols, rows, 1, A, cols, x, 1, 0, y, 1) for a
+ * C-contiguous A @ x, and cblas_ddot for a @ b. Without the library: what OpenBLAS 0.3's
+ * Haswell / SkylakeX kernels compute (measured): ddot's tail loop s = fma(a_i, b_i, s);
+ * dgemv_t on 3 columns fma(a2, x2, fma(a0, x0, a1 x1)), on 7 a 4-lane block summed
+ * (p0 + p2) + (p1 + p3) plus that 3-column tail. */
+void rdip_sim_gemv(int rows, int cols, const double *A, const double *x, double *y)
+{
+    int i;
+    if (cur->dgemv) {
+        cur->dgemv(102, 112, cols, rows, 1.0, A, cols, x, 1, 0.0, y, 1);
+        return;
+    }
+    for (i = 0; i < rows; ++i) {
+        const double *a = A + (ptrdiff_t)i * cols;
+        if (cols == 3) {
+            y[i] = 0.0 + fma(a[2], x[2], fma(a[0], x[0], a[1] * x[1]));
+        } else { /* cols == 7 */
+            double b = (a[0] * x[0] + a[2] * x[2]) + (a[1] * x[1] + a[3] * x[3]);
+            y[i] = (0.0 + b) + fma(a[6], x[6], fma(a[4], x[4], a[5] * x[5]));
+        }
+    }
+}
+
+double rdip_sim_dot(int n, const double *a, const double *b)
+{
+    double s = 0.0;
+    int i;
+    if (cur->ddot) {
+        return cur->ddot(n, a, 1, b, 1);
+    }
+    for (i = 0; i < n; ++i) {
+        s = fma(a[i], b[i], s);
+    }
+    return s;
+}
+
+/* The run's tables current, c at step 0 with the run's settings. */
+static void start(const rdip_loop_t *L, rdip_ctrl_t *c)
+{
+    cur = L;
+    rdip_ctrl_init(c);
+    c->delay_steps = L->delay_steps;
+    c->encoder_checks = L->encoder_checks;
+    c->theta_margin = L->theta_margin;
+    c->neighbourhood = L->neighbourhood;
+    c->encoder_gate = L->encoder_gate;
+    c->brake_tau = L->brake_tau;
+    c->rest_rate = L->rest_rate;
+}
+
+/* Fly steps 0 .. n_steps - 1 from c (rdip_ctrl_init'ed here); the fault record stays in c. */
+int rdip_loop_run(rdip_loop_t *L, rdip_ctrl_t *c)
+{
+    int32_t k, i;
+    int mode;
+    double pending = 0.0, z_next[8], u_cmd;
+    const double *arg[4];
+    double *res[1];
+    start(L, c);
+    arg[0] = L->z;
+    arg[1] = &u_cmd;
+    arg[2] = L->p;
+    arg[3] = &L->tau;
+    res[0] = z_next;
+    for (k = 0; k < L->n_steps; ++k) {
+        double *y = L->y + 3 * (ptrdiff_t)k, u, applied;
+        for (i = 0; i < 3; ++i) { /* read_encoders: noise, then quantisation */
+            y[i] = L->noise ? L->z[i] + L->noise[3 * (ptrdiff_t)k + i] : L->z[i];
+            if (L->quantise) {
+                y[i] = nearbyint(y[i] / L->res[i]) * L->res[i]; /* np.round: half to even */
+            }
+        }
+        for (i = 0; i < RDIP_NX; ++i) {
+            L->x_true[RDIP_NX * (ptrdiff_t)k + i] = L->z[i];
+        }
+        L->u_actual[k] = L->z[RDIP_NX];
+        u = rdip_ctrl_step(c, k, y, &mode);
+        for (i = 0; i < RDIP_NX; ++i) {
+            L->x_est[RDIP_NX * (ptrdiff_t)k + i] = c->x_est[i];
+            L->x_ref[RDIP_NX * (ptrdiff_t)k + i] = c->x_ref[i];
+        }
+        L->u[k] = u;
+        L->mode[k] = (int8_t)mode;
+        if (L->loop_delay) {
+            applied = pending;
+            pending = u;
+        } else {
+            applied = u;
+        }
+        if (!c->drive_enabled) {
+            applied = 0.0; /* the drive is off */
+        }
+        /* SimulatedRig.step: saturation, then the sample (the lag inside, or u_actual = u) */
+        u_cmd = applied < -L->accel_limit ? -L->accel_limit
+                                          : (applied > L->accel_limit ? L->accel_limit : applied);
+        if (plant_step(arg, res, L->iw, L->w, 0)) {
+            return -1;
+        }
+        for (i = 0; i < 8; ++i) {
+            L->z[i] = z_next[i];
+        }
+        if (!L->with_lag) {
+            L->z[RDIP_NX] = u_cmd;
+        }
+    }
+    return 0;
+}
+
+/* The controller alone on logged readings y (n_steps, 3): u (n_steps) and, per step, the
+ * nanoseconds rdip_ctrl_step took (ns, or NULL); for the benchmark. */
+void rdip_loop_replay(rdip_loop_t *L, rdip_ctrl_t *c, const double *y, double *u, int64_t *ns)
+{
+    int32_t k;
+    struct timespec t0, t1;
+    start(L, c);
+    for (k = 0; k < L->n_steps; ++k) {
+        clock_gettime(CLOCK_MONOTONIC, &t0);
+        u[k] = rdip_ctrl_step(c, k, y + 3 * (ptrdiff_t)k, NULL);
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        if (ns) {
+            ns[k] = (int64_t)(t1.tv_sec - t0.tv_sec) * 1000000000 + (t1.tv_nsec - t0.tv_nsec);
+        }
+    }
+}
+
+size_t rdip_loop_ctrl_size(void) { return sizeof(rdip_ctrl_t); }

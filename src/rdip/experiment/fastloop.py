@@ -1,0 +1,284 @@
+"""The closed loop in compiled code: `run_experiment_compiled` flies the whole tour of
+`rdip.experiment.loop.run_experiment` (built-in simulated rig, Python controller) in one native
+call and returns the same `ExperimentLog`, equal to it to the last bit on the machines where
+it was measured (tests/test_fastloop.py).
+
+The library (built once per plant variant, cached by rdip.core.cbuild) holds:
+  plant       CasADi's generated C of `rdip.rig.simulated._step_function` (the one model
+              definition; the same code the Python path calls through rdip.core.compiled)
+  controller  rdip/export/c_src/rdip_controller.c built with RDIP_SIM (double, the Python
+              controller's order of operations) on the Schedule's own float64 tables
+  loop        c_loop/rdip_loop.c: encoders, controller, the loop's delay and drive cut-off,
+              plant, logging
+The header it builds against (`rdip_tables.h`) is written here from the Python supervisor's
+constants, as exact doubles.
+
+Bit-identity needs the C to do the Python's floating-point operations in its order. The only
+ones not spelled out in the Python are numpy's `L @ innov`, `Ad @ full` (cblas_dgemv) and
+`K @ full` (cblas_ddot) of OpenBLAS, whose kernels (FMA, lane sums) depend on the CPU: the C
+calls numpy's own OpenBLAS through the same cblas entry points (`blas=True`, default), or, with
+`blas=False` or without that library, the order measured for OpenBLAS 0.3's Haswell/SkylakeX
+kernels (rdip_loop.c). Encoder noise (noise_std > 0) is drawn in Python beforehand, from the
+same Generator in the same order as `read_encoders`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import glob
+import os
+import shutil
+import tempfile
+import types
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from rdip.core.cbuild import build_library
+from rdip.core.hardware import ENCODER_RESOLUTION, SAMPLE_PERIOD
+from rdip.core.model import NX
+from rdip.core.params import Params
+from rdip.experiment.loop import ExperimentLog, fault_record
+from rdip.export.c_controller import fault_sentence
+from rdip.feedback import supervisor as S
+from rdip.feedback.controller import TransitionController
+from rdip.feedback.schedule import NE, Schedule
+from rdip.feedback.supervisor import FaultRecord
+from rdip.rig.plant import PlantProfile
+from rdip.rig.simulated import _step_function
+
+_HERE = Path(__file__).parent
+_C_SRC = _HERE.parent / "export" / "c_src"
+_FLAGS = ("-std=gnu11", "-O2", "-Wall", "-DRDIP_SIM", "-DRDIP_REAL_DOUBLE", "-lm")
+_D, _I, _P = ctypes.c_double, ctypes.c_int32, ctypes.c_void_p
+
+
+class _Phase(ctypes.Structure):  # rdip_sim.h's rdip_phase_t
+    _fields_ = [
+        *((n, _I) for n in ("kind", "transition", "ep", "start", "n", "rows")),
+        ("u_max", _D),
+        ("theta_max", _D),
+        *((n, _P) for n in ("x_ref", "u_ref", "K", "Ad", "Bd", "L")),
+    ]
+
+
+class _Fault(ctypes.Structure):  # rdip_fault_t with rdip_real = double
+    _fields_ = [
+        *((n, _I) for n in ("reason", "step", "phase", "brake_start", "at_rest", "detail")),
+        *((n, _I) for n in ("samples", "rate_source", "rate_switches")),
+        *((n, _D) for n in ("u_max", "theta_limit", "rate_at_fault")),
+        ("value", _D * 3),
+    ]
+
+
+class _Public(ctypes.Structure):  # the leading fields of rdip_ctrl_t
+    _fields_ = [
+        *((n, _I) for n in ("mode", "phase", "drive_enabled")),
+        ("x_est", _D * NX),
+        ("x_ref", _D * NX),
+        ("fault", _Fault),
+    ]
+
+
+class _Loop(ctypes.Structure):  # rdip_loop.c's rdip_loop_t
+    _fields_ = [
+        ("phases", _P),
+        *((n, _I) for n in ("n_phases", "n_steps", "delay_steps", "encoder_checks")),
+        *((n, _D) for n in ("theta_margin", "neighbourhood", "encoder_gate", "brake_tau")),
+        *((n, _D) for n in ("rest_rate",)),
+        ("p", _P),
+        ("tau", _D),
+        ("accel_limit", _D),
+        *((n, _I) for n in ("with_lag", "quantise", "loop_delay")),
+        ("noise", _P),
+        ("res", _D * 3),
+        ("z", _D * 8),
+        ("w", _P),
+        ("iw", _P),
+        ("ddot", _P),
+        ("dgemv", _P),
+        *((n, _P) for n in ("y", "x_true", "x_est", "x_ref", "u", "u_actual", "mode")),
+    ]
+
+
+def tables_header() -> str:
+    """The simulator's rdip_tables.h: the constants rdip_controller.c reads, as exact doubles
+    (the controller's settings are set again at run time)."""
+    names = ("theta", "alpha", "beta")
+    rows = {
+        "RDIP_NX": NX, "RDIP_NE": NE, "RDIP_HOLD": 0, "RDIP_TRANSITION": 1,
+        "RDIP_DT": repr(SAMPLE_PERIOD), "RDIP_DELAY_STEPS": 1, "RDIP_ENCODER_CHECKS": 1,
+        **{f"RDIP_ENC_RES_{n.upper()}": repr(float(q)) for n, q in zip(names, ENCODER_RESOLUTION, strict=True)},
+        "RDIP_THETA_MARGIN": "0.5", "RDIP_NEIGHBOURHOOD": "1.0",
+        "RDIP_ENCODER_GATE": repr(float(S.ENCODER_GATE)), "RDIP_BRAKE_TAU": repr(S.BRAKE_TAU),
+        "RDIP_REST_RATE": repr(S.REST_RATE),
+        **{f"RDIP_{n}": getattr(S, n) for n in ("GATE_SAMPLES", "GATE_WARMUP", "REST_SAMPLES", "RATE_WINDOW", "HISTORY", "FROZEN_SAMPLES", "DRIVE_WINDOW")},
+        **{f"RDIP_{n}": repr(float(getattr(S, n))) for n in ("STOP_LATENCY", "FROZEN_RATE", "FROZEN_ANGLE", "FROZEN_DRIFT", "DRIVE_GATE", "RETRUST_RATE")},
+    }  # fmt: skip
+    lines = [f"#define {k} {v}" for k, v in rows.items()]
+    return (
+        "/* rdip_tables.h of the simulator's build: written by rdip.experiment.fastloop. */\n"
+        "#ifndef RDIP_TABLES_H\n#define RDIP_TABLES_H\n"
+        + "\n".join(lines)
+        + '\n#include "rdip_sim.h"\n#endif\n'
+    )
+
+
+@functools.cache
+def _library(substeps: int, with_lag: bool) -> ctypes.CDLL:
+    """Build (cached by content) the loop with this plant variant."""
+    fn = _step_function(substeps, with_lag)
+    cg = ca.CodeGenerator("plant_step.c", {"with_header": False, "casadi_int": "long long"})
+    cg.add(fn)
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        cg.generate(tmp + os.sep)
+        for src in (_C_SRC / "rdip_controller.c", _C_SRC / "rdip_controller.h"):
+            shutil.copy(src, d)
+        for src in _HERE.joinpath("c_loop").glob("*.[ch]"):
+            shutil.copy(src, d)
+        (d / "rdip_tables.h").write_text(tables_header())
+        srcs = [d / "rdip_controller.c", d / "rdip_loop.c", d / "plant_step.c"]
+        lib = build_library(srcs, "rdip_fastloop", _FLAGS)
+    lib.rdip_loop_run.argtypes = [ctypes.POINTER(_Loop), _P]
+    lib.rdip_loop_run.restype = ctypes.c_int
+    lib.rdip_loop_ctrl_size.restype = ctypes.c_size_t
+    lib.rdip_loop_replay.argtypes = [ctypes.POINTER(_Loop), _P, _P, _P, _P]
+    lib.rdip_loop_replay.restype = None
+    return lib
+
+
+@functools.cache
+def numpy_blas() -> tuple[int, int] | None:
+    """(cblas_ddot, cblas_dgemv) addresses of the OpenBLAS numpy calls (its wheels' bundled
+    scipy-openblas, ILP64), or None when it is not found."""
+    root = Path(np.__file__).parent
+    for path in glob.glob(str(root.parent / "numpy.libs" / "*openblas*")):
+        lib = ctypes.CDLL(path)
+        for pre, suf in (("scipy_", "64_"), ("", "64_")):
+            try:
+                dot = getattr(lib, f"{pre}cblas_ddot{suf}")
+                gemv = getattr(lib, f"{pre}cblas_dgemv{suf}")
+            except AttributeError:
+                continue
+            return ctypes.cast(dot, _P).value, ctypes.cast(gemv, _P).value
+    return None
+
+
+def _phase_tables(schedule: Schedule):
+    """(ctypes array of rdip_phase_t, the float64 arrays it points into: keep them alive)."""
+    keep = []
+
+    def ptr(a):
+        a = np.ascontiguousarray(a, dtype=float)
+        keep.append(a)
+        return a.ctypes.data
+
+    arr = (_Phase * len(schedule.phases))()
+    for i, ph in enumerate(schedule.phases):
+        arr[i] = _Phase(
+            1 if ph.kind == "transition" else 0, ph.transition or 0, ph.equilibrium.index,
+            ph.start, ph.n, ph.K.shape[0], ph.u_max, ph.theta_max,
+            *(ptr(a) for a in (ph.x_ref, ph.u_ref, ph.K, ph.Ad, ph.Bd, ph.L)),
+        )  # fmt: skip
+    return arr, keep
+
+
+def _loop(schedule: Schedule, ctl: TransitionController, blas: bool):
+    """(rdip_loop_t with the tables, the settings and the BLAS hooks; what it points into)."""
+    phases, keep = _phase_tables(schedule)
+    hooks = numpy_blas() if blas else None
+    loop = _Loop(
+        phases=ctypes.addressof(phases), n_phases=len(schedule.phases), n_steps=schedule.n_steps,
+        delay_steps=ctl.delay_steps, encoder_checks=int(ctl.encoder_gate is not None),
+        theta_margin=ctl.theta_margin, neighbourhood=ctl.neighbourhood,
+        encoder_gate=float(ctl.encoder_gate or 0.0), brake_tau=ctl.brake_tau,
+        rest_rate=ctl.rest_rate, ddot=hooks and hooks[0], dgemv=hooks and hooks[1],
+    )  # fmt: skip
+    return loop, [phases, keep]
+
+
+def run_experiment_compiled(
+    schedule: Schedule,
+    plant_params: Params,
+    profile: PlantProfile,
+    x0: np.ndarray,
+    rng: np.random.Generator | int,
+    controller: TransitionController | None = None,
+    blas: bool = True,
+) -> ExperimentLog:
+    """`run_experiment(schedule, SimulatedRig(plant_params, profile, x0, rng), controller,
+    profile)` in one native call; x0 (7,) the true start state. `rng` (a Generator, or a seed)
+    draws the encoder noise (noise_std > 0; nothing is drawn without). `controller` only gives
+    the settings (delay, margins, gates; default `TransitionController(schedule,
+    delay_steps=profile.delay_steps)`) and is not stepped. `blas`: the matrix products
+    through numpy's OpenBLAS (module doc)."""
+    ctl = controller or TransitionController(schedule, delay_steps=profile.delay_steps)
+    rng = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
+    n = schedule.n_steps
+    lib = _library(profile.substeps, profile.lag > 0)
+    fn = _step_function(profile.substeps, profile.lag > 0)
+    loop, keep = _loop(schedule, ctl, blas)
+    noise = rng.normal(0.0, profile.noise_std, (n, 3)) if profile.noise_std > 0 else None
+    p = np.ascontiguousarray(plant_params.vector(), dtype=float)
+    w, iw = np.zeros(max(fn.sz_w(), 1)), np.zeros(max(fn.sz_iw(), 1), dtype=np.int64)
+    y, xt, xe, xr = np.empty((n, 3)), np.empty((n, NX)), np.empty((n, NX)), np.empty((n, NX))
+    u, ua, mode = np.empty(n), np.empty(n), np.empty(n, dtype=np.int8)
+    loop.p, loop.tau, loop.accel_limit = p.ctypes.data, max(profile.lag, 1e-9), profile.accel_limit
+    loop.with_lag, loop.quantise = int(profile.lag > 0), int(profile.quantise)
+    loop.loop_delay = int(bool(profile.delay_steps))
+    loop.noise = None if noise is None else noise.ctypes.data
+    loop.res = (_D * 3)(*ENCODER_RESOLUTION)
+    loop.z = (_D * 8)(*np.asarray(x0, dtype=float), 0.0)
+    loop.w, loop.iw = w.ctypes.data, iw.ctypes.data
+    for name, a in zip(("y", "x_true", "x_est", "x_ref", "u", "u_actual", "mode"), (y, xt, xe, xr, u, ua, mode), strict=True):  # fmt: skip
+        setattr(loop, name, a.ctypes.data)
+    buf = ctypes.create_string_buffer(lib.rdip_loop_ctrl_size())
+    if lib.rdip_loop_run(ctypes.byref(loop), buf) != 0:
+        raise RuntimeError("the compiled plant step failed")
+    del keep
+    rec = _fault(_Public.from_buffer(buf).fault, schedule, ctl)
+    trn = np.array([ph.transition or 0 for ph in schedule.phases], dtype=np.int16)
+    t = np.arange(n) * schedule.dt
+    fault = fault_record(types.SimpleNamespace(fault=rec, schedule=schedule), xt)
+    reason = None if rec is None else rec.reason
+    return ExperimentLog(t, y, xt, xe, xr, u, ua, mode, trn[schedule._index], reason, fault)
+
+
+def replay_compiled(
+    schedule: Schedule, y: np.ndarray, controller: TransitionController | None = None,
+    blas: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The compiled controller alone on readings y (n_steps, 3) [rad]: (u (n_steps,)
+    [rad/s^2], the time of each rdip_ctrl_step call (n_steps,) [ns])."""
+    ctl = controller or TransitionController(schedule)
+    lib = _library(4, True)
+    loop, keep = _loop(schedule, ctl, blas)
+    y = np.ascontiguousarray(y, dtype=float)
+    u, ns = np.empty(schedule.n_steps), np.empty(schedule.n_steps, dtype=np.int64)
+    buf = ctypes.create_string_buffer(lib.rdip_loop_ctrl_size())
+    lib.rdip_loop_replay(ctypes.byref(loop), buf, y.ctypes.data, u.ctypes.data, ns.ctypes.data)
+    del keep
+    return u, ns
+
+
+def _fault(f: _Fault, schedule: Schedule, ctl: TransitionController) -> FaultRecord | None:
+    """The controller's FaultRecord from the C record (rdip.export.c_controller's reading)."""
+    if f.reason == 0:
+        return None
+    ph = schedule.phases[f.phase]
+    sources = ["dead reckoning" if f.rate_source else "theta encoder"]
+    for _ in range(f.rate_switches):  # the two alternate
+        reckoned = sources[-1] == "dead reckoning"
+        sources.append("theta encoder again" if reckoned else "dead reckoning")
+    why = fault_sentence(
+        f, ph.label, ph.theta_max, ph.u_max, ctl.theta_margin, ctl.neighbourhood,
+        float(ctl.encoder_gate or 0.0),
+    )  # fmt: skip
+    return FaultRecord(
+        step=f.step, reason=why, phase=ph.label, u_max=f.u_max, theta_limit=f.theta_limit,
+        brake_start=f.brake_start, arm_rate=", then ".join(sources),
+        arm_rate_at_fault=f.rate_at_fault, at_rest=None if f.at_rest < 0 else f.at_rest,
+    )  # fmt: skip

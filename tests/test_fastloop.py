@@ -1,0 +1,140 @@
+"""The compiled loop (rdip.experiment.fastloop.run_experiment_compiled) against the Python
+reference (rdip.experiment.loop.run_experiment with SimulatedRig and TransitionController):
+the same log, every field, to LOG_TOL (measured: bit for bit), and the same fault record.
+
+By default on the shared two-transition run (tests/test_export_runfolder.py, a 15 s tour):
+the rig profile, the ideal profile (no delay, no lag, no quantisation), encoder noise, and two
+safe stops (a saturated drive, a theta limit the tour's arm swing exceeds). The paper's 65 s
+tour (`rdip run`'s flight, seed 1) is marked slow: its cold solve takes about a minute
+(shared with tests/test_c_controller.py through `solve_cache`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from rdip.core.cbuild import compiler
+from rdip.experiment.fastloop import run_experiment_compiled
+from rdip.experiment.loop import run_experiment
+from rdip.feedback.controller import TransitionController
+from rdip.rig.kinds import make_plant
+from rdip.rig.plant import perturbed_params
+from test_export_runfolder import two_transition_result
+
+pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc or $CC)")
+
+LOG_TOL = 1e-12  # the issue's bound; the measured difference is 0
+FIELDS = ("y", "x_true", "x_est", "x_ref", "u", "u_actual", "mode", "transition")
+
+
+def fly_both(res, profile=None, blas=True, **settings):
+    """(Python log, compiled log) of res's schedule on its seeded rig (as `rdip run` draws it),
+    under `profile` (default the run's) and controller `settings`."""
+    profile = profile or res.profile
+    sch, x0 = res.schedule, res.schedule.phases[0].x_ref[0]
+
+    def rig():
+        rng = np.random.default_rng(res.seed)
+        return perturbed_params(res.params, profile.mismatch, rng), rng
+
+    def ctl():
+        return TransitionController(sch, delay_steps=profile.delay_steps, **settings)
+
+    pp, rng = rig()
+    py = run_experiment(sch, make_plant("builtin", pp, profile, x0, rng), ctl(), profile)
+    pp, rng = rig()
+    c = run_experiment_compiled(sch, pp, profile, x0, rng, ctl(), blas=blas)
+    return py, c
+
+
+def assert_same_log(py, c) -> float:
+    """Every field within LOG_TOL, the fault the same; returns the largest difference."""
+    worst = 0.0
+    for f in FIELDS:
+        a, b = getattr(py, f), getattr(c, f)
+        assert a.shape == b.shape and a.dtype == b.dtype, f
+        d = np.abs(a.astype(float) - b.astype(float))
+        if d.size and d.max() > LOG_TOL:
+            k = int(np.flatnonzero(d.reshape(len(d), -1).max(axis=1) > LOG_TOL)[0])
+            pytest.fail(f"{f} differs by {d.max():.3g}, first at step {k}")
+        worst = max(worst, float(d.max()) if d.size else 0.0)
+    np.testing.assert_array_equal(py.t, c.t)
+    assert c.fault_reason == py.fault_reason
+    assert c.fault == py.fault
+    return worst
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    return two_transition_result(tmp_path_factory)[0]
+
+
+@pytest.mark.parametrize("blas", [True, False], ids=["numpy-blas", "kernel-order"])
+def test_the_compiled_loop_gives_the_python_log(small, blas):
+    py, c = fly_both(small, blas=blas)
+    np.testing.assert_array_equal(py.y, small.log.y)  # the reference is `rdip run`'s flight
+    print(f"\nmax |compiled - Python| = {assert_same_log(py, c):.3g}")
+    assert py.fault is None
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"name": "ideal", "quantise": False, "delay_steps": 0, "lag": 0.0, "accel_limit": np.inf},
+        {"noise_std": 2e-4},
+    ],
+    ids=["ideal", "noise"],
+)
+def test_other_profiles(small, change):
+    profile = dataclasses.replace(small.profile, **change)
+    assert_same_log(*fly_both(small, profile))
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        ("does not deliver", {"profile": {"accel_limit": 20.0}}),  # a saturated drive
+        ("could not be braked", {"theta_margin": -0.8}),  # a limit the tour's arm swing exceeds
+    ],
+    ids=["saturated-drive", "theta-limit"],
+)
+def test_a_safe_stop_gives_the_same_fault_record(small, case):
+    words, settings = case
+    change = settings.pop("profile", None)
+    profile = dataclasses.replace(small.profile, **change) if change else None
+    py, c = fly_both(small, profile, **settings)
+    assert py.fault is not None and words in py.fault["reason"], py.fault
+    assert py.fault["at_rest_s"] is not None  # braked to rest, drive disabled
+    assert_same_log(py, c)
+    k = int(round(c.fault["at_rest_s"] / small.schedule.dt))
+    assert not c.u[k:].any()  # stopped: u = 0
+
+
+@pytest.fixture(scope="module")
+def tour(tmp_path_factory, solve_cache):
+    """The headline flight (`rdip run`: rig profile, seed 1, default solver settings)."""
+    from rdip.cli.common import solve_inputs
+    from rdip.cli.main import build_parser
+    from rdip.experiment.tour import run_tour
+    from rdip.rig.plant import get_profile
+
+    root = tmp_path_factory.mktemp("fastloop-tour")
+    args = build_parser().parse_args(
+        ["run", "--out", str(root / "run"), "--cache", str(solve_cache)]
+    )
+    inp = solve_inputs(args)
+    return run_tour(
+        inp.params, inp.catalogue, get_profile("rig"), args.seed, inp.settings, inp.cache,
+        inp.workers, continuous_gains=False, progress=lambda m: None,
+    )  # fmt: skip
+
+
+@pytest.mark.slow
+def test_the_65_s_tour_compiled_gives_the_python_log(tour):
+    assert len(tour.metrics) == 12 and tour.schedule.n_steps == 65000
+    py, c = fly_both(tour)
+    np.testing.assert_array_equal(py.x_true, tour.log.x_true)
+    print(f"\n65 s tour: max |compiled - Python| = {assert_same_log(py, c):.3g}")
