@@ -148,9 +148,12 @@ def run_tour(
     continuous_gains: bool = True,
     progress=print,
     plant_kind: str = "builtin",
+    loop: str = "auto",
 ) -> RunResult:
     """Everything of one run, in memory. `plant_kind`: 'builtin' (the package's model) or
-    'mujoco' (MuJoCo integrates the rig, rdip.rig.mujoco)."""
+    'mujoco' (MuJoCo integrates the rig, rdip.rig.mujoco). `loop`: 'python' (the reference,
+    rdip.experiment.loop), 'compiled' (rdip.experiment.fastloop: the same log, one native call;
+    built-in plant only) or 'auto' (compiled where it can be, else python)."""
     d = design_tour(
         params,
         catalogue,
@@ -165,19 +168,27 @@ def run_tour(
     schedule, timings = d.schedule, dict(d.timings)
     rng = np.random.default_rng(seed)
     plant_params = perturbed_params(params, profile.mismatch, rng)
-    plant = make_plant(plant_kind, plant_params, profile, catalogue.transitions[0].x0, rng)
     controller = TransitionController(schedule, delay_steps=profile.delay_steps)
+    loop = choose_loop(loop, plant_kind)
+    x0 = catalogue.transitions[0].x0
     t3 = time.perf_counter()
+    if loop == "compiled":
+        from rdip.experiment.fastloop import run_experiment_compiled
 
-    def tick(k, n):
-        if k % 5000 == 0:
-            progress(
-                f"  t = {k * schedule.dt:4.0f} s of {n * schedule.dt:.0f} s ({controller.mode}: "
-                f"{controller.phase_label})"
-            )
+        log = run_experiment_compiled(schedule, plant_params, profile, x0, rng, controller)
+    else:
+        plant = make_plant(plant_kind, plant_params, profile, x0, rng)
 
-    log = run_experiment(schedule, plant, controller, profile, tick)
+        def tick(k, n):
+            if k % 5000 == 0:
+                progress(
+                    f"  t = {k * schedule.dt:4.0f} s of {n * schedule.dt:.0f} s "
+                    f"({controller.mode}: {controller.phase_label})"
+                )
+
+        log = run_experiment(schedule, plant, controller, profile, tick)
     timings["experiment_s"] = time.perf_counter() - t3
+    timings["loop"] = loop
     timings["real_time_factor"] = schedule.duration / timings["experiment_s"]
     metrics = transition_metrics(log, schedule)
     return RunResult(
@@ -195,6 +206,29 @@ def run_tour(
         showcase=catalogue.showcase().number,
         plant_kind=plant_kind,
     )
+
+
+LOOPS = ("auto", "compiled", "python")
+
+
+def choose_loop(loop: str, plant_kind: str) -> str:
+    """'compiled' or 'python' for `loop` in LOOPS: 'auto' is compiled for the built-in plant
+    when a C compiler is there (and RDIP_NO_COMPILE is unset), else python."""
+    import os
+
+    from rdip.core.cbuild import compiler
+    from rdip.core.errors import choose
+
+    choose(dict.fromkeys(LOOPS), loop, "loop")
+    can = (
+        plant_kind == "builtin" and compiler() is not None and not os.environ.get("RDIP_NO_COMPILE")
+    )
+    if loop == "compiled" and not can:
+        why = "the built-in plant" if plant_kind != "builtin" else "a C compiler"
+        raise RdipError(f"--loop compiled needs {why}; use --loop python")
+    if loop == "auto":
+        return "compiled" if can else "python"
+    return loop
 
 
 def gain_report(res: RunResult) -> list[dict]:
@@ -316,9 +350,10 @@ def summary_text(res: RunResult) -> str:
         table + "\n\nTVLQR gains (discrete = what the controller runs; continuous = DRE)\n" + gains
     )
     t = res.timings
+    loop = f", {t['loop']} loop" if "loop" in t else ""
     tail = (
-        f"experiment: {t['experiment_s']:.1f} s for {res.tour_duration_s:g} s simulated "
-        f"({t['real_time_factor']:.1f}x real time); gain design {t['gain_design_s']:.2f} s"
+        f"experiment: {t['experiment_s']:.2f} s for {res.tour_duration_s:g} s simulated "
+        f"({t['real_time_factor']:.1f}x real time{loop}); gain design {t['gain_design_s']:.2f} s"
     )
     return f"{head}\n{table}\n{tail}"
 
