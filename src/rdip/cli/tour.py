@@ -54,6 +54,7 @@ def cmd_run(args) -> int:
         continuous_gains=not args.no_continuous_gains,
         progress=say,
         plant_kind=args.plant,
+        loop=args.loop,
     )
     write_run(out, res, args.force, inp.cache)
     print(summary_text(res))
@@ -95,7 +96,7 @@ def cmd_montecarlo(args) -> int:
     levels = sorted(set(args.perturb))
     say(
         f"Monte Carlo: {args.trials} tours x {len(levels)} level(s) (+-{levels} %), rig "
-        f"sensors and delay, seed {args.seed}, {workers} worker(s)"
+        f"sensors and delay, seed {args.seed}, {args.scheduler.describe(workers)}"
     )
     results = run_montecarlo(
         schedule,
@@ -108,6 +109,8 @@ def cmd_montecarlo(args) -> int:
         workers,
         progress=say,
         plant=args.plant,
+        loop=args.loop,
+        scheduler=args.scheduler,
     )
     study = summarise(results, levels, [t.number for t in cat], args.seed)
     table = montecarlo_table(study)
@@ -125,7 +128,20 @@ def _inputs(args) -> tuple:
     return (args.params, args.catalogue)
 
 
+def _add_loop(p) -> None:
+    from rdip.experiment.fastloop import LOOPS
+
+    p.add_argument(
+        "--loop",
+        default="auto",
+        choices=LOOPS,
+        help="the 1 kHz loop: compiled (one native call, built-in plant, needs a C compiler) "
+        "or python (the reference; the same log); auto: compiled where it can be",
+    )
+
+
 def register(sub) -> None:
+    from rdip.experiment.executors import scheduler_arg
     from rdip.rig.plant import PROFILES
 
     profiles = tuple(PROFILES)
@@ -157,6 +173,7 @@ def register(sub) -> None:
     )
     add_solver_options(p, hidden=True)
     add_plant(p)
+    _add_loop(p)
 
     p = command(sub, "montecarlo", cmd_montecarlo)
     add_params(p)
@@ -172,6 +189,16 @@ def register(sub) -> None:
     )
     p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument(
+        "--scheduler",
+        type=scheduler_arg,
+        default=scheduler_arg("local"),
+        metavar="{local,serial,local-dask,ADDRESS}",
+        help="where the tours run: local process pool of --workers (default), serial in this "
+        "process, local-dask (a Dask cluster of --workers processes for this run), or a running "
+        "Dask scheduler: tcp://HOST:PORT or its scheduler file (needs rdip[dask]; "
+        "docs/scaling.md). The same seeds give the same results on each",
+    )
+    p.add_argument(
         "--out",
         metavar="DIR",
         help="study folder (new, empty or an unchanged earlier study, else --force), or an "
@@ -180,3 +207,4 @@ def register(sub) -> None:
     add_force(p)
     add_solver_options(p, hidden=True)
     add_plant(p)
+    _add_loop(p)

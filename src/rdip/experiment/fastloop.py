@@ -36,7 +36,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from rdip.core.cbuild import build_library
+from rdip.core.cbuild import build_library, compiler
+from rdip.core.errors import RdipError, choose
 from rdip.core.hardware import ENCODER_RESOLUTION, SAMPLE_PERIOD
 from rdip.core.model import NX
 from rdip.core.params import Params
@@ -101,6 +102,24 @@ class _Loop(ctypes.Structure):  # rdip_loop.c's rdip_loop_t
         ("dgemv", _P),
         *((n, _P) for n in ("y", "x_true", "x_est", "x_ref", "u", "u_actual", "mode")),
     ]
+
+
+LOOPS = ("auto", "compiled", "python")
+
+
+def choose_loop(loop: str, plant_kind: str) -> str:
+    """'compiled' or 'python' for `loop` in LOOPS: 'auto' is compiled for the built-in plant
+    when a C compiler is there (and RDIP_NO_COMPILE is unset), else python."""
+    choose(dict.fromkeys(LOOPS), loop, "loop")
+    can = (
+        plant_kind == "builtin" and compiler() is not None and not os.environ.get("RDIP_NO_COMPILE")
+    )
+    if loop == "compiled" and not can:
+        why = "the built-in plant" if plant_kind != "builtin" else "a C compiler"
+        raise RdipError(f"--loop compiled needs {why}; use --loop python")
+    if loop == "auto":
+        return "compiled" if can else "python"
+    return loop
 
 
 def tables_header() -> str:

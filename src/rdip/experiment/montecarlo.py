@@ -2,19 +2,20 @@
 uniformly within +-P % of nominal, the controller designed once for the nominal model.
 
 Trial i at level P draws from numpy.random.default_rng([seed, round(P * 1000), i]): the result
-of any trial is reproducible on its own, whatever the number of workers.
+of any trial is reproducible on its own, whatever the number of workers or the executor
+(rdip.experiment.executors: a local process pool, serial, or Dask; docs/scaling.md).
 """
 
 from __future__ import annotations
 
 import os
-import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from rdip.core.params import Params
+from rdip.experiment.executors import Scheduler, parse_scheduler, run_jobs
+from rdip.experiment.fastloop import choose_loop, run_experiment_compiled
 from rdip.experiment.loop import run_experiment, transition_metrics
 from rdip.feedback.controller import TransitionController
 from rdip.feedback.schedule import Schedule
@@ -33,20 +34,33 @@ class TrialResult:
     max_error: np.ndarray  # (n_transitions,) last-second error [rad]
 
 
-def _init(schedule, params, profile, x0, seed, plant="builtin"):
-    _STATE.update(schedule=schedule, params=params, profile=profile, x0=x0, seed=seed, plant=plant)
+@dataclass(frozen=True)
+class TrialInputs:
+    """What every trial reads, sent once to each worker (the schedule's 1 kHz tables: ~20 MB
+    for the paper's 65 s tour). x0: (7,) start state."""
+
+    schedule: Schedule
+    params: Params
+    profile: PlantProfile
+    x0: np.ndarray
+    seed: int
+    plant: str = "builtin"
+    loop: str = "auto"  # rdip.experiment.tour.choose_loop: the same figures either way
 
 
-def _trial(job) -> TrialResult:
+def _trial(s: TrialInputs, job: tuple[float, int]) -> TrialResult:
+    """Trial `job` = (level [%], index): its figures depend on `s` and `job` alone."""
     level, i = job
-    s = _STATE
-    rng = np.random.default_rng([s["seed"], int(round(level * 1000)), i])
-    plant_params = perturbed_params(s["params"], level / 100.0, rng)
-    profile = replace(s["profile"], mismatch=level / 100.0)
-    plant = make_plant(s["plant"], plant_params, profile, s["x0"], rng)
-    ctl = TransitionController(s["schedule"], delay_steps=profile.delay_steps)
-    log = run_experiment(s["schedule"], plant, ctl, profile)
-    m = transition_metrics(log, s["schedule"])
+    rng = np.random.default_rng([s.seed, int(round(level * 1000)), i])
+    plant_params = perturbed_params(s.params, level / 100.0, rng)
+    profile = replace(s.profile, mismatch=level / 100.0)
+    ctl = TransitionController(s.schedule, delay_steps=profile.delay_steps)
+    if choose_loop(s.loop, s.plant) == "compiled":  # decided where the trial runs
+        log = run_experiment_compiled(s.schedule, plant_params, profile, s.x0, rng, ctl)
+    else:
+        plant = make_plant(s.plant, plant_params, profile, s.x0, rng)
+        log = run_experiment(s.schedule, plant, ctl, profile)
+    m = transition_metrics(log, s.schedule)
     return TrialResult(
         level,
         i,
@@ -67,40 +81,24 @@ def run_montecarlo(
     workers: int,
     progress=print,
     plant: str = "builtin",
+    scheduler: str | Scheduler = "local",
+    loop: str = "auto",
 ) -> list[TrialResult]:
-    """All trials of all levels; results sorted by (level, trial)."""
+    """All trials of all levels; results sorted by (level, trial). `scheduler`: where they run
+    (rdip.experiment.executors: local, serial, local-dask or a Dask scheduler's address), the
+    same results on each. `loop`: 'auto', 'compiled' or 'python' (rdip.experiment.tour)."""
+    if isinstance(scheduler, str):
+        scheduler = parse_scheduler(scheduler)
     jobs = [(p, i) for p in levels for i in range(trials)]
-    results = []
-    t0 = time.perf_counter()
-    step = max(1, len(jobs) // 20)
-    if workers <= 1:
-        _init(schedule, params, profile, x0, seed, plant)
-        it = map(_trial, jobs)
-        for n, r in enumerate(it, 1):
-            results.append(r)
-            if n % step == 0 or n == len(jobs):
-                progress(_progress_line(n, len(jobs), t0))
-    else:
-        import multiprocessing as mp
+    choose_loop(loop, plant)  # a bad choice fails here, not on every worker
+    inputs = TrialInputs(schedule, params, profile, x0, seed, plant, loop)
 
-        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        with ProcessPoolExecutor(
-            workers,
-            mp_context=ctx,
-            initializer=_init,
-            initargs=(schedule, params, profile, x0, seed, plant),
-        ) as pool:
-            for n, r in enumerate(pool.map(_trial, jobs, chunksize=4), 1):
-                results.append(r)
-                if n % step == 0 or n == len(jobs):
-                    progress(_progress_line(n, len(jobs), t0))
+    def describe(job) -> str:
+        return f"trial {job[1]} at +-{job[0]:g} % (seed {seed})"
+
+    # _trial looked up here, not bound at import: the tests replace it with one that fails
+    results = run_jobs(_trial, inputs, jobs, scheduler, workers, describe, progress)
     return sorted(results, key=lambda r: (r.level, r.trial))
-
-
-def _progress_line(n: int, total: int, t0: float) -> str:
-    el = time.perf_counter() - t0
-    eta = el / n * (total - n)
-    return f"  {n}/{total} tours ({100 * n / total:.0f} %), {el:.0f} s elapsed, ~{eta:.0f} s left"
 
 
 def success_rates(results: list[TrialResult], levels: list[float]) -> np.ndarray:

@@ -16,6 +16,7 @@ from rdip import __version__
 from rdip.core.equilibria import equilibria
 from rdip.core.errors import RdipError
 from rdip.core.params import Params
+from rdip.experiment.fastloop import choose_loop
 from rdip.experiment.loop import (
     SUCCESS_TOL,
     ExperimentLog,
@@ -206,29 +207,6 @@ def run_tour(
         showcase=catalogue.showcase().number,
         plant_kind=plant_kind,
     )
-
-
-LOOPS = ("auto", "compiled", "python")
-
-
-def choose_loop(loop: str, plant_kind: str) -> str:
-    """'compiled' or 'python' for `loop` in LOOPS: 'auto' is compiled for the built-in plant
-    when a C compiler is there (and RDIP_NO_COMPILE is unset), else python."""
-    import os
-
-    from rdip.core.cbuild import compiler
-    from rdip.core.errors import choose
-
-    choose(dict.fromkeys(LOOPS), loop, "loop")
-    can = (
-        plant_kind == "builtin" and compiler() is not None and not os.environ.get("RDIP_NO_COMPILE")
-    )
-    if loop == "compiled" and not can:
-        why = "the built-in plant" if plant_kind != "builtin" else "a C compiler"
-        raise RdipError(f"--loop compiled needs {why}; use --loop python")
-    if loop == "auto":
-        return "compiled" if can else "python"
-    return loop
 
 
 def gain_report(res: RunResult) -> list[dict]:
