@@ -22,6 +22,7 @@ from rdip.experiment.tour import (
     design_tour,
     summary_dict,
     summary_text,
+    write_run,
 )
 from rdip.feedback.controller import TransitionController
 from rdip.feedforward.catalogue import Catalogue
@@ -197,9 +198,7 @@ def write_hil(out: Path, run: HilRun, force: bool = False, cache_dir: Path | Non
 
     from rdip.core.fileio import atomic_write_text
     from rdip.experiment import runfolder as rf
-    from rdip.experiment.runfolder_write import write_run_folder
     from rdip.link.timing import figure_latency
-    from rdip.viz.experiment import figure_experiment, figure_gains
     from rdip.viz.feedforward import save_figure
 
     res = run.result
@@ -214,15 +213,13 @@ def write_hil(out: Path, run: HilRun, force: bool = False, cache_dir: Path | Non
         fig = figure_latency(run.flight.stats, period, f"link {run.address}")
         save_figure(fig, stage / rf.FIGURE_LINK)
 
-    number = res.showcase if res.showcase in res.designs else next(iter(res.designs))
-    write_run_folder(
+    write_run(
         out,
         res,
-        hil_summary(run),
-        hil_summary_text(run),
-        tour_figure=figure_experiment(res.log, res.schedule, title),
-        gains_figure=figure_gains(res.designs[number], number),
-        force=force,
-        cache_dir=cache_dir,
+        force,
+        cache_dir,
+        summary=hil_summary(run),
+        text=hil_summary_text(run),
+        title=title,
         extra=extra,
     )

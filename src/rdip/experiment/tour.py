@@ -337,25 +337,37 @@ def summary_text(res: RunResult) -> str:
 
 
 def write_run(
-    out: Path, res: RunResult, force: bool = False, cache_dir: Path | None = None
+    out: Path,
+    res: RunResult,
+    force: bool = False,
+    cache_dir: Path | None = None,
+    summary: dict | None = None,
+    text: str | None = None,
+    title: str | None = None,
+    extra=None,
 ) -> None:
     """Write the whole run folder atomically (complete or absent); layout:
-    rdip.experiment.runfolder; what it may replace: rdip.core.outputs."""
+    rdip.experiment.runfolder; what it may replace: rdip.core.outputs. `summary`, `text`,
+    `title` (of Figure 11) default to this module's; `extra(stage)` writes further files (a
+    run over a link: rdip.experiment.hil_run)."""
     from rdip.experiment.runfolder_write import write_run_folder
     from rdip.viz.experiment import figure_experiment, figure_gains
 
-    title = (
-        f"{res.tour_duration_s:g} s tour on the simulated rig ({res.plant_kind}), profile "
-        f"'{res.profile.name}' (seed {res.seed}): {res.n_succeeded}/{len(res.metrics)} succeeded"
-    )
+    if title is None:
+        title = (
+            f"{res.tour_duration_s:g} s tour on the simulated rig ({res.plant_kind}), profile "
+            f"'{res.profile.name}' (seed {res.seed}): {res.n_succeeded}/{len(res.metrics)} "
+            "succeeded"
+        )
     number = res.showcase if res.showcase in res.designs else next(iter(res.designs))
     write_run_folder(
         out,
         res,
-        summary_dict(res),
-        summary_text(res),
+        summary_dict(res) if summary is None else summary,
+        summary_text(res) if text is None else text,
         tour_figure=figure_experiment(res.log, res.schedule, title),
         gains_figure=figure_gains(res.designs[number], number),
         force=force,
         cache_dir=cache_dir,
+        extra=extra,
     )
