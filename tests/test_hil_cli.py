@@ -6,35 +6,18 @@ with one line and exit code 2, nothing written."""
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
 
 from rdip.experiment import runfolder as rf
 from rdip.experiment.runfolder_record import open_run
+from test_virtual_rig_cli import _rdip, _wait_for
 
 
-def _rdip(*args, **kw):
-    exe = Path(sys.executable).with_name("rdip")
-    return subprocess.Popen(
-        [str(exe), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw
-    )
-
-
-def _address(link: Path, proc, timeout: float = 60.0) -> str:
+def _address(link: Path, proc) -> str:
     """What `while [ ! -s F ]; do sleep 0.1; done; cat F` gives."""
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if link.exists() and link.read_text().strip():
-            return link.read_text().strip()
-        if proc.poll() is not None:
-            break
-        time.sleep(0.05)
-    proc.kill()
-    raise AssertionError(f"the virtual rig wrote no link file: {proc.communicate()}")
+    return _wait_for(link, proc, timeout=60.0)
 
 
 @pytest.mark.slow

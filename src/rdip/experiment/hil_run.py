@@ -20,6 +20,7 @@ from rdip.experiment.tour import (
     RunResult,
     TourDesign,
     design_tour,
+    flight_progress,
     summary_dict,
     summary_text,
     write_run,
@@ -125,14 +126,7 @@ def run_hil(
             f" rig, {'lockstep' if rig.lockstep else 'real time'}, CPR {tuple(rig.cpr)}, "
             f"watchdog {rig.watchdog_ms} ms"
         )
-
-        def tick(k, n):
-            if k % 5000 == 0:
-                progress(
-                    f"  t = {k * schedule.dt:4.0f} s of {n * schedule.dt:.0f} s "
-                    f"({controller.mode}: {controller.phase_label})"
-                )
-
+        tick = flight_progress(progress, schedule, controller)
         t0 = time.perf_counter()
         with realtime(enabled=not rig.lockstep) as conditions:
             flight = fly(link, schedule, controller, timeouts, tick, lockstep=rig.lockstep)

@@ -138,6 +138,19 @@ def design_tour(
     return TourDesign(params, catalogue, items, holds, designs, schedule, timings)
 
 
+def flight_progress(progress, schedule: Schedule, controller: TransitionController):
+    """A loop's `progress(k, n)`: a line every 5 simulated seconds with the controller's mode."""
+
+    def tick(k, n):
+        if k % 5000 == 0:
+            progress(
+                f"  t = {k * schedule.dt:4.0f} s of {n * schedule.dt:.0f} s "
+                f"({controller.mode}: {controller.phase_label})"
+            )
+
+    return tick
+
+
 def run_tour(
     params: Params,
     catalogue: Catalogue,
@@ -179,14 +192,7 @@ def run_tour(
         log = run_experiment_compiled(schedule, plant_params, profile, x0, rng, controller)
     else:
         plant = make_plant(plant_kind, plant_params, profile, x0, rng)
-
-        def tick(k, n):
-            if k % 5000 == 0:
-                progress(
-                    f"  t = {k * schedule.dt:4.0f} s of {n * schedule.dt:.0f} s "
-                    f"({controller.mode}: {controller.phase_label})"
-                )
-
+        tick = flight_progress(progress, schedule, controller)
         log = run_experiment(schedule, plant, controller, profile, tick)
     timings["experiment_s"] = time.perf_counter() - t3
     timings["loop"] = loop

@@ -206,8 +206,8 @@ def fly(
             break
         if progress is not None and k % every == 0:
             progress(k, n)
-    if stop is not None and rows:
-        mode[rows - 1] = mode_index["stopped"] if at_rest_k is not None else mode[rows - 1]
+    if stop is not None and rows and at_rest_k is not None:
+        mode[rows - 1] = mode_index["stopped"]
     log = _log(schedule, rows, y_log, xe, xr, u_log, ua_log, mode, trn, controller, stop, at_rest_k)
     return Flight(log, stats, stop, status[:rows].copy())
 
