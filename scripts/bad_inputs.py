@@ -76,6 +76,23 @@ GOOD = recording()
 IDENTIFY = ("--pendulum", "1", "--mass", "0.187", "--com", "0.072", "--out", "rig.toml")
 
 CASES: tuple[Case, ...] = (
+    # ---- design files (rdip.design) ----
+    Case("design: unknown name", ("run", "--design", "fastest", "--out", "o")),
+    Case(
+        "design: a margin of 90 %",
+        ("run", "--design", "d.toml", "--out", "o"),
+        {"d.toml": 'format = "rdip-design"\nversion = 1\n[feedforward]\nu_margin = 0.9\n'},
+    ),
+    Case(
+        "design: an unknown key",
+        ("montecarlo", "--design", "d.toml", "--trials", "1"),
+        {"d.toml": 'format = "rdip-design"\nversion = 1\n[tracking]\nqq = [1]\n'},
+    ),
+    Case(
+        "design: not a design file",
+        ("tune", "--design", "d.toml", "--out", "t.toml"),
+        {"d.toml": "M1 = 0.1\n"},
+    ),
     # ---- parameter files: physically plausible ranges (rdip.core.params) ----
     Case(
         "pendulum 1e300 m long",

@@ -442,7 +442,8 @@ def test_different_seed_gives_a_different_plant(short_swing_up):
     assert pa != pb
     da, db, nominal = pa.as_dict(), pb.as_dict(), PARAMS.as_dict()
     changed = [n for n in nominal if da[n] != db[n]]
-    assert len(changed) >= len(nominal) - 1  # everything but g is redrawn
+    drawn = [n for n, v in nominal.items() if n != "g" and v != 0]  # a zero friction stays 0
+    assert set(changed) == set(drawn)
     assert da["g"] == db["g"] == nominal["g"]
     for n in changed:  # within the profile's +-3 %
         assert abs(da[n] / nominal[n] - 1) <= prof.mismatch + 1e-12

@@ -143,3 +143,74 @@ def test_jacobi_integral_conserved_with_turning_arm(frictionless):
     assert e_var > 1e4 * j_drift
     assert j_bad > 1e-3
     assert j_bad > 1e3 * j_drift
+
+
+def _rhs_with_coulomb_dissipation(params: rdip.Params):
+    """State augmented with D(t) = int_0^t P dt, P = c1 ad^2 + fc1 ad tanh(ad / w_eps) +
+    c2 bd^2 + fc2 bd tanh(bd / w_eps): the power the joint friction takes (written out here,
+    independently of rdip.core.model, from the friction law of docs/model.md#joint-friction)."""
+    from rdip.core.model import COULOMB_RATE as W
+
+    p = params
+
+    def power(ad, bd):
+        return (
+            p.c1 * ad**2
+            + p.fc1 * ad * np.tanh(ad / W)
+            + p.c2 * bd**2
+            + p.fc2 * bd * np.tanh(bd / W)
+        )
+
+    def rhs(t, z):
+        x = z[:7]
+        return np.append(rdip.dynamics(x, 0.0, params), power(x[4], x[5]))
+
+    return rhs, power
+
+
+@pytest.mark.parametrize("viscous", [False, True], ids=["coulomb-only", "coulomb-and-viscous"])
+def test_coulomb_friction_dissipates_at_its_power(viscous):
+    """Coulomb friction fc1 = 2e-4, fc2 = 1e-4 N m (20 times the rig profile's) with the
+    viscous c1, c2 off (or on), arm at rest, u = 0, large swing: at every point of the 1 ms
+    grid dE/dt along the model's flow (a central difference of E over +-1 us of xdot) equals
+    -P(x) to 2e-5 of its peak, E never increases, and E(t) + D(t) stays E(0) to 1e-8 of h5 + h7;
+    the friction takes a visible share of the energy."""
+    base = rdip.Params()
+    p = base.replace(fc1=2e-4, fc2=1e-4, **({} if viscous else {"c1": 0.0, "c2": 0.0}))
+    scale = _scale(p)
+    rhs, power = _rhs_with_coulomb_dissipation(p)
+    sol = _simulate(rhs, np.append(X0_SWING, 0.0))
+    E = rdip.energy(sol.y[:7].T, p)
+    D = sol.y[7]
+    P = power(sol.y[4], sol.y[5])
+    X = sol.y[:7].T
+    xdot = rdip.dynamics(X, 0.0, p)
+    # The swing spins pendulum 2 at up to 50 rad/s: kinetic energies of J against a friction
+    # power of 1e-2 W, so the quotient's truncation (h^2) and rounding (eps E / h) are ~6e-6 of P.
+    h = 1e-6  # s
+    dE = (rdip.energy(X + h * xdot, p) - rdip.energy(X - h * xdot, p)) / (2 * h)
+    rate_err = np.max(np.abs(dE + P)) / P.max()
+    balance = np.max(np.abs(E + D - E[0])) / scale
+    loss = (E[0] - E[-1]) / scale
+    print(
+        f"Coulomb (viscous {'on' if viscous else 'off'}): dE/dt vs -P {rate_err:.2e} of peak P "
+        f"({P.max():.3e} W), balance {balance:.2e}, loss {loss:.3e} of h5 + h7"
+    )
+    assert np.all(P >= 0)
+    assert rate_err < 2e-5
+    assert balance < 1e-8
+    assert np.diff(E).max() / scale <= 1e-12
+    assert loss > 1e-2
+
+
+def test_energy_conserved_with_zero_coulomb_and_viscous_friction():
+    """fc = c = 0 explicitly (the Coulomb fields set, to 0): the same conservation as without
+    them, and the same trajectory bit for bit as the default field values."""
+    p = rdip.Params().replace(c1=0.0, c2=0.0, fc1=0.0, fc2=0.0)
+    sol = _simulate(_rhs(p), X0_SWING)
+    E = rdip.energy(sol.y.T, p)
+    assert np.max(np.abs(E - E[0])) / _scale(p) < 1e-8
+    np.testing.assert_array_equal(
+        rdip.dynamics(sol.y.T, 0.0, p),
+        rdip.dynamics(sol.y.T, 0.0, rdip.Params().replace(c1=0.0, c2=0.0)),
+    )

@@ -144,8 +144,11 @@ def test_non_equilibria_are_not_fixed_points():
 
 def test_perturbed_params_differ():
     p = perturbed_params(np.random.default_rng(0))
-    rel = np.abs(p.vector() / Params().vector() - 1)
+    base = Params().vector()
+    drawn = base != 0  # the Coulomb frictions of the paper's rig are 0: scaled, they stay 0
+    rel = np.abs(p.vector()[drawn] / base[drawn] - 1)
     assert np.all(rel > 0) and np.all(rel <= 0.2)
+    assert np.all(p.vector()[~drawn] == 0)
 
 
 # ---- linearisation --------------------------------------------------------------------------

@@ -21,7 +21,7 @@ from rdip.experiment.fastloop import run_experiment_compiled
 from rdip.experiment.loop import run_experiment
 from rdip.feedback.controller import TransitionController
 from rdip.rig.kinds import make_plant
-from rdip.rig.plant import perturbed_params
+from rdip.rig.plant import Push, perturbed_params
 from test_export_runfolder import two_transition_result
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc or $CC)")
@@ -91,6 +91,48 @@ def test_the_compiled_loop_gives_the_python_log(small, blas):
 def test_other_profiles(small, change):
     profile = dataclasses.replace(small.profile, **change)
     assert_same_log(*fly_both(small, profile))
+
+
+# Every imperfection of PlantProfile at once, and each of the loop's own alone: Coulomb friction
+# beyond the plant's Params, encoder zero offsets (drawn from the same Generator before the noise),
+# a drive gain, a delay the controller does not know (the ring buffer), pushes (one at sample 0,
+# one at a time that is no whole sample, two on one sample in the order given).
+PUSHES = (
+    Push(0.0, 2, 0.3),
+    Push(3.0004, 1, -0.6),
+    Push(6.2, 2, 0.8),
+    Push(6.2, 1, 0.25),
+    Push(9.5, 1, 0.4),
+)
+IMPERFECT = {
+    "every-field": {
+        "coulomb": (3e-5, 1.5e-5),
+        "encoder_offset": 2e-3,
+        "actuator_gain": 1.04,
+        "extra_delay_steps": 3,
+        "pushes": PUSHES,
+        "noise_std": 1e-4,
+    },
+    "extra-delay-only": {"extra_delay_steps": 12},
+    "extra-delay-no-computation-delay": {"delay_steps": 0, "extra_delay_steps": 2},
+    "pushes-only": {"pushes": PUSHES},
+    "gain-and-friction": {"actuator_gain": 0.9, "coulomb": (1e-3, 5e-4)},
+}
+
+
+@pytest.mark.parametrize("name", list(IMPERFECT))
+def test_the_plant_imperfections_give_the_python_log(small, name):
+    profile = dataclasses.replace(small.profile, **IMPERFECT[name])
+    py, c = fly_both(small, profile)
+    worst = assert_same_log(py, c)
+    print(
+        f"\n{name}: max |compiled - Python| = {worst:.3g}; fault: {py.fault and py.fault['reason']}"
+    )
+    if profile.pushes:  # the pushes did happen: the true rates jump at their samples
+        k = PUSHES[1].step
+        assert k == 3001
+        jump = py.x_true[k, 4] - py.x_true[k - 1, 4]
+        assert abs(jump - PUSHES[1].dv) < 0.05, jump
 
 
 @pytest.mark.parametrize(

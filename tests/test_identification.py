@@ -276,16 +276,21 @@ def test_cli_identify_writes_a_usable_parameter_file(chirp_files, capsys):
     params = Params.from_toml(out)
     assert params.Ixx1 == pytest.approx(TRUE.Ixx1, rel=0.01)
     assert params.c1 == pytest.approx(TRUE.c1, rel=0.05)
-    assert params.replace(Ixx1=PRIOR.Ixx1, c1=PRIOR.c1) == PRIOR
+    assert params.replace(Ixx1=PRIOR.Ixx1, c1=PRIOR.c1, fc1=PRIOR.fc1) == PRIOR
     prov = tomllib.loads(out.read_text())["provenance"]
-    assert prov["estimated"][:2] == ["Ixx1", "c1"] and prov["fixed"] == ["M1", "l1"]
+    # The arm chirp swings the pendulum up and lets it decay: the amplitude changes enough to
+    # tell Coulomb from viscous friction apart (rdip.identify.coulomb), so fc1 is estimated by
+    # default, and the rig has none: within 4 standard errors of 0 (measured 2.7: quantisation
+    # is no white noise), a few % of the rig profile's 1e-5 N m.
+    assert prov["estimated"][:3] == ["Ixx1", "c1", "fc1"] and prov["fixed"] == ["M1", "l1"]
+    assert abs(params.fc1) < 4 * prov["std_error_fc1"] and params.fc1 < 5e-7
     assert prov["estimate_Ixx1"] == params.Ixx1
     # The recorded standard error is the quantisation-limited one (measured 1.3e-6 relative)
     # and covers the actual error (measured 2.1 standard errors).
     assert 0 < prov["std_error_Ixx1"] < 1e-4 * params.Ixx1
     assert abs(params.Ixx1 - TRUE.Ixx1) < 4 * prov["std_error_Ixx1"]
     corr = np.array(prov["correlation"])
-    assert corr.shape == (4, 4) and np.allclose(np.diag(corr), 1.0)
+    assert corr.shape == (5, 5) and np.allclose(np.diag(corr), 1.0)
     assert 0 < prov["fit_rms_alpha_rad"] < Q_ALPHA and prov["identifiable"] is True
     assert (chirp_files / "fit.png").read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(RdipError, match="exists"):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rdip.core.integrate import simulate_linear_input
-from rdip.core.model import pendulum_terms
+from rdip.core.model import COULOMB_RATE, NP, pendulum_terms
 from rdip.core.params import Params
 from rdip.identify.reduced import (
     DOUBLE,
@@ -27,9 +27,11 @@ IDX = {n: i for i, n in enumerate(Params.names())}
 
 def _raw_vector_without_pendulum2(rng: np.random.Generator) -> np.ndarray:
     """A random physical-looking parameter vector with M2 = 0 and pendulum 2's inertias and
-    friction 0 (not a valid Params: it bypasses validation on purpose)."""
+    friction 0, pendulum 1 with Coulomb friction (not a valid Params: it bypasses validation on
+    purpose)."""
     p = Params().vector() * rng.uniform(0.7, 1.3, len(Params.names()))
     p[IDX["g"]] = 9.81
+    p[IDX["fc1"]] = rng.uniform(1e-6, 1e-3)
     for n in PENDULUM2_FIELDS:
         p[IDX[n]] = 0.0
     return p
@@ -41,9 +43,9 @@ def test_massless_pendulum2_decouples_alpha_equation_from_beta():
     model's equation."""
     rng = np.random.default_rng(11)
     fn = ca.Function(
-        "pt", [x := ca.SX.sym("x", 7), p := ca.SX.sym("p", 19)], [*pendulum_terms(x, p)]
+        "pt", [x := ca.SX.sym("x", 7), p := ca.SX.sym("p", NP)], [*pendulum_terms(x, p)]
     )
-    xs, ps = ca.SX.sym("xs", 4), ca.SX.sym("ps", 19)
+    xs, ps = ca.SX.sym("xs", 4), ca.SX.sym("ps", NP)
     single = ca.Function("st", [xs, ps], [*single_pendulum_terms(xs, ps)])
     for _ in range(5):
         p = _raw_vector_without_pendulum2(rng)
@@ -57,30 +59,32 @@ def test_massless_pendulum2_decouples_alpha_equation_from_beta():
 
 
 def test_single_model_is_the_papers_eq3_plus_the_rotary_terms():
-    """alpha_ddot = z1 sin a - z2 ad - b cos(a) u + (k/2) thd^2 sin 2a with the paper's eq. 4
-    z1 = m g l / (Ixx + m l^2), z2 = c / (Ixx + m l^2), written here by hand from Table-1 symbols;
-    b = (m l r1 - Ixz1) / (Ixx + m l^2) and k = (m l^2 + Iyy - Izz) / (Ixx + m l^2) are the
-    rotary rig's input gain and centrifugal term (the cart form has b = z1/g, k = 0)."""
+    """alpha_ddot = z1 sin a - z2 ad - b cos(a) u + (k/2) thd^2 sin 2a - z3 tanh(ad / w_eps)
+    with the paper's eq. 4 z1 = m g l / (Ixx + m l^2), z2 = c / (Ixx + m l^2), written here by
+    hand from Table-1 symbols; b = (m l r1 - Ixz1) / (Ixx + m l^2) and k = (m l^2 + Iyy - Izz) /
+    (Ixx + m l^2) are the rotary rig's input gain and centrifugal term (the cart form has
+    b = z1/g, k = 0); z3 = fc / (Ixx + m l^2) the Coulomb friction's deceleration."""
     rng = np.random.default_rng(12)
-    xs, u, ps = ca.SX.sym("xs", 4), ca.SX.sym("u"), ca.SX.sym("p", 19)
+    xs, u, ps = ca.SX.sym("xs", 4), ca.SX.sym("u"), ca.SX.sym("p", NP)
     f = ca.Function("f", [xs, u, ps], [single_pendulum_dynamics(xs, u, ps)])
     for _ in range(5):
         p = _raw_vector_without_pendulum2(rng)
         m, l, ixx, c = p[IDX["M1"]], p[IDX["l1"]], p[IDX["Ixx1"]], p[IDX["c1"]]
         J = ixx + m * l**2
-        z1, z2 = m * 9.81 * l / J, c / J
+        z1, z2, z3 = m * 9.81 * l / J, c / J, p[IDX["fc1"]] / J
         b = (m * l * p[IDX["r1"]] - p[IDX["Ixz1"]]) / J
         k = (m * l**2 + p[IDX["Iyy1"]] - p[IDX["Izz1"]]) / J
         th, a, thd, ad, uu = rng.uniform(-3, 3, 5)
         out = np.asarray(f([th, a, thd, ad], uu, p)).ravel()
         expect = z1 * np.sin(a) - z2 * ad - b * np.cos(a) * uu + k / 2 * thd**2 * np.sin(2 * a)
+        expect -= z3 * np.tanh(ad / COULOMB_RATE)
         np.testing.assert_allclose(out, [thd, ad, uu, expect], rtol=1e-12, atol=1e-12)
         coef = single_pendulum_coefficients(p)
         np.testing.assert_allclose([coef[k_] for k_ in ("z1", "z2", "b", "k")], [z1, z2, b, k])
 
 
 def test_without_pendulum2_zeroes_exactly_the_pendulum2_fields():
-    p = Params().vector()
+    p = Params().replace(fc1=1e-5, fc2=5e-6).vector()
     q = without_pendulum2(p)
     changed = {n for n in Params.names() if q[IDX[n]] != p[IDX[n]]}
     assert changed == set(PENDULUM2_FIELDS)

@@ -123,3 +123,21 @@ def test_a_wrong_convention_is_caught(samples, mutation):
     qacc = _mujoco_qacc(model, x, u)
     rel = _rel_err(qacc[:, 1:3], dynamics(x, u, params)[:, 4:6])
     assert rel.max() > 1e-3
+
+
+def test_friction_loss_only_with_coulomb_friction():
+    """Without Coulomb friction the MJCF has no friction loss, no armature and MuJoCo's solver
+    defaults (the model of before); with it, frictionloss on the joints that have it, the stiff
+    friction time constant, the tight tolerance and the arm's armature."""
+    from rdip.rig.mujoco.mjcf import ARM_ARMATURE
+
+    plain = rig_mjcf(Params())
+    assert 'frictionloss="0"' in plain and plain.count("frictionloss") == 1  # the default only
+    assert 'armature="0" frictionloss' in plain and "tolerance" not in plain
+    text = rig_mjcf(Params().replace(fc1=1e-5), timestep=2.5e-4)
+    assert 'frictionloss="1e-05" solreffriction="0.0005 1"' in text
+    assert text.count("frictionloss=") == 2  # the default and alpha's: beta has none
+    assert f'armature="{ARM_ARMATURE!r}"' in text and 'tolerance="1e-15"' in text
+    model = compile_model(Params().replace(fc1=1e-5, fc2=5e-6))
+    np.testing.assert_array_equal(model.dof_frictionloss, [0.0, 1e-5, 5e-6])
+    assert model.dof_armature[0] == ARM_ARMATURE and model.opt.tolerance == 1e-15

@@ -1,5 +1,6 @@
 """The kinematic drive and the MuJoCo plant (issue 5, items 1 and 3)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,12 +11,19 @@ mujoco = pytest.importorskip("mujoco")
 from rdip.core.equilibria import equilibrium_by_name  # noqa: E402
 from rdip.core.errors import RdipError  # noqa: E402
 from rdip.core.hardware import ENCODER_RESOLUTION, SAMPLE_PERIOD  # noqa: E402
+from rdip.core.model import energy  # noqa: E402
 from rdip.core.params import Params  # noqa: E402
 from rdip.rig.kinds import PLANT_KINDS, make_plant  # noqa: E402
 from rdip.rig.mujoco.drive import arm_torque  # noqa: E402
 from rdip.rig.mujoco.mjcf import compile_model  # noqa: E402
 from rdip.rig.mujoco.plant import MujocoRig  # noqa: E402
-from rdip.rig.plant import PlantProfile, get_profile, perturbed_params  # noqa: E402
+from rdip.rig.plant import (  # noqa: E402
+    RIG_COULOMB,
+    PlantProfile,
+    Push,
+    get_profile,
+    perturbed_params,
+)
 from rdip.rig.simulated import SimulatedRig  # noqa: E402
 
 X0 = np.array([0.1, -np.pi + 0.3, 0.2, 0.5, -1.0, 2.0, 0.01])
@@ -72,15 +80,26 @@ def test_actuator_lag_and_saturation():
         assert abs(rig.u_actual - exact) < 1e-6 * 120.0
 
 
-@pytest.mark.parametrize("profile", ["ideal", "rig"])
+def _frictionless(name: str) -> PlantProfile:
+    """Profile `name` without its Coulomb friction (the built-in and MuJoCo laws differ)."""
+    return dataclasses.replace(get_profile(name), coulomb=(0.0, 0.0))
+
+
+@pytest.mark.parametrize("profile", ["ideal", "rig", "imperfect"])
 def test_open_loop_matches_the_builtin_plant(profile):
     """Same parameters, same command sequence, 2 s open loop through large swings: the two
-    independent integrations of the full nonlinear dynamics agree to ~1e-9."""
-    prof = get_profile(profile)
+    independent integrations of the full nonlinear dynamics agree to ~1e-9. 'imperfect': the
+    rig with a drive gain of 1.07 and three pushes (MuJoCo applies them as the built-in plant
+    does: same sample, same joint rate); Coulomb friction is compared on its own below."""
+    prof = _frictionless("rig" if profile == "imperfect" else profile)
+    if profile == "imperfect":
+        pushes = (Push(0.0, 1, 0.5), Push(0.7, 2, -1.5), Push(1.3, 1, 2.0))
+        prof = dataclasses.replace(prof, actuator_gain=1.07, pushes=pushes)
     rng = np.random.default_rng(3)
     commands = rng.uniform(-100, 100, 2000)
     a = MujocoRig(Params(), prof, X0, np.random.default_rng(0))
     b = SimulatedRig(Params(), prof, X0, np.random.default_rng(0))
+    np.testing.assert_array_equal(a.measure(), b.measure())  # the same offsets drawn
     alpha = []
     for u in commands:
         a.step(u)
@@ -89,6 +108,42 @@ def test_open_loop_matches_the_builtin_plant(profile):
     np.testing.assert_allclose(a.state, b.state, rtol=0, atol=1e-8)
     assert abs(a.u_actual - b.u_actual) < 1e-9
     assert np.ptp(alpha) > 0.5  # the pendulums really swung
+
+
+@pytest.mark.parametrize("scale", [1.0, 100.0], ids=["rig", "100x-rig"])
+def test_coulomb_friction_matches_the_builtin_plant(scale):
+    """A free swing (arm at rest, pendulum 1 0.5 rad and pendulum 2 0.4 rad from hanging) for
+    10 s with the rig profile's Coulomb friction (1e-5, 5e-6 N m) or 100 times it, MuJoCo's
+    `frictionloss` (a soft constraint) against the model's fc tanh(w / 0.01 rad/s): the energy
+    the friction takes agrees to 1e-5 relative (1e-4 at 100x; measured 1.5e-6, 8.4e-5), the
+    angles to 2e-5 rad (1e-3; measured 6.9e-6, 5.2e-4); the two regularisations differ only
+    near the reversals. MuJoCo's arm stays at rest (the armature of the frictional MJCF): |theta|
+    below 1e-8 (1e-6) rad. The friction is not negligible: it takes 1.7 (150) times the energy
+    the viscous friction does."""
+    fc = tuple(scale * c for c in RIG_COULOMB)
+    prof = dataclasses.replace(get_profile("ideal"), coulomb=fc)
+    x0 = np.array([0.0, -np.pi + 0.5, 0.4, 0.0, 0.0, 0.0, 0.0])
+    plants = [k(Params(), p, x0, np.random.default_rng(0)) for k, p in (
+        (MujocoRig, prof), (SimulatedRig, prof), (SimulatedRig, get_profile("ideal"))
+    )]  # fmt: skip
+    x = np.empty((3, 10_000, 7))
+    for k in range(10_000):
+        for i, plant in enumerate(plants):
+            plant.step(0.0)
+            x[i, k] = plant.state
+    lost = [energy(x0, Params()) - energy(xi[-1], Params()) for xi in x]
+    coulomb = lost[1] - lost[2]  # what the Coulomb friction took (built-in)
+    rel = abs(lost[0] - lost[1]) / lost[1]
+    d = np.abs(x[0] - x[1])[:, 1:3].max()
+    print(
+        f"\nCoulomb x{scale:g}: energy lost MuJoCo {lost[0]:.5e} J, built-in {lost[1]:.5e} J "
+        f"(rel {rel:.2e}; Coulomb's share {coulomb:.3e} J, viscous {lost[2]:.3e} J); max angle "
+        f"difference {d:.2e} rad; MuJoCo |theta| <= {np.abs(x[0, :, 0]).max():.1e} rad"
+    )
+    assert coulomb > (1.5 if scale == 1 else 100) * lost[2]
+    assert rel < (1e-5 if scale == 1 else 1e-4)
+    assert d < (2e-5 if scale == 1 else 1e-3)
+    assert np.abs(x[0, :, 0]).max() < (1e-8 if scale == 1 else 1e-6)
 
 
 def test_encoders_quantise_like_the_builtin_plant():

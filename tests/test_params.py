@@ -34,6 +34,9 @@ TABLE_1 = {
     "r2": 0.0209,
     "g": 9.81,
 }
+# The Coulomb friction fields came later (optional: 0 when a file leaves them out).
+COULOMB = {"fc1": 0.0, "fc2": 0.0}
+ALL = TABLE_1 | COULOMB
 DEFAULT_HASH = "f4c2397704c9c577"
 LENGTH_FIELDS = ("l1", "l2", "L1", "R1", "r1")
 
@@ -45,14 +48,15 @@ def write_params(
     extra: str = "",
     order: list[str] | None = None,
 ) -> Path:
-    """Write a parameter file by hand: Table 1 values, `overrides` as raw TOML literals."""
+    """Write a parameter file by hand: Table 1 values (the paper's 19 fields, no Coulomb
+    friction unless `order` names it), `overrides` as raw TOML literals."""
     overrides = overrides or {}
-    names = order if order is not None else list(Params.names())
+    names = order if order is not None else list(TABLE_1)
     lines = []
     for n in names:
         if n in drop:
             continue
-        lines.append(f"{n} = {overrides.get(n, repr(TABLE_1[n]))}")
+        lines.append(f"{n} = {overrides.get(n, repr(ALL[n]))}")
     for n, v in overrides.items():
         if n not in names:
             lines.append(f"{n} = {v}")
@@ -72,9 +76,10 @@ def load_error(path: Path) -> str:
 # ---- defaults -------------------------------------------------------------------------------
 
 
-def test_field_set_is_table_1():
-    assert set(Params.names()) == set(TABLE_1)
-    assert len(Params.names()) == 19
+def test_field_set_is_table_1_and_the_coulomb_friction():
+    assert set(Params.names()) == set(TABLE_1) | {"fc1", "fc2"}
+    assert len(Params.names()) == 21
+    assert Params.names()[16:20] == ("c1", "c2", "fc1", "fc2")  # friction together
 
 
 @pytest.mark.parametrize("name", list(TABLE_1))
@@ -83,15 +88,15 @@ def test_default_equals_table_1(name):
 
 
 def test_default_equals_table_1_as_a_whole():
-    assert Params() == Params(**TABLE_1)
-    assert Params().as_dict() == TABLE_1
-    np.testing.assert_array_equal(Params().vector(), np.array([TABLE_1[n] for n in Params.names()]))
+    assert Params() == Params(**TABLE_1) == Params(**ALL)
+    assert Params().as_dict() == ALL
+    np.testing.assert_array_equal(Params().vector(), np.array([ALL[n] for n in Params.names()]))
 
 
 def test_vector_round_trip():
     p = Params().replace(M1=0.2, r2=-0.01)
     assert Params.from_vector(p.vector()) == p
-    with pytest.raises(ParamsError, match="expected 19 values, got 18"):
+    with pytest.raises(ParamsError, match="expected 21 values, got 20"):
         Params.from_vector(p.vector()[:-1])
 
 
@@ -101,6 +106,7 @@ def test_fields_carry_units():
     assert units["Ixx1"] == "kg m^2"
     assert units["l1"] == "m"
     assert units["c1"] == "N m s/rad"
+    assert units["fc1"] == units["fc2"] == "N m"
     assert units["g"] == "m/s^2"
 
 
@@ -187,7 +193,7 @@ def test_replace_changes_only_the_named_field():
     p = Params().replace(M2=0.2)
     assert p.M2 == 0.2
     assert {n: v for n, v in p.as_dict().items() if n != "M2"} == {
-        n: v for n, v in TABLE_1.items() if n != "M2"
+        n: v for n, v in ALL.items() if n != "M2"
     }
 
 
@@ -512,3 +518,59 @@ def test_template_states_every_range(tmp_path):
         line = next(ln for ln in text.splitlines() if ln.startswith(f"{name} "))
         assert f"accepted {range_text(name)}" in line
     assert "content hash of these values: " + DEFAULT_HASH in text
+
+
+# ---- Coulomb friction: optional fields, the hash of before -------------------------------------
+
+
+def test_a_file_without_the_coulomb_fields_loads_with_zero_and_the_hash_of_before(tmp_path):
+    p = Params.from_toml(write_params(tmp_path / "old.toml"))  # the 19 fields of Table 1
+    assert p.fc1 == p.fc2 == 0.0 and p == Params()
+    assert p.content_hash() == DEFAULT_HASH
+    assert Params.from_mapping(dict(TABLE_1)).content_hash() == DEFAULT_HASH
+
+
+def test_zero_coulomb_friction_keeps_every_hash_and_nonzero_changes_it():
+    """The hash of a parameter set with fc1 = fc2 = 0 is what it was before the fields existed
+    (caches, run folders and tests key on it): the pinned default, and another rig's too (its
+    hash computed here the old way, over the 19 fields only)."""
+    import hashlib
+    import json
+
+    other = Params().replace(M1=0.2, c2=0.0)
+    old_way = json.dumps({n: repr(float(getattr(other, n)) + 0.0) for n in TABLE_1}, sort_keys=True)
+    assert other.content_hash() == hashlib.sha256(old_way.encode()).hexdigest()[:16]
+    assert Params().replace(fc1=0.0, fc2=-0.0).content_hash() == DEFAULT_HASH
+    hashes = {Params().replace(**{n: 1e-5}).content_hash() for n in ("fc1", "fc2")}
+    assert len(hashes) == 2 and DEFAULT_HASH not in hashes
+    assert Params().replace(fc1=1e-5).content_hash() != Params().replace(fc1=2e-5).content_hash()
+
+
+def test_coulomb_friction_round_trips_through_a_file(tmp_path):
+    p = Params().replace(fc1=1.25e-5, fc2=3e-6)
+    path = tmp_path / "rig.toml"
+    p.to_toml(path)
+    back = Params.from_toml(path)
+    assert back == p and back.content_hash() == p.content_hash() != DEFAULT_HASH
+    text = path.read_text()
+    assert "fc1   = 1.25e-05" in text and "[N m] Coulomb friction torque of joint 1" in text
+
+
+@pytest.mark.parametrize("name", ["fc1", "fc2"])
+def test_negative_coulomb_friction(tmp_path, name):
+    msg = load_error(write_params(tmp_path / "p.toml", {name: "-1e-6"}))
+    assert f"'{name}'" in msg and ">= 0" in msg and "N m" in msg
+
+
+@pytest.mark.parametrize("k", ["1", "2"])
+def test_coulomb_friction_beyond_the_gravity_torque(tmp_path, k):
+    """At most a tenth of M g l, the gravity torque of the pendulum alone held horizontal:
+    beyond it the pendulum would stop anywhere within 5.7 degrees of hanging."""
+    from rdip.core.params import gravity_torque
+
+    hold = TABLE_1[f"M{k}"] * TABLE_1["g"] * TABLE_1[f"l{k}"]
+    assert gravity_torque(Params(), k) == pytest.approx(hold)
+    assert Params().accepted(f"fc{k}") == (0.0, pytest.approx(0.1 * hold))
+    assert Params().replace(**{f"fc{k}": 0.099 * hold}).content_hash()
+    msg = load_error(write_params(tmp_path / "p.toml", {f"fc{k}": repr(0.101 * hold)}))
+    assert f"field 'fc{k}'" in msg and f"[0, {0.1 * hold:.3g}] N m" in msg and "0.101 x" in msg

@@ -103,7 +103,7 @@ def test_report_has_every_figure_and_table(run_dir, tmp_path):
         )
         assert cell["success"] == ("yes" if m["success"] else "NO")
     params = {r[0]: r[1] for r in page.tables["parameters"][1:]}
-    assert len(params) == 19 and float(params["M1"]) == 0.187
+    assert len(params) == 21 and float(params["M1"]) == 0.187
     prov = dict(page.tables["provenance"][1:])
     assert prov["parameter hash (controller model)"] == summary["params_hash"]
     assert "robustness-absent" in out.read_text()

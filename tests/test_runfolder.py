@@ -41,6 +41,7 @@ def _written(a: np.ndarray) -> np.ndarray:
 def test_the_folder_holds_exactly_the_layout(run):
     _, run_dir = run
     expected = {
+        rf.DESIGN,
         rf.PARAMS,
         rf.PLANT_PARAMS,
         rf.EXPERIMENT,

@@ -18,6 +18,7 @@ from scipy.optimize import brentq
 
 from rdip.core.equilibria import equilibrium_by_name
 from rdip.core.model import NP, NX
+from rdip.core.params import Params
 from rdip.feedforward.catalogue import Limits, Transition
 from rdip.feedforward.guesses import straight_line
 from rdip.feedforward.problem import TransitionProblem
@@ -88,8 +89,8 @@ def solve(tr, problem, N, **kw):
 
 def test_the_problem_uses_the_pluggable_dynamics(double_integrator):
     problem = make_problem(double_integrator)
-    assert NP == 19
-    assert double_integrator.size_in(2) == (19, 1)
+    assert NP == len(Params.names()) == 21  # the paper's 19 and the Coulomb frictions
+    assert double_integrator.size_in(2) == (NP, 1)
     assert problem.f is double_integrator
     assert TransitionProblem(problem.transition).f is not double_integrator
     # The NLP is built from the given function: its defects are those of theta'' = u.

@@ -170,6 +170,22 @@ def add_params(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_design(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--design",
+        metavar="NAME|FILE",
+        help="design: a named design (robust, paper) or a design TOML file: weights, margins, "
+        "estimator noise, candidate rule (default: robust; docs/robustness.md)",
+    )
+
+
+def load_design_arg(args):
+    """The design --design names (the default design without it)."""
+    from rdip.design import load_design
+
+    return load_design(getattr(args, "design", None))
+
+
 def add_catalogue(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--catalogue",

@@ -6,11 +6,13 @@ from pathlib import Path
 
 from rdip.cli.common import (
     add_catalogue,
+    add_design,
     add_force,
     add_params,
     add_solver_options,
     command,
     integer,
+    load_design_arg,
     protected_caches,
     real,
     say,
@@ -50,7 +52,13 @@ def cmd_hil(args) -> int:
         )
     say(f"rdip hil: {len(inp.catalogue)} transitions over {args.port}")
     design = design_for_hil(
-        inp.params, inp.catalogue, inp.settings, inp.cache, inp.workers, progress=say
+        inp.params,
+        inp.catalogue,
+        inp.settings,
+        inp.cache,
+        inp.workers,
+        progress=say,
+        design=load_design_arg(args),
     )
     run = run_hil(
         args.port,
@@ -81,6 +89,7 @@ def register(sub) -> None:
     )
     add_params(p)
     add_catalogue(p)
+    add_design(p)
     p.add_argument(
         "--out",
         metavar="DIR",

@@ -30,11 +30,14 @@ def cmd_identify(args) -> int:
 
     Fit the reduced model (pendulum 1 alone, or the double pendulum for pendulum 2) to recorded
     encoder angles by output-error least squares, with the measured mass and CoM distance
-    fixed, and write a full parameter file with the estimates, standard errors, correlations
-    and fit RMS in [provenance] (docs/identification.md).
+    fixed: the inertia Ixx, the viscous friction c and, where the record tells them apart, the
+    Coulomb friction fc. Write a full parameter file with the estimates, standard errors,
+    correlations and fit RMS in [provenance] (docs/identification.md).
     """
     from rdip.core.params import Params
+    from rdip.identify.coulomb import identify_with_coulomb
     from rdip.identify.estimate import (
+        INVALID,
         arm_input_from_commands,
         arm_input_from_recording,
         identify,
@@ -42,7 +45,7 @@ def cmd_identify(args) -> int:
     from rdip.identify.experiments import read_commands
     from rdip.identify.figure import figure_fit
     from rdip.identify.recording import check_hanging, check_motion, parse_cpr, read_recording
-    from rdip.identify.reduced import DEFAULT_FREE, MEASURED_FIELDS, get_model
+    from rdip.identify.reduced import COULOMB_FREE, DEFAULT_FREE, MEASURED_FIELDS, get_model
     from rdip.identify.report import correlation_table, estimate_table, provenance
     from rdip.viz.feedforward import save_figure
 
@@ -66,6 +69,7 @@ def cmd_identify(args) -> int:
         raise RdipError(
             f"--mass {args.mass:g} and --com {args.com:g} with the parameters of {source}: {e}"
         ) from None
+    coulomb: tuple[str, ...] = ()
     if args.free:
         free = tuple(n.strip() for n in args.free.split(",") if n.strip())
         unknown = [n for n in free if n not in Params.names()]
@@ -75,7 +79,7 @@ def cmd_identify(args) -> int:
                 f"{', '.join(Params.names())})"
             )
     else:
-        free = DEFAULT_FREE[k]
+        free, coulomb = DEFAULT_FREE[k], COULOMB_FREE[k]
     rec = read_recording(args.data, parse_cpr(args.cpr))
     model = get_model(k)
     if k == 2 and rec.beta is None:
@@ -98,11 +102,16 @@ def cmd_identify(args) -> int:
     print(
         f"identify: {args.data}: {rec.t.size} samples, {rec.duration:.3g} s at "
         f"{1 / rec.dt:.4g} Hz; {model.name} pendulum model; fixed {mass_name} = {args.mass:g} kg, "
-        f"{com_name} = {args.com:g} m; estimating {', '.join(free)}; arm input from "
-        f"{arm.source}"
+        f"{com_name} = {args.com:g} m; estimating {', '.join(free)}"
+        + (f" and {', '.join(coulomb)} where the record separates it" if coulomb else "")
+        + f"; arm input from {arm.source}"
     )
-    est = identify(rec, model, prior, free, arm)
-    print(estimate_table(est, prior={n: getattr(prior, n) for n in free}))
+    if coulomb:
+        est = identify_with_coulomb(rec, model, prior, free, coulomb, arm)
+    else:
+        est = identify(rec, model, prior, free, arm)
+    fields = [n for n in est.names if n in Params.names()]
+    print(estimate_table(est, prior={n: getattr(prior, n) for n in fields}))
     print("\ncorrelation")
     print(correlation_table(est))
     rms = ", ".join(f"{o} {1e3 * v:.3g} mrad" for o, v in est.rms.items())
@@ -115,7 +124,8 @@ def cmd_identify(args) -> int:
     if not est.identifiable:
         raise RdipError(f"no parameter file written: {est.statements[0]}")
     if est.params is None:
-        raise RdipError(f"no parameter file written: {est.statements[-1]}")
+        why = next(s for s in est.statements if s.startswith(INVALID))
+        raise RdipError(f"no parameter file written: {why}")
     prov = provenance(
         est,
         data=str(args.data),
@@ -156,7 +166,10 @@ def cmd_excite(args) -> int:
         + ", ".join(f"{k} {v:.0f} %" for k, v in use.items())
     )
     if exc.kind == "free-decay":
-        print("hold the arm at rest, deflect pendulum 1 by 0.3-0.5 rad and release at t = 0")
+        print(
+            "hold the arm at rest, deflect pendulum 1 by 0.3-0.5 rad and release at t = 0 (by "
+            "about 1.5 rad, for 60 s, to tell Coulomb from viscous friction)"
+        )
         return 0
     prior = load_params(args.params)
     x = simulate(SINGLE, [0.0, -math.pi, 0.0, 0.0], exc.t, exc.u[:-1], p=prior.vector())
@@ -220,7 +233,10 @@ def register(subparsers) -> None:
         f"(default with no value: {cpr})",
     )
     p.add_argument(
-        "--free", metavar="NAMES", help="comma-separated fields to estimate (default Ixx, c)"
+        "--free",
+        metavar="NAMES",
+        help="comma-separated fields to estimate (default Ixx, c and, where the record tells "
+        "them apart, the Coulomb friction fc)",
     )
     p.add_argument("--figure", metavar="PNG", help="write the fit figure")
     p.add_argument("--out", required=True, metavar="FILE", help="parameter TOML file to write")

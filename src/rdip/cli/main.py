@@ -22,7 +22,19 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from rdip.cli import animate, export, faults, hil, identify, info, solve, tour, virtual_rig
+    from rdip.cli import (
+        animate,
+        design,
+        export,
+        faults,
+        hil,
+        identify,
+        info,
+        robustness,
+        solve,
+        tour,
+        virtual_rig,
+    )
 
     parser = _Parser(
         prog="rdip",
@@ -30,7 +42,19 @@ def build_parser() -> argparse.ArgumentParser:
         "optimal feedforward, time-varying LQ tracking, 1 kHz closed-loop simulation.",
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for group in (info, solve, tour, hil, virtual_rig, faults, identify, export, animate):
+    for group in (
+        info,
+        solve,
+        tour,
+        robustness,
+        design,
+        hil,
+        virtual_rig,
+        faults,
+        identify,
+        export,
+        animate,
+    ):
         group.register(sub)
     return parser
 

@@ -7,11 +7,13 @@ from pathlib import Path
 
 from rdip.cli.common import (
     add_catalogue,
+    add_design,
     add_force,
     add_params,
     add_plant,
     add_solver_options,
     command,
+    load_design_arg,
     percentage,
     positive_int,
     protected_caches,
@@ -36,12 +38,13 @@ def cmd_run(args) -> int:
 
     profile = get_profile(args.profile)
     inp = solve_inputs(args)
+    design = load_design_arg(args)
     params, cat = inp.params, inp.catalogue
     out = Path(args.out)  # checked before the tour: a bad --out fails now, not after it
     check_output_folder(out, rf.KIND, args.force, protected_caches(args), _inputs(args))
     say(
         f"rdip run: {len(cat)} transitions, profile '{profile.name}', seed {args.seed}, "
-        f"parameters {params.content_hash()}"
+        f"parameters {params.content_hash()}, design '{design.name}' ({design.content_hash()})"
     )
     res = run_tour(
         params,
@@ -55,6 +58,7 @@ def cmd_run(args) -> int:
         progress=say,
         plant_kind=args.plant,
         loop=args.loop,
+        design=design,
     )
     write_run(out, res, args.force, inp.cache)
     print(summary_text(res))
@@ -79,24 +83,22 @@ def cmd_montecarlo(args) -> int:
         write_montecarlo,
     )
     from rdip.experiment.runfolder_write import check_montecarlo_out
-    from rdip.feedback.schedule import build_schedule
-    from rdip.feedforward.batch import solve_transitions
     from rdip.rig.plant import get_profile
 
     profile = get_profile("rig")
     inp = solve_inputs(args, default_workers=default_workers)
+    design = load_design_arg(args)
     params, cat, workers = inp.params, inp.catalogue, inp.workers
     if args.out:  # before any trial: a bad --out fails now, not after the study
         check_montecarlo_out(
             Path(args.out), params, args.force, protected_caches(args), _inputs(args)
         )
-    items = solve_transitions(list(cat), params, inp.settings, inp.cache, workers, progress=say)
-    trajs = {it.stored.number: it.stored.knots for it in items}
-    schedule = build_schedule(cat, trajs, params, quantised=True)
+    schedule = tour_schedule(inp, design, profile)
     levels = sorted(set(args.perturb))
     say(
         f"Monte Carlo: {args.trials} tours x {len(levels)} level(s) (+-{levels} %), rig "
-        f"sensors and delay, seed {args.seed}, {args.scheduler.describe(workers)}"
+        f"sensors and delay, design '{design.name}' ({design.content_hash()}), seed "
+        f"{args.seed}, {args.scheduler.describe(workers)}"
     )
     results = run_montecarlo(
         schedule,
@@ -112,7 +114,7 @@ def cmd_montecarlo(args) -> int:
         loop=args.loop,
         scheduler=args.scheduler,
     )
-    study = summarise(results, levels, [t.number for t in cat], args.seed)
+    study = summarise(results, levels, [t.number for t in cat], args.seed, design)
     table = montecarlo_table(study)
     print(f"success rate [%] per transition, {args.trials} tours per level")
     print(table)
@@ -123,9 +125,29 @@ def cmd_montecarlo(args) -> int:
     return 0
 
 
+def tour_schedule(inp, design, profile, progress=say):
+    """The tour's 1 kHz schedule as `design` makes it for a rig of `profile`'s sensors: the one
+    way `montecarlo` and `robustness` build what they fly (`rdip run` through run_tour)."""
+    from rdip.experiment.tour import design_tour
+
+    d = design_tour(
+        inp.params,
+        inp.catalogue,
+        inp.settings,
+        inp.cache,
+        inp.workers,
+        quantised=profile.quantise,
+        noise_std=profile.noise_std,
+        continuous_gains=False,
+        progress=progress,
+        design=design,
+    )
+    return d.schedule
+
+
 def _inputs(args) -> tuple:
     """The files the command reads, which its --out must not replace or hold."""
-    return (args.params, args.catalogue)
+    return (args.params, args.catalogue, getattr(args, "design", None))
 
 
 def _add_loop(p) -> None:
@@ -148,6 +170,7 @@ def register(sub) -> None:
     p = command(sub, "run", cmd_run)
     add_params(p)
     add_catalogue(p)
+    add_design(p)
     p.add_argument(
         "--out",
         metavar="DIR",
@@ -178,6 +201,7 @@ def register(sub) -> None:
     p = command(sub, "montecarlo", cmd_montecarlo)
     add_params(p)
     add_catalogue(p)
+    add_design(p)
     p.add_argument("--trials", type=positive_int, default=100, help="tours per level (default 100)")
     p.add_argument(
         "--perturb",

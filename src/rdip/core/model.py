@@ -4,13 +4,18 @@
 
     n(q) u + M(q) q_ddot + d(q, q_dot, theta_dot) = 0,     q = (alpha, beta),
 
-written in CasADi symbols over the parameter vector `p = Params.vector()` (shape (19,)). The
-state derivative, its Jacobians and every numeric function below are derived from it by CasADi,
-so the optimiser, the linearisation and the simulator all see the same model.
+written in CasADi symbols over the parameter vector `p = Params.vector()` (shape (NP,) = (21,)).
+The state derivative, its Jacobians and every numeric function below are derived from it by
+CasADi, so the optimiser, the linearisation and the simulator all see the same model.
 
 State order `x = [theta, alpha, beta, theta_dot, alpha_dot, beta_dot, int_theta]`,
 units `[rad, rad, rad, rad/s, rad/s, rad/s, rad s]`; input `u = theta_ddot` [rad/s^2].
 Angles: alpha from the upward vertical (0 = up), beta relative to pendulum 1.
+
+Joint friction (the damping term d): viscous c w plus Coulomb fc tanh(w / COULOMB_RATE) on each
+pendulum joint (w = alpha_dot, or the relative beta_dot). The tanh is the smooth stand-in for
+fc sign(w) that RK4, collocation and sensitivities need (docs/model.md#joint-friction); with
+fc = 0 the term is an exact 0 and every result is the viscous model's to the bit.
 """
 
 from __future__ import annotations
@@ -28,6 +33,14 @@ NX = 7
 NU = 1
 NP = len(Params.names())
 _P_INDEX = Params.index()
+# Regularisation rate w_eps [rad/s] of the Coulomb law fc tanh(w / w_eps): friction reaches
+# 76 % of fc at w_eps, 99.9 % at 4 w_eps. Slow enough against the pendulums' rates (they turn
+# around at tens of rad/s^2, so |w| < w_eps lasts ~1 ms per reversal, four 0.25 ms RK4 steps),
+# and fast enough that RK4 at 1 kHz x 4 substeps stays accurate and stable: the law's slope
+# fc / w_eps over the joints' effective inertia stays inside RK4's stability bound up to 37 % of
+# the pendulums' gravity torques (Params accepts 10 %; docs/model.md#joint-friction;
+# tests/test_plant_imperfections.py checks the accuracy against 64 substeps).
+COULOMB_RATE = 0.01
 
 
 def _unpack(p):
@@ -35,8 +48,9 @@ def _unpack(p):
 
 
 def h_terms(p) -> dict:
-    """The lumped parameters h1..h9 (docs/model.md#equations-of-motion) plus c1, c2 and the constant arm-axis
-    inertia J0 of both pendulums at alpha = beta = 0. `p`: CasADi or NumPy vector (19,)."""
+    """The lumped parameters h1..h9 (docs/model.md#equations-of-motion) plus c1, c2, fc1, fc2 and
+    the constant arm-axis inertia J0 of both pendulums at alpha = beta = 0. `p`: CasADi or NumPy
+    vector (NP,)."""
     q = _unpack(p)
     M1, M2, g = q["M1"], q["M2"], q["g"]
     l1, l2, L1, R1, r1, r2 = q["l1"], q["l2"], q["L1"], q["R1"], q["r1"], q["r2"]
@@ -52,6 +66,8 @@ def h_terms(p) -> dict:
         "h9": M2 * l2**2 + q["Iyy2"] - q["Izz2"],
         "c1": q["c1"],
         "c2": q["c2"],
+        "fc1": q["fc1"],
+        "fc2": q["fc2"],
         "J0": M1 * r1**2 + q["Izz1"] + M2 * (R1 + r2) ** 2 + q["Izz2"],
     }
 
@@ -59,7 +75,7 @@ def h_terms(p) -> dict:
 def pendulum_terms(x, p):
     """Mass-matrix form `n u + M q_ddot + d = 0` of the two pendulum equations.
 
-    x: CasADi SX (7,), p: CasADi SX (19,). Returns (M (2x2), n (2x1), d (2x1)) as SX.
+    x: CasADi SX (7,), p: CasADi SX (NP,). Returns (M (2x2), n (2x1), d (2x1)) as SX.
     """
     h = h_terms(p)
     a, b = x[1], x[2]
@@ -80,6 +96,8 @@ def pendulum_terms(x, p):
             + h["h4"] * ca.sin(2 * a + b)
             + h["h9"] / 2 * ca.sin(2 * a + 2 * b)
         )
+        # Coulomb friction last: with fc1 = 0 it adds an exact 0 (the viscous model's bits).
+        + h["fc1"] * ca.tanh(ad / COULOMB_RATE)
     )
     # Corrected term: the paper prints sin(2a+2b) in place of sin(2a+b) inside the last bracket.
     d2 = (
@@ -88,6 +106,7 @@ def pendulum_terms(x, p):
         + h["c2"] * bd
         - thd**2
         * (h["h9"] / 2 * ca.sin(2 * a + 2 * b) + h["h4"] / 2 * (ca.sin(2 * a + b) - ca.sin(b)))
+        + h["fc2"] * ca.tanh(bd / COULOMB_RATE)
     )
     return M, n, ca.vertcat(d1, d2)
 

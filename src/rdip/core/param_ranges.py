@@ -2,8 +2,9 @@
 
 `RANGES` gives each kind of field (mass, length, inertia...) its accepted [lo, hi] as a
 `FieldRange`; the checks add the rules tying fields together: a rigid-body inertia tensor, each
-pendulum's radius of gyration sqrt(I/M) within [GYRATION_MIN, GYRATION_MAX] and its friction at
-most DAMPING_RATIO_MAX times `critical_damping`. Each failure is a one-line ParamsError.
+pendulum's radius of gyration sqrt(I/M) within [GYRATION_MIN, GYRATION_MAX], its viscous
+friction at most DAMPING_RATIO_MAX times `critical_damping` and its Coulomb friction at most
+COULOMB_RATIO_MAX times its `gravity_torque`. Each failure is a one-line ParamsError.
 """
 
 from __future__ import annotations
@@ -39,6 +40,12 @@ GRAVITY_MIN, GRAVITY_MAX = 1.0, 30.0  # m/s^2
 # swinging alone about its pivot, 2 sqrt((Ixx + M l^2) M g l): beyond it the pendulum creeps and
 # can never be swung up (larger values are a unit slip).
 DAMPING_RATIO_MAX = 100.0
+# Coulomb friction of a joint at most COULOMB_RATIO_MAX times the gravity torque M g l of its
+# pendulum held horizontal: with more, the pendulum stops anywhere within asin(0.1) = 5.7 deg of
+# hanging (no rig for swing-ups; a larger value is a slip, mN m for N m), and the smooth law's
+# slope nears RK4's stability limit at the simulated rig's 0.25 ms steps (reached at 37 % of the
+# paper's rig's gravity torques, 19 % at identification's 0.5 ms: docs/model.md#joint-friction).
+COULOMB_RATIO_MAX = 0.1
 
 
 @dataclass(frozen=True)
@@ -90,6 +97,13 @@ RANGES = {
         f"no negative friction; at most {DAMPING_RATIO_MAX:g} x the critical damping "
         "2 sqrt((Ixx + M l^2) M g l) of the pendulum alone, beyond which it cannot be swung up",
     ),
+    "coulomb": FieldRange(
+        0.0,
+        math.inf,
+        f"[0, {COULOMB_RATIO_MAX:g} M g l] N m",
+        f"no negative friction; at most {COULOMB_RATIO_MAX:g} x the gravity torque M g l of the "
+        "pendulum alone held horizontal, beyond which it stops anywhere within 5.7 deg of hanging",
+    ),
     "gravity": FieldRange(
         GRAVITY_MIN, GRAVITY_MAX, "", "the Moon (1.6) to Jupiter (24.8), and an inclined rig"
     ),
@@ -101,6 +115,12 @@ def critical_damping(params: Params, k: str) -> float:
     pivot (the arm axis, body x): 2 sqrt(J M g l) with J = Ixx + M l^2."""
     m, l, ixx = (float(getattr(params, n + k)) for n in ("M", "l", "Ixx"))
     return 2.0 * math.sqrt((ixx + m * l * l) * m * float(params.g) * l)
+
+
+def gravity_torque(params: Params, k: str) -> float:
+    """Gravity torque [N m] of pendulum k ('1' or '2') alone, held horizontal: M g l."""
+    m, l = (float(getattr(params, n + k)) for n in ("M", "l"))
+    return m * float(params.g) * l
 
 
 def _show(v: Any, n: int = 40) -> str:
@@ -134,6 +154,8 @@ def _check_value(name: str, value: Any, meta: dict, ranges: bool) -> None:
         raise ParamsError(
             f"field '{name}' is a friction coefficient and must be >= 0 {unit}, got {v:g}"
         )
+    if kind == "coulomb" and v < 0:
+        raise ParamsError(f"field '{name}' is a friction torque and must be >= 0 {unit}, got {v:g}")
     r: FieldRange = meta["range"]
     if ranges and not r.contains(v):
         raise ParamsError(
@@ -178,6 +200,18 @@ def _check_damping(p: Params, k: str) -> None:
             f"(critical damping 2 sqrt((Ixx{k} + M{k} l{k}^2) M{k} g l{k}) = {crit:.3g} N m s/rad); "
             f"accepted for these masses and lengths: [0, {DAMPING_RATIO_MAX * crit:.3g}] "
             f"N m s/rad ({DAMPING_RATIO_MAX:g} x critical)"
+        )
+
+
+def _check_coulomb(p: Params, k: str) -> None:
+    fc = float(getattr(p, "fc" + k))
+    hold = gravity_torque(p, k)
+    if fc > COULOMB_RATIO_MAX * hold:
+        raise ParamsError(
+            f"field 'fc{k}' = {fc:g} N m is {fc / hold:.3g} x the gravity torque M{k} g l{k} = "
+            f"{hold:.3g} N m of pendulum {k} held horizontal: it would stop anywhere near "
+            f"hanging; accepted for this mass and length: [0, {COULOMB_RATIO_MAX * hold:.3g}] N m "
+            f"({COULOMB_RATIO_MAX:g} x M{k} g l{k})"
         )
 
 

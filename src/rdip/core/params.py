@@ -7,10 +7,15 @@ frame has x parallel to the arm and z from its pivot through its centre of mass.
 
 Validation (every `Params`, however made): every field finite and within the plausible range of
 its kind for a tabletop-to-lab-scale rig (`RANGES`), each inertia tensor one a rigid body can
-have, each pendulum's radius of gyration sqrt(I/M) within [GYRATION_MIN, GYRATION_MAX] and its
-friction at most DAMPING_RATIO_MAX times critical. A value outside is a one-line ParamsError naming
-the field, the value and the accepted range with units. The ranges and these checks live in
-rdip.core.param_ranges.
+have, each pendulum's radius of gyration sqrt(I/M) within [GYRATION_MIN, GYRATION_MAX], its
+viscous friction at most DAMPING_RATIO_MAX times critical and its Coulomb friction at most
+COULOMB_RATIO_MAX (a tenth) of the gravity torque of the pendulum held horizontal. A value
+outside is a one-line ParamsError naming the field, the value and the accepted range with
+units. The ranges and these checks live in rdip.core.param_ranges.
+
+Coulomb friction (`fc1`, `fc2`) came after the paper's 19 fields: they are OPTIONAL_FIELDS, 0 when
+a file does not give them, and left out of the content hash while they are 0, so every parameter
+set of before keeps its hash (caches and run folders key on it).
 """
 
 from __future__ import annotations
@@ -31,17 +36,20 @@ from rdip.core.fileio import atomic_write_text
 
 # RANGES, FieldRange and critical_damping live in rdip.core.param_ranges now (still importable here).
 from rdip.core.param_ranges import (
+    COULOMB_RATIO_MAX,
     DAMPING_RATIO_MAX,
     GYRATION_MAX,
     GYRATION_MIN,
     RANGES,
     FieldRange,
+    _check_coulomb,
     _check_damping,
     _check_gyration_of_fields,
     _check_inertia_tensor,
     _check_value,
     _show,
     critical_damping,
+    gravity_torque,
 )
 
 
@@ -89,6 +97,8 @@ class Params:
     r2: float = _p(0.0209, "m", "radial offset of pendulum 2 CoM beyond R1 (may be <= 0)", "offset")
     c1: float = _p(2.41e-6, "N m s/rad", "viscous friction of joint 1 (alpha)", "damping")
     c2: float = _p(1.09e-6, "N m s/rad", "viscous friction of joint 2 (beta, relative)", "damping")
+    fc1: float = _p(0.0, "N m", "Coulomb friction torque of joint 1 (alpha)", "coulomb")
+    fc2: float = _p(0.0, "N m", "Coulomb friction torque of joint 2 (beta, relative)", "coulomb")
     g: float = _p(9.81, "m/s^2", "gravitational acceleration", "gravity")
 
     def __post_init__(self) -> None:
@@ -110,6 +120,7 @@ class Params:
             )
             if ranges:
                 _check_damping(self, k)
+                _check_coulomb(self, k)
 
     @classmethod
     def without_ranges(cls, **values: float) -> Params:
@@ -117,6 +128,7 @@ class Params:
         single-pendulum recording, rdip.identify.synthetic): every rigid-body check, but not the
         plausible ranges. `replace` on it validates the ranges again."""
         names = cls.names()
+        values = {n: 0.0 for n in OPTIONAL_FIELDS} | values
         if set(values) != set(names):
             raise ParamsError(f"without_ranges: expected the fields {', '.join(names)}")
         obj = cls.__new__(cls)
@@ -151,6 +163,8 @@ class Params:
             return max(r.lo, m * GYRATION_MIN**2), min(r.hi, m * GYRATION_MAX**2)
         if kind == "damping":
             return r.lo, DAMPING_RATIO_MAX * critical_damping(self, k)
+        if kind == "coulomb":
+            return r.lo, COULOMB_RATIO_MAX * gravity_torque(self, k)
         if kind == "product":  # positive definite only if |Ixz| < sqrt(Ixx Izz)
             bound = math.sqrt(getattr(self, "Ixx" + k) * getattr(self, "Izz" + k))
             return -bound, bound
@@ -182,7 +196,7 @@ class Params:
         return {n: float(getattr(self, n)) for n in self.names()}
 
     def vector(self) -> np.ndarray:
-        """All fields as a float array of shape (19,), in `names()` order (the model's `p`)."""
+        """All fields as a float array of shape (21,) (NP), in `names()` order (the model's `p`)."""
         return np.array([getattr(self, n) for n in self.names()], dtype=float)
 
     @classmethod
@@ -193,10 +207,16 @@ class Params:
         return cls(**dict(zip(cls.names(), map(float, p), strict=True)))
 
     def content_hash(self) -> str:
-        """Stable 16-hex-digit SHA-256 of the values (shortest round-trip repr), order-fixed."""
+        """Stable 16-hex-digit SHA-256 of the values (shortest round-trip repr), order-fixed;
+        an optional field enters only when it is not 0 (module docstring)."""
         # + 0.0 maps -0.0 to 0.0, so equal objects hash equal.
         payload = json.dumps(
-            {n: repr(float(v) + 0.0) for n, v in self.as_dict().items()}, sort_keys=True
+            {
+                n: repr(float(v) + 0.0)
+                for n, v in self.as_dict().items()
+                if not (n in OPTIONAL_FIELDS and v == 0.0)
+            },
+            sort_keys=True,
         )
         return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
@@ -204,8 +224,9 @@ class Params:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Params:
-        """Read a parameter file. Every field must be given; an optional `[provenance]` table is
-        ignored here (it records how the values were obtained). Errors name the file and field."""
+        """Read a parameter file. Every field must be given but the OPTIONAL_FIELDS (0 if
+        absent); an optional `[provenance]` table is ignored here (it records how the values
+        were obtained). Errors name the file and field."""
         path = Path(path)
         try:
             data = tomllib.loads(path.read_bytes().decode("utf-8"))
@@ -229,6 +250,7 @@ class Params:
                 f"{source}: unknown key {_show(unknown[0])} (expected the fields "
                 f"{', '.join(names)})"
             )
+        data = {n: 0.0 for n in OPTIONAL_FIELDS} | data
         missing = [n for n in names if n not in data]
         if missing:
             raise ParamsError(f"{source}: missing key '{missing[0]}' ({_describe(missing[0])})")
@@ -258,7 +280,8 @@ class Params:
     def to_toml_text(self, provenance: dict[str, Any] | None = None) -> str:
         lines = [
             "# rdip rig parameters, SI units. Edit the values for your own rig;",
-            "# every key is required. Conventions: docs/model.md in the rdip repository.",
+            f"# every key is required but {', '.join(OPTIONAL_FIELDS)} (0 if absent).",
+            "# Conventions: docs/model.md in the rdip repository.",
             f"# content hash of these values: {self.content_hash()}",
             "",
         ]
@@ -272,6 +295,8 @@ class Params:
         return "\n".join(lines) + "\n"
 
 
+# Fields added after the paper's 19: 0 when a file leaves them out, hashed only when not 0.
+OPTIONAL_FIELDS = ("fc1", "fc2")
 _INDEX = {name: i for i, name in enumerate(Params.names())}
 _KINDS = {f.name: f.metadata["kind"] for f in dataclasses.fields(Params)}
 

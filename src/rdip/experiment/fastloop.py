@@ -18,8 +18,11 @@ ones not spelled out in the Python are numpy's `L @ innov`, `Ad @ full` (cblas_d
 `K @ full` (cblas_ddot) of OpenBLAS, whose kernels (FMA, lane sums) depend on the CPU: the C
 calls numpy's own OpenBLAS through the same cblas entry points (`blas=True`, default), or, with
 `blas=False` or without that library, the order measured for OpenBLAS 0.3's Haswell/SkylakeX
-kernels (rdip_loop.c). Encoder noise (noise_std > 0) is drawn in Python beforehand, from the
-same Generator in the same order as `read_encoders`.
+kernels (rdip_loop.c). The encoders' zero offsets and noise (noise_std > 0) are drawn in
+Python beforehand, from the same Generator in the same order as the plant and `read_encoders`
+(offsets at construction, then noise per sample). The profile's other imperfections (Coulomb
+friction in the parameter vector, actuator gain, the loop's delay ring buffer, pushes) are done
+in the C as `SimulatedRig` and `run_experiment` do them.
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ from rdip.feedback import supervisor as S
 from rdip.feedback.controller import TransitionController
 from rdip.feedback.schedule import NE, Schedule
 from rdip.feedback.supervisor import FaultRecord
-from rdip.rig.plant import PlantProfile
+from rdip.rig.plant import PlantProfile, encoder_offsets, push_table, rig_params
 from rdip.rig.simulated import _step_function
 
 _HERE = Path(__file__).parent
@@ -90,11 +93,12 @@ class _Loop(ctypes.Structure):  # rdip_loop.c's rdip_loop_t
         *((n, _D) for n in ("theta_margin", "neighbourhood", "encoder_gate", "brake_tau")),
         *((n, _D) for n in ("rest_rate",)),
         ("p", _P),
-        ("tau", _D),
-        ("accel_limit", _D),
+        *((n, _D) for n in ("tau", "accel_limit", "gain")),
         *((n, _I) for n in ("with_lag", "quantise", "loop_delay")),
-        ("noise", _P),
+        *((n, _P) for n in ("ring", "offset", "noise")),
         ("res", _D * 3),
+        ("n_push", _I),
+        *((n, _P) for n in ("push_step", "push_index", "push_dv")),
         ("z", _D * 8),
         ("w", _P),
         ("iw", _P),
@@ -240,15 +244,23 @@ def run_experiment_compiled(
     lib = _library(profile.substeps, profile.lag > 0)
     fn = _step_function(profile.substeps, profile.lag > 0)
     loop, keep = _loop(schedule, ctl, blas)
+    offsets = encoder_offsets(profile, rng)  # drawn first: the plant draws them when built
     noise = rng.normal(0.0, profile.noise_std, (n, 3)) if profile.noise_std > 0 else None
-    p = np.ascontiguousarray(plant_params.vector(), dtype=float)
+    p = np.ascontiguousarray(rig_params(plant_params, profile).vector(), dtype=float)
     w, iw = np.zeros(max(fn.sz_w(), 1)), np.zeros(max(fn.sz_iw(), 1), dtype=np.int64)
     y, xt, xe, xr = np.empty((n, 3)), np.empty((n, NX)), np.empty((n, NX)), np.empty((n, NX))
     u, ua, mode = np.empty(n), np.empty(n), np.empty(n, dtype=np.int8)
     loop.p, loop.tau, loop.accel_limit = p.ctypes.data, max(profile.lag, 1e-9), profile.accel_limit
+    loop.gain = profile.actuator_gain
     loop.with_lag, loop.quantise = int(profile.lag > 0), int(profile.quantise)
-    loop.loop_delay = int(bool(profile.delay_steps))
+    loop.loop_delay = profile.loop_delay
+    ring = np.zeros(max(profile.loop_delay, 1))
+    loop.ring = ring.ctypes.data
+    loop.offset = None if offsets is None else offsets.ctypes.data
     loop.noise = None if noise is None else noise.ctypes.data
+    steps, index, dv = _push_arrays(profile)
+    loop.n_push = steps.size
+    loop.push_step, loop.push_index, loop.push_dv = (a.ctypes.data for a in (steps, index, dv))
     loop.res = (_D * 3)(*ENCODER_RESOLUTION)
     loop.z = (_D * 8)(*np.asarray(x0, dtype=float), 0.0)
     loop.w, loop.iw = w.ctypes.data, iw.ctypes.data
@@ -257,13 +269,22 @@ def run_experiment_compiled(
     buf = ctypes.create_string_buffer(lib.rdip_loop_ctrl_size())
     if lib.rdip_loop_run(ctypes.byref(loop), buf) != 0:
         raise RuntimeError("the compiled plant step failed")
-    del keep
+    del keep, ring, steps, index, dv
     rec = _fault(_Public.from_buffer(buf).fault, schedule, ctl)
     trn = np.array([ph.transition or 0 for ph in schedule.phases], dtype=np.int16)
     t = np.arange(n) * schedule.dt
     fault = fault_record(types.SimpleNamespace(fault=rec, schedule=schedule), xt)
     reason = None if rec is None else rec.reason
     return ExperimentLog(t, y, xt, xe, xr, u, ua, mode, trn[schedule._index], reason, fault)
+
+
+def _push_arrays(profile: PlantProfile) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pushes as rdip_loop.c reads them: (sample (int32), state index (int32), dv [rad/s]),
+    sorted by sample, each sample's in the profile's order (as the plant applies them)."""
+    table = sorted(push_table(profile).items())
+    steps = np.array([k for k, ps in table for _ in ps], dtype=np.int32)
+    index = np.array([i for _, ps in table for i, _ in ps], dtype=np.int32)
+    return steps, index, np.array([d for _, ps in table for _, d in ps], dtype=float)
 
 
 def replay_compiled(

@@ -76,11 +76,12 @@ class HilRun:
         }
 
 
-def tour_needs(catalogue: Catalogue, theta_margin: float) -> tuple[float, float]:
+def tour_needs(schedule, theta_margin: float) -> tuple[float, float]:
     """(|theta| [rad], |u| [rad/s^2]) the tour may need of the rig: the largest limit of any
-    transition, theta with the supervisor's margin (its brake may use it)."""
-    th = max(tr.limits.theta_max for tr in catalogue) + theta_margin
-    return th, max(tr.limits.u_max for tr in catalogue)
+    phase (the command clip the design flies), theta with the supervisor's margin (its brake
+    may use it)."""
+    th = max(p.theta_max for p in schedule.phases) + theta_margin
+    return th, max(p.u_max for p in schedule.phases)
 
 
 def design_for_hil(
@@ -91,6 +92,7 @@ def design_for_hil(
     workers: int,
     noise_std: float = 0.0,
     progress=print,
+    design=None,
 ) -> TourDesign:
     """The tour's design as `rdip run` makes it, for a rig with quantised encoders."""
     return design_tour(
@@ -102,6 +104,7 @@ def design_for_hil(
         quantised=True,
         noise_std=noise_std,
         progress=progress,
+        design=design,
     )
 
 
@@ -116,7 +119,7 @@ def run_hil(
     """Open the link, shake hands, fly the designed tour and return the record."""
     schedule, timings, catalogue = design.schedule, dict(design.timings), design.catalogue
     controller = TransitionController(schedule, delay_steps=1)
-    theta_need, u_need = tour_needs(catalogue, controller.theta_margin)
+    theta_need, u_need = tour_needs(schedule, controller.theta_margin)
     settle_heap()  # before the handshake: the rig's watchdog runs from its acceptance
     with open_host_link(address) as link:
         rig = handshake(link, host_hello(theta_need, u_need, watchdog_ms), connect_timeout)
@@ -148,6 +151,8 @@ def run_hil(
         holds=design.holds,
         showcase=catalogue.showcase().number,
         plant_kind="hil",
+        design=design.design,
+        price=design.price,
     )
     return HilRun(result, flight, address, rig, timeouts, conditions)
 

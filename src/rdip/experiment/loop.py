@@ -1,7 +1,10 @@
 """The closed-loop experiment: the whole tour of a catalogue at 1 kHz on a plant (the paper's
 Figure 11 is its 65 s, 12-transition tour).
 
-The loop steps an integer index k (t = k dt): measure -> controller -> (delay) -> plant.
+The loop steps an integer index k (t = k dt): measure -> controller -> (delay) -> plant. The
+delay is the profile's `loop_delay`: one sample of computation delay (which the controller
+compensates) plus `extra_delay_steps` it does not know of, a ring buffer of the commands not yet
+applied (zeros at the start).
 A transition succeeds when, over the last second of its cycle (`Schedule.cycle`), |alpha - alpha_target| and
 |beta - beta_target| (modulo 2 pi) stay below 0.05 rad and the supervisor never faulted.
 
@@ -67,7 +70,8 @@ def run_experiment(
     mode = np.empty(n, dtype=np.int8)
     trn = np.zeros(n, dtype=np.int16)
     mode_index = {m: i for i, m in enumerate(MODES)}
-    pending = 0.0
+    delay = profile.loop_delay
+    pending = np.zeros(max(delay, 1))  # ring buffer: pending[k % delay] is due at step k
     every = int(round(1.0 / schedule.dt))
     for k in range(n):
         y = plant.measure()
@@ -79,8 +83,9 @@ def run_experiment(
         mode[k] = mode_index[controller.mode]
         ph, _ = schedule.at(k)
         trn[k] = ph.transition or 0
-        if profile.delay_steps:
-            applied, pending = pending, u
+        if delay:
+            applied = float(pending[k % delay])
+            pending[k % delay] = u
         else:
             applied = u
         if not controller.drive_enabled:

@@ -124,6 +124,7 @@ class MonteCarloStudy:
     tour_rates: np.ndarray
     seed: int
     threshold: float = 0.95
+    design: dict | None = None  # the design flown (rdip.design.Design.as_dict), with its hash
 
     @property
     def first_level_below(self) -> float | None:
@@ -132,23 +133,42 @@ class MonteCarloStudy:
         ]
         return below[0] if below else None
 
+    @property
+    def first_tour_level_below(self) -> float | None:
+        """The first level [%] at which the whole-tour success rate is below `threshold`."""
+        below = [p for p, r in zip(self.levels, self.tour_rates, strict=True) if r < self.threshold]
+        return below[0] if below else None
+
     def verdict(self) -> str:
-        level = self.first_level_below
+        pct = f"{100 * self.threshold:g} %"
+        level, tour = self.first_level_below, self.first_tour_level_below
         if level is None:
-            return f"no transition dropped below {100 * self.threshold:g} % at the levels tried"
-        return (
-            f"first level where a transition drops below {100 * self.threshold:g} %: +-{level:g} %"
-        )
+            return f"no transition dropped below {pct} at the levels tried"
+        text = f"first level where a transition drops below {pct}: +-{level:g} %"
+        if tour is None:
+            return text + f"; whole tours stayed at or above {pct} at every level tried"
+        return text + f"; where whole tours drop below {pct}: +-{tour:g} %"
 
 
 def summarise(
-    results: list[TrialResult], levels: list[float], transitions: list[int], seed: int
+    results: list[TrialResult],
+    levels: list[float],
+    transitions: list[int],
+    seed: int,
+    design=None,
 ) -> MonteCarloStudy:
-    """The study's success rates and verdict from its trials."""
+    """The study's success rates and verdict from its trials; `design` the Design flown."""
     tours = np.array([np.mean([r.success.all() for r in results if r.level == p]) for p in levels])
     trials = sum(1 for r in results if r.level == levels[0])
+    doc = None if design is None else {**design.as_dict(), "hash": design.content_hash()}
     return MonteCarloStudy(
-        trials, list(levels), list(transitions), success_rates(results, levels), tours, seed
+        trials,
+        list(levels),
+        list(transitions),
+        success_rates(results, levels),
+        tours,
+        seed,
+        design=doc,
     )
 
 

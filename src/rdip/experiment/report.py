@@ -5,8 +5,9 @@ trajectory sidecars and CSVs, the gains sidecars, the parameters, the figure PNG
 present, the robustness study), so it can be rebuilt for any old run. Sections: result, the
 transition table (cost, durations, limit use, tracking errors, success), the paper's Figures
 8-11 from this run (8 and 9 drawn here from the trajectory files; 10 and 11 are the run's PNGs),
-robustness, the parameters, the controller weights and the provenance. Figures 8 and 10 show
-the run's showcase transition. Figures are embedded as base64 PNG; there is no script, no
+robustness (the Monte Carlo study, and the per-axis benchmark of `rdip robustness` when its
+files are present), the parameters, the controller weights and the provenance. Figures 8 and 10
+show the run's showcase transition. Figures are embedded as base64 PNG; there is no script, no
 stylesheet link and no network reference: it opens from disk anywhere. The page is written
 atomically (complete or absent). HTML helpers: report_html; sections: report_sections.
 
@@ -14,8 +15,8 @@ Every run file the page uses is checked first (rdip.experiment.runfolder_record'
 folder's checksum manifest, then consistency): a changed or inconsistent file is refused with
 RunFolderError naming it. A folder without a manifest (an older rdip, or the staging folder the
 writer builds the page in before it signs it) is read with its consistency checks; the line
-saying so goes to `progress`. The robustness study's files are not checked (module
-rdip.experiment.runfolder).
+saying so goes to `progress`. The robustness studies' files are not checksum-checked (module
+rdip.experiment.runfolder); robustness.json is checked for its format and shapes.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from rdip.experiment import report_sections as S
 from rdip.experiment import runfolder as rf
 from rdip.experiment.report_sections import fault_reason
 from rdip.experiment.runfolder import PNG_SIGNATURE
+from rdip.experiment.runfolder_checks import read_robustness
 from rdip.experiment.runfolder_record import open_run
 
 __all__ = ["PNG_SIGNATURE", "build_report", "write_report"]
@@ -84,6 +86,8 @@ def build_report(run_dir: Path, progress: Callable[[str], None] | None = None) -
     mc = rf.read_montecarlo(run.path)  # unchecked: `rdip montecarlo` rewrites it before this
     mc_png = rf.read_figure(run.path, rf.FIGURE_MONTECARLO) if mc is not None else None
     link_png = rf.read_figure(run.path, rf.FIGURE_LINK) if link is not None else None
+    rb = read_robustness(run.path)  # checked for shape, not checksum: as montecarlo.json
+    rb_pngs = {n: rf.read_figure(run.path, n) for n in rf.ROBUSTNESS_FIGURES} if rb else {}
     body = [
         f"<h1>{H.esc(title)}</h1>",
         f'<p class="note">Parameters {H.esc(params.content_hash())}; run written by rdip '
@@ -120,6 +124,14 @@ def build_report(run_dir: Path, progress: Callable[[str], None] | None = None) -
         ),
         '<h2 id="sec-robustness">Robustness</h2>',
         S.montecarlo_section(mc, mc_png),
+        *(
+            [
+                '<h2 id="sec-robustness-benchmark">Robustness benchmark, per axis</h2>',
+                S.robustness_section(rb, rb_pngs),
+            ]
+            if rb is not None
+            else []
+        ),
         '<h2 id="sec-parameters">Parameters</h2>',
         S.params_table(params, run.plant_params),
         "<p>Controller weights:</p>",

@@ -142,6 +142,99 @@ def montecarlo_section(mc: dict | None, png: bytes | None) -> str:
     return text + rates + H.figure("figure-montecarlo", png, "Success rate per transition")
 
 
+def robustness_section(doc: dict, pngs: dict[str, bytes | None]) -> str:
+    """The per-axis robustness benchmark of robustness.json (`rdip robustness`): the axes'
+    scores and tolerances, the overall score, the parameters one by one, and its figures
+    (`pngs`: by runfolder name; one that is missing is drawn here from the file)."""
+    from rdip.experiment import runfolder as rf
+    from rdip.viz import robustness as V
+
+    def tol(d: dict, unit: str) -> str:
+        t = d.get("tolerance")
+        if t is None:
+            return "none"
+        return f"{'≥ ' if d.get('tolerance_at_end') else ''}±{t:g} {unit}"
+
+    rows = [
+        [
+            a["name"],
+            a.get("label", "-"),
+            f"{a['levels'][0]:g} … {a['levels'][-1]:g} {a.get('unit', '')} ({len(a['levels'])})",
+            a.get("trials", "-"),
+            f"{a['score']:.3f}",
+            tol(a, a.get("unit", "")),
+        ]
+        for a in doc["axes"]
+    ]
+    table = H.table(
+        ["axis", "what", "levels", "trials per level", "score", "tolerance"],
+        rows,
+        left=(0, 1, 2),
+        tid="robustness-axes",
+    )
+    design = doc.get("settings", {}).get("design") or {}
+    n = len(doc["axes"])
+    over = "the 7 axes" if n == 7 else f"{n} axes ({', '.join(doc.get('axes_run', []))})"
+    text = (
+        f'<p id="robustness-score"><b>Score {doc["score"]:.3f}</b>: the mean over {H.esc(over)} '
+        "of each axis's mean success rate over its levels, transitions and trials. Each "
+        "transition is flown on its own (a hold, the transition, the hold to the end of its "
+        "cycle; the tour's success rule) with one imperfection changed and everything else the "
+        "nominal rig; the controller keeps its nominal design. Tolerance: the largest range "
+        "around nominal in which every level succeeded on every transition (≥: nothing failed "
+        f"in the sweep). Seed {H.esc(doc.get('seed', '-'))}, parameters "
+        f"{H.esc(doc.get('params_hash', '-'))}, design {H.esc(design.get('name', '-'))} "
+        f"({H.esc(design.get('content_hash', '-'))}); docs/robustness.md."
+        + (
+            " <b>--quick</b>: three levels per axis, one trial: a smoke test."
+            if doc.get("quick")
+            else ""
+        )
+        + "</p>"
+    )
+    par = next((a for a in doc["axes"] if a.get("parameters")), None)
+    ptable = ""
+    if par is not None:
+        prow = []
+        for name, p in par["parameters"].items():
+            bad = p.get("unphysical_levels", [])
+            flown = [v for v in par["levels"] if v not in bad]
+            span = f"{flown[0]:g} … {flown[-1]:g} %" if flown else "-"
+            prow.append([name, span, f"{p['score']:.3f}", tol(p, "%")])
+        ptable = "<p>Each parameter alone (levels that are no rigid body are not flown):</p>" + (
+            H.table(
+                ["parameter", "levels flown", "score", "tolerance"],
+                prow,
+                left=(0, 1),
+                tid="robustness-parameters",
+            )
+        )
+    captions = (
+        "Success rate versus level, one panel per axis (nominal dashed)",
+        "Success rate per transition and level, one heat map per axis",
+        "Success rate per parameter and level (mean over the transitions)",
+    )
+    draws = (V.figure_levels, V.figure_transitions, V.figure_parameters)
+    figs = []
+    for name, caption, draw in zip(rf.ROBUSTNESS_FIGURES, captions, draws, strict=True):
+        png = pngs.get(name) or H.fig_png(draw(doc))
+        figs.append(H.figure(name.removesuffix(".png").replace("_", "-"), png, caption))
+    return text + table + ptable + "".join(figs)
+
+
+def _design_text(summary: dict) -> str:
+    """The design a run flew and its feedforward's energy price (docs/design.md)."""
+    d = summary.get("design")
+    if not isinstance(d, dict):
+        return "paper (a run from before design files)"
+    text = f"{d.get('name', '-')} ({summary.get('design_hash', '-')})"
+    price = summary.get("feedforward_price")
+    if price:
+        per = ", ".join(f"{r['number']}: {r['price_percent']:+.1f} %" for r in price)
+        text += f"; feedforward energy against the energy-optimal solutions: {per}"
+    return text
+
+
 def provenance(summary: dict, sidecars: dict[int, dict], gains_meta: dict | None) -> str:
     import casadi
     import matplotlib
@@ -155,6 +248,7 @@ def provenance(summary: dict, sidecars: dict[int, dict], gains_meta: dict | None
         ["parameter hash (controller model)", summary.get("params_hash", "-")],
         ["parameter hash (simulated rig)", summary.get("plant_params_hash", "-")],
         ["plant profile", json.dumps(summary.get("profile", {}))],
+        ["design", _design_text(summary)],
         ["seed of the rig's mismatch", summary.get("seed", "-")],
         ["fault", fault_text(summary.get("fault"))],
         [

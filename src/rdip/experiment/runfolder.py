@@ -6,6 +6,7 @@
   transition_KK_gains_continuous.csv     continuous DRE gains at the same times (comparison)
   holds.json                             the hold LQR of every equilibrium: K_d (discrete, what
                                          the controller runs in a hold), K_c, Q, R, dt
+  design.toml                            the design the run flew (rdip.design; docs/design.md)
   params.toml, plant_params.toml         the controller's model and the simulated rig's
   experiment.csv                         every 1 ms: measured, estimated, reference, true states,
                                          u command and actual, mode, active transition
@@ -16,6 +17,10 @@
   report.html                            one self-contained page (rdip.experiment.report)
   montecarlo.json, montecarlo.txt, trials.csv, figure_montecarlo.png
                                          a robustness study (`rdip montecarlo --out`), optional
+  robustness.json, robustness.txt, robustness.csv, figure_robustness*.png
+                                         the per-axis robustness benchmark (`rdip robustness
+                                         --out`), optional; read by runfolder_checks
+                                         .read_robustness
   link_timing.json, figure_link_latency.png
                                          a run over a link (`rdip hil`): the rig's handshake,
                                          frames lost/corrupt/late, loop latency, how it ended
@@ -57,6 +62,7 @@ KIND = "run"  # the kind in the folder marker (rdip.core.outputs)
 MONTECARLO_KIND = "montecarlo"
 PARAMS = "params.toml"
 PLANT_PARAMS = "plant_params.toml"
+DESIGN = "design.toml"  # the design flown (rdip.design; also in summary.json's 'design')
 EXPERIMENT = "experiment.csv"
 MODES_JSON = "modes.json"
 SUMMARY = "summary.json"
@@ -72,6 +78,21 @@ FIGURE_MONTECARLO = "figure_montecarlo.png"
 LINK_TIMING = "link_timing.json"  # a run over a link (`rdip hil`): rdip.experiment.hil_run
 FIGURE_LINK = "figure_link_latency.png"
 MONTECARLO_FILES = (MONTECARLO_TEXT, MONTECARLO, TRIALS, FIGURE_MONTECARLO)
+ROBUSTNESS_KIND = "robustness"  # the benchmark in a folder of its own
+ROBUSTNESS = "robustness.json"  # every figure, level and setting (format ROBUSTNESS_FORMAT)
+ROBUSTNESS_TEXT = "robustness.txt"  # the table `rdip robustness` prints
+ROBUSTNESS_CSV = "robustness.csv"  # one row per job (header ROBUSTNESS_HEADER)
+FIGURE_ROBUSTNESS = "figure_robustness.png"  # success versus level, one panel per axis
+FIGURE_ROBUSTNESS_TRANSITIONS = "figure_robustness_transitions.png"  # transitions x levels
+FIGURE_ROBUSTNESS_PARAMETERS = "figure_robustness_parameters.png"  # parameters x levels
+ROBUSTNESS_FIGURES = (
+    FIGURE_ROBUSTNESS,
+    FIGURE_ROBUSTNESS_TRANSITIONS,
+    FIGURE_ROBUSTNESS_PARAMETERS,
+)
+ROBUSTNESS_FILES = (ROBUSTNESS_TEXT, ROBUSTNESS, ROBUSTNESS_CSV, *ROBUSTNESS_FIGURES)
+ROBUSTNESS_FORMAT, ROBUSTNESS_FORMAT_VERSION = "rdip-robustness", 1
+ROBUSTNESS_HEADER = "axis,parameter,level,seed,transition,success,error_rad,fault"
 
 SIGN_CONVENTION = "u = u* - K (x - x*)"
 HOLD_SIGN_CONVENTION = "u = -K (x - x_ep) (u* = 0 at an equilibrium)"

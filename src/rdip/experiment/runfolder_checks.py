@@ -2,6 +2,7 @@
 (the checksums of the folder's marker, kind `KIND`), `verify_run_files` (files against it) and
 `check_run_file` (one file read on its own, `rdip identify --params RUN/params.toml`). A changed
 file is refused with a RunFolderError naming it, even when it would pass the consistency checks.
+`read_robustness` reads and checks the robustness benchmark's robustness.json.
 
 A run folder of an older rdip has no marker: it is read with one warning line (its files cannot
 be checked against what rdip wrote; `warn`, default stderr) and with every consistency check
@@ -117,3 +118,55 @@ def check_run_file(path: Path, warn: Callable[[str], None] | None = None) -> Non
             f"{path}: has parameters {Params.from_toml(path).content_hash()}, but {SUMMARY} of its "
             f"run folder records {want}; it was changed after the run"
         )
+
+
+# ---- the robustness benchmark's file -----------------------------------------------------------
+
+
+def read_robustness(run_dir: Path) -> dict | None:
+    """robustness.json (`rdip robustness --out`), or None when the folder holds none. Its
+    format, version and the shapes of what the report reads are checked (a RunFolderError
+    naming the file); its checksum is not (`rdip robustness` writes it just before it rebuilds
+    the report and re-signs the folder)."""
+    from rdip.experiment.runfolder import (
+        ROBUSTNESS,
+        ROBUSTNESS_FORMAT,
+        ROBUSTNESS_FORMAT_VERSION,
+    )
+
+    path = Path(run_dir) / ROBUSTNESS
+    if not path.is_file():
+        return None
+    doc = _read_object(path)
+    if doc.get("format") != ROBUSTNESS_FORMAT or doc.get("format_version") != (
+        ROBUSTNESS_FORMAT_VERSION
+    ):
+        raise RunFolderError(
+            f"{path}: not an {ROBUSTNESS_FORMAT} v{ROBUSTNESS_FORMAT_VERSION} file"
+        )
+    numbers = doc.get("transitions")
+    axes = doc.get("axes")
+    if not (isinstance(numbers, list) and numbers and isinstance(axes, list) and axes):
+        raise RunFolderError(f"{path}: expected non-empty 'transitions' and 'axes' lists")
+    for a in axes:
+        name = a.get("name") if isinstance(a, dict) else None
+        levels = a.get("levels") if name else None
+        rates = a.get("success_rate") if name else None
+        shaped = (
+            isinstance(levels, list)
+            and isinstance(rates, list)
+            and len(rates) == len(levels)
+            and all(isinstance(r, list) and len(r) == len(numbers) for r in rates)
+        )
+        if not (shaped and _is_score(a.get("score"))):
+            raise RunFolderError(
+                f"{path}: axis {name!r}: expected 'levels', a score in [0, 1] and a "
+                "levels x transitions 'success_rate'"
+            )
+    if not _is_score(doc.get("score")):
+        raise RunFolderError(f"{path}: 'score' must be a number in [0, 1]")
+    return doc
+
+
+def _is_score(v) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and 0.0 <= v <= 1.0

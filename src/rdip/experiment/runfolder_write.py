@@ -3,7 +3,8 @@ names every file here is written under).
 
 `write_run_folder`: everything `rdip run --out DIR` records, staged and renamed into place
 (complete or absent), report.html last, built from the staged files. `write_montecarlo`: a
-robustness study, into its own folder or beside a run's files.
+robustness study, into its own folder or beside a run's files; `write_robustness`: the per-axis
+robustness benchmark, likewise (`robustness_doc`, `robustness_csv`: its JSON and CSV).
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ from rdip.experiment import runfolder as rf
 
 if TYPE_CHECKING:
     from rdip.experiment.montecarlo import MonteCarloStudy, TrialResult
+    from rdip.experiment.robustness import CaseResult
+    from rdip.experiment.robustness_score import RobustnessStudy
     from rdip.experiment.tour import RunResult
 
 
@@ -130,6 +133,7 @@ def write_run_folder(
         }
         atomic_write_text(stage / rf.HOLDS, _json(holds))
         res.params.to_toml(stage / rf.PARAMS, {"role": "controller model"})
+        res.design.to_toml(stage / rf.DESIGN, {"role": "the design this run flew"})
         plant_meta = (
             {
                 "role": "the rig's parameters are unknown (a run over a link): the controller's "
@@ -163,6 +167,8 @@ def montecarlo_doc(study: MonteCarloStudy, params: Params, profile) -> dict:
         "success_rate": study.rates.tolist(),
         "tour_success_rate": study.tour_rates.tolist(),
         "first_level_below_95_percent": study.first_level_below,
+        "first_tour_level_below_95_percent": study.first_tour_level_below,
+        "design": study.design,
         "params_hash": params.content_hash(),
         "profile": profile.as_dict(),
     }
@@ -182,9 +188,14 @@ def check_montecarlo_out(
     every study file already there must be one rdip wrote (a user's file of that name is
     replaced only with `force`). Anything else is a study folder of its own
     (`check_output_folder`, kind montecarlo)."""
+    _check_study_out(out, params, rf.MONTECARLO_KIND, rf.MONTECARLO_FILES, force, cache_dir, inputs)
+
+
+def _check_study_out(out, params, kind, files, force, cache_dir, inputs) -> None:
+    """`check_montecarlo_out` for a study of folder kind `kind` writing `files`."""
     out = Path(out)
     if out.is_symlink() or not is_run_folder(out):
-        check_output_folder(out, rf.MONTECARLO_KIND, force, cache_dir, inputs)
+        check_output_folder(out, kind, force, cache_dir, inputs)
         return
     if read_marker(out) is None:
         raise OutputError(
@@ -199,7 +210,7 @@ def check_montecarlo_out(
         )
     verify_folder(out, rf.KIND)  # never sign a tampered run folder anew
     listed = read_marker(out)["files"]
-    for name in (*rf.MONTECARLO_FILES, rf.REPORT):
+    for name in (*files, rf.REPORT):
         path = out / name
         if path.is_symlink() or (path.exists() and not path.is_file()):
             raise OutputError(f"{path}: is a link or not a regular file; rdip does not replace it")
@@ -210,6 +221,24 @@ def check_montecarlo_out(
             )
     if not os.access(out, os.W_OK | os.X_OK):
         raise OutputError(f"{out}: the run folder is not writable")
+
+
+def _write_study(out: Path, kind: str, files, write, params, force, cache_dir) -> list[str]:
+    """Write a study's `files` with `write(folder)`: into a run folder beside its files (the
+    report rebuilt, the marker extended), else into a study folder of its own, staged."""
+    from rdip.experiment.report import write_report
+
+    _check_study_out(out, params, kind, files, force, cache_dir, ())
+    if is_run_folder(out) and not out.is_symlink():
+        names = [*files, rf.REPORT]
+        listed = set(read_marker(out)["files"])
+        write(out)
+        write_report(out, out / rf.REPORT)
+        write_marker(out, rf.KIND, names=listed | set(names))
+        return names
+    with output_folder(out, kind, force, cache_dir) as stage:
+        write(stage)
+    return list(files)
 
 
 def write_montecarlo(
@@ -227,11 +256,9 @@ def write_montecarlo(
     each file atomically beside the run's files, and report.html rebuilt to show the study; the
     marker then lists the run's files and these (never a file the user put there). What `out`
     may be: `check_montecarlo_out`."""
-    from rdip.experiment.report import write_report
     from rdip.viz.experiment import figure_montecarlo
     from rdip.viz.feedforward import save_figure
 
-    out = Path(out)
     lines = ["level,trial,fault," + ",".join(f"ok_{n}" for n in study.transitions)]
     for r in results:
         ok = ",".join(str(int(v)) for v in r.success)
@@ -244,14 +271,117 @@ def write_montecarlo(
         fig = figure_montecarlo(study.levels, study.rates)
         save_figure(fig, folder / rf.FIGURE_MONTECARLO)
 
-    check_montecarlo_out(out, params, force, cache_dir)
-    if is_run_folder(out) and not out.is_symlink():
-        names = [*rf.MONTECARLO_FILES, rf.REPORT]
-        listed = set(read_marker(out)["files"])
-        write(out)
-        write_report(out, out / rf.REPORT)
-        write_marker(out, rf.KIND, names=listed | set(names))
-        return names
-    with output_folder(out, rf.MONTECARLO_KIND, force, cache_dir) as stage:
-        write(stage)
-    return list(rf.MONTECARLO_FILES)
+    return _write_study(
+        Path(out), rf.MONTECARLO_KIND, rf.MONTECARLO_FILES, write, params, force, cache_dir
+    )
+
+
+# ---- the robustness benchmark (`rdip robustness --out`) ----------------------------------------
+
+
+def check_robustness_out(
+    out: Path, params: Params, force: bool = False, cache_dir=None, inputs=()
+) -> None:
+    """`check_montecarlo_out` for the robustness benchmark (its own folder: kind robustness)."""
+    _check_study_out(out, params, rf.ROBUSTNESS_KIND, rf.ROBUSTNESS_FILES, force, cache_dir, inputs)
+
+
+def _rates(a: np.ndarray) -> list:
+    """A rates array as JSON: NaN (a level not flown) as null."""
+    return [[None if np.isnan(v) else float(v) for v in row] for row in a]
+
+
+def _sweep_doc(sweep) -> dict:
+    return {
+        "score": sweep.score,
+        "tolerance": sweep.tolerance,
+        "tolerance_at_end": sweep.at_end,
+        "success_rate": _rates(sweep.rates),
+    }
+
+
+def robustness_doc(study: RobustnessStudy, params: Params, profile, settings: dict) -> dict:
+    """robustness.json: the score, every axis's levels, rates, score and tolerance (per
+    parameter for the parameters axis), the seed and trials, the nominal profile, the
+    parameters' hash and `settings` (the flight and its success rule)."""
+    axes = []
+    for a in study.axes:
+        ax = a.axis
+        doc = {
+            "name": ax.name,
+            "label": ax.label,
+            "unit": ax.unit,
+            "nominal": ax.nominal,
+            "levels": list(ax.levels),
+            "random": ax.random,
+            "profile_field": ax.field or None,
+            "why": ax.why,
+            "trials": a.trials,
+            **_sweep_doc(a.sweep),
+        }
+        if a.parameters is not None:
+            doc["parameters"] = {
+                name: {**_sweep_doc(s), "unphysical_levels": list(s.unphysical)}
+                for name, s in a.parameters.items()
+            }
+        axes.append(doc)
+    return {
+        "format": rf.ROBUSTNESS_FORMAT,
+        "format_version": rf.ROBUSTNESS_FORMAT_VERSION,
+        "score": study.score,
+        "axes_run": [a.axis.name for a in study.axes],
+        "seed": study.seed,
+        "trials": study.trials,
+        "quick": study.quick,
+        "transitions": study.transitions,
+        "params_hash": params.content_hash(),
+        "profile": profile.as_dict(),
+        "settings": settings,
+        "axes": axes,
+    }
+
+
+def robustness_csv(results: list[CaseResult]) -> str:
+    """robustness.csv: one row per job (ROBUSTNESS_HEADER; seed = the job's trial index)."""
+    lines = [rf.ROBUSTNESS_HEADER]
+    for r in results:
+        c = r.case
+        lines.append(
+            f"{c.axis},{c.parameter},{c.level:g},{c.trial},{c.transition},{int(r.success)},"
+            f"{r.error:.6g},{json.dumps(r.fault or '')}"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def write_robustness(
+    out: Path,
+    study: RobustnessStudy,
+    results: list[CaseResult],
+    params: Params,
+    profile,
+    text: str,
+    settings: dict,
+    force: bool = False,
+    cache_dir=None,
+) -> list[str]:
+    """The benchmark's files (`runfolder.ROBUSTNESS_FILES`; `text` the table), into a folder of
+    its own or beside a run folder's files, as `write_montecarlo`; returns the names written."""
+    from rdip.viz.feedforward import save_figure
+    from rdip.viz.robustness import figure_levels, figure_parameters, figure_transitions
+
+    doc = robustness_doc(study, params, profile, settings)
+
+    def write(folder: Path) -> None:
+        atomic_write_text(folder / rf.ROBUSTNESS_TEXT, text)
+        atomic_write_text(folder / rf.ROBUSTNESS, _json(doc))
+        atomic_write_text(folder / rf.ROBUSTNESS_CSV, robustness_csv(results))
+        for name, draw in zip(
+            rf.ROBUSTNESS_FIGURES,
+            (figure_levels, figure_transitions, figure_parameters),
+            strict=True,
+        ):
+            save_figure(draw(doc), folder / name)
+
+    return _write_study(
+        Path(out), rf.ROBUSTNESS_KIND, rf.ROBUSTNESS_FILES, write, params, force, cache_dir
+    )

@@ -6,16 +6,17 @@ rdip.experiment.runfolder).
 from __future__ import annotations
 
 import time
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from rdip import __version__
-from rdip.core.equilibria import equilibria
 from rdip.core.errors import RdipError
 from rdip.core.params import Params
+from rdip.design import Design, load_design
+from rdip.design.apply import candidate_rule, design_holds, tracking_designs, with_margins
+from rdip.design.price import feedforward_price, needs_price, price_text
 from rdip.experiment.fastloop import choose_loop
 from rdip.experiment.loop import (
     SUCCESS_TOL,
@@ -24,9 +25,9 @@ from rdip.experiment.loop import (
     transition_metrics,
 )
 from rdip.feedback.controller import TransitionController
-from rdip.feedback.hold import HoldDesign, design_hold
+from rdip.feedback.hold import HoldDesign
 from rdip.feedback.schedule import Schedule, build_schedule
-from rdip.feedback.tracking import TrackingDesign, design_tracking
+from rdip.feedback.tracking import TrackingDesign
 from rdip.feedforward.batch import BatchItem, solve_transitions
 from rdip.feedforward.catalogue import Catalogue
 from rdip.feedforward.pipeline import SolverSettings
@@ -53,6 +54,8 @@ class RunResult:
     holds: dict[str, HoldDesign]
     showcase: int
     plant_kind: str = "builtin"
+    design: Design = field(default_factory=Design)
+    price: list[dict] | None = None  # the feedforward's energy price (TourDesign.price)
 
     @property
     def tour_duration_s(self) -> float:
@@ -65,11 +68,6 @@ class RunResult:
     @property
     def success(self) -> bool:
         return all(m["success"] for m in self.metrics) and self.log.fault_reason is None
-
-
-def _design(args):
-    traj, params, H_c, H_d, continuous = args
-    return design_tracking(traj, params, H_c, H_d, continuous=continuous)
 
 
 @dataclass(frozen=True)
@@ -85,6 +83,8 @@ class TourDesign:
     designs: dict[int, TrackingDesign]
     schedule: Schedule
     timings: dict
+    design: Design = field(default_factory=Design)
+    price: list[dict] | None = None  # rdip.design.price.feedforward_price; None: no price
 
 
 def design_tour(
@@ -97,30 +97,36 @@ def design_tour(
     noise_std: float = 0.0,
     continuous_gains: bool = True,
     progress=print,
+    design: Design | None = None,
 ) -> TourDesign:
-    """Solve (or load) the catalogue's trajectories, design every gain and build the schedule.
+    """Solve (or load) the catalogue's trajectories, design every gain and build the schedule,
+    all as `design` says (rdip.design; default: the default design). The feedforward is solved
+    inside the design's margins; the controller keeps the catalogue's limits.
     `quantised` / `noise_std` [rad]: what the estimator's measurement noise assumes."""
+    design = load_design() if design is None else design
     problems = catalogue.chain_problems()
     if problems:
         raise RdipError(f"{catalogue.source}: the flight order does not chain: {problems[0]}")
     timings = {}
     t0 = time.perf_counter()
     items = solve_transitions(
-        list(catalogue), params, settings, cache_dir, workers, progress=progress
+        list(with_margins(catalogue, design.feedforward)),
+        params,
+        settings,
+        cache_dir,
+        workers,
+        progress=progress,
+        choose=candidate_rule(design, params),
     )
+    price = None
+    if needs_price(design):
+        price = feedforward_price(catalogue, items, params, settings, cache_dir, workers, progress)
+        progress(price_text(price))
     timings["feedforward_s"] = time.perf_counter() - t0
     trajs = {it.stored.number: it.stored.knots for it in items}
     t1 = time.perf_counter()
-    holds = {ep.name: design_hold(ep, params) for ep in equilibria(2)}
-    jobs = []
-    for tr in catalogue:
-        hd = holds[tr.end.name]
-        jobs.append((trajs[tr.number], params, hd.P_c, hd.P_d, continuous_gains))
-    if continuous_gains and workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            designs = dict(zip([t.number for t in catalogue], pool.map(_design, jobs), strict=True))
-    else:
-        designs = {tr.number: _design(job) for tr, job in zip(catalogue, jobs, strict=True)}
+    holds = design_holds(design, params)
+    designs = tracking_designs(catalogue, trajs, params, design, holds, continuous_gains, workers)
     schedule = build_schedule(
         catalogue,
         trajs,
@@ -128,6 +134,9 @@ def design_tour(
         quantised=quantised,
         noise_std=noise_std,
         designs=designs,
+        holds=holds,
+        rate_noise=design.estimator.rate_noise,
+        command_limit=design.command_limit,
     )
     timings["gain_design_s"] = time.perf_counter() - t1
     progress(
@@ -135,7 +144,7 @@ def design_tour(
         f"{' and continuous' if continuous_gains else ''}) and Kalman tables for "
         f"{len(catalogue)} transitions in {timings['gain_design_s']:.2f} s"
     )
-    return TourDesign(params, catalogue, items, holds, designs, schedule, timings)
+    return TourDesign(params, catalogue, items, holds, designs, schedule, timings, design, price)
 
 
 def flight_progress(progress, schedule: Schedule, controller: TransitionController):
@@ -163,6 +172,7 @@ def run_tour(
     progress=print,
     plant_kind: str = "builtin",
     loop: str = "auto",
+    design: Design | None = None,
 ) -> RunResult:
     """Everything of one run, in memory. `plant_kind`: 'builtin' (the package's model) or
     'mujoco' (MuJoCo integrates the rig, rdip.rig.mujoco). `loop`: 'python' (the reference,
@@ -178,6 +188,7 @@ def run_tour(
         noise_std=profile.noise_std,
         continuous_gains=continuous_gains,
         progress=progress,
+        design=design,
     )
     schedule, timings = d.schedule, dict(d.timings)
     rng = np.random.default_rng(seed)
@@ -212,6 +223,8 @@ def run_tour(
         holds=d.holds,
         showcase=catalogue.showcase().number,
         plant_kind=plant_kind,
+        design=d.design,
+        price=d.price,
     )
 
 
@@ -245,6 +258,9 @@ def summary_dict(res: RunResult) -> dict:
         "fault": res.log.fault,  # the safe stop (rdip.experiment.loop.fault_record) or None
         "params_hash": res.params.content_hash(),
         "plant_params_hash": res.plant_params.content_hash(),
+        "design": res.design.as_dict(),
+        "design_hash": res.design.content_hash(),
+        "feedforward_price": res.price,
         "rdip_version": __version__,
         "success_rule": f"over the last second of each {res.schedule.cycle:g} s cycle "
         f"|alpha - alpha_target| and |beta - beta_target| (mod 2 pi) < {SUCCESS_TOL:g} rad, "
@@ -298,6 +314,8 @@ def summary_text(res: RunResult) -> str:
         f"{res.n_succeeded}/{len(res.metrics)} transitions succeeded"
         + (f"; FAULT: {res.log.fault_reason}" if res.log.fault_reason else "")
         + (_safe_stop_text(res.log.fault) if res.log.fault else "")
+        + f"\ndesign '{res.design.name}' ({res.design.content_hash()})"
+        + (f"; {price_text(res.price)}" if res.price else "")
     )
     table = format_table(
         (

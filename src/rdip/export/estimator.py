@@ -4,7 +4,8 @@
 Nothing here is re-derived. The tables come from `rdip.feedback.schedule.build_schedule`, the
 code that builds the Python controller's schedule, run on what the run folder stored: the
 trajectories' collocation knots, the controller's parameters and the profile's measurement
-model (summary.json: quantised encoders, noise). The rebuilt schedule is checked against the
+model (summary.json: quantised encoders, noise) and the design it flew (summary.json's
+design: weights, estimator noise; the phases' limits as flown). The rebuilt schedule is checked against the
 folder's own tables (RunTables) before use: the same phases, the stored TVLQR gains and hold
 gains to 1e-9 relative (the same recursion on the same knots gives them bit for bit; a folder
 whose gains were edited or designed otherwise is refused) and the stored references to 1e-9.
@@ -15,10 +16,12 @@ rebuilt schedule.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from rdip.design.apply import design_holds, tracking_designs
+from rdip.design.design import design_of_summary
 from rdip.experiment.runfolder import SUMMARY, RunFolderError
 from rdip.experiment.runfolder_record import open_run
 from rdip.export.tables import RunTables
@@ -82,15 +85,33 @@ def load_estimator(tables: RunTables) -> EstimatorTables:
     starts = [float(m["start_s"]) for m in run.summary["transitions"]]
     cycle = starts[1] - starts[0] if len(starts) > 1 else run.tour_duration_s - starts[0]
     quantised, noise = bool(profile["quantise"]), float(profile.get("noise_std", 0.0))
+    design = design_of_summary(run.summary, str(run.path / SUMMARY))
+    # The limits the controller flew (the phase tables), not the ones the feedforward was
+    # solved within (the sidecars; tighter by the design's margins).
+    flown = {e.transition: (e.theta_max, e.u_max) for e in tables.phases if e.transition}
+    trs = [
+        tr.with_(
+            limits=replace(tr.limits, theta_max=flown[tr.number][0], u_max=flown[tr.number][1])
+        )
+        if tr.number in flown
+        else tr
+        for tr in trs
+    ]
+    catalogue = Catalogue("run", tuple(trs), str(run.path))
+    trajectories = {n: s.knots for n, s in stored.items()}
+    holds = design_holds(design, run.params, tables.dt)
     schedule = build_schedule(
-        Catalogue("run", tuple(trs), str(run.path)),
-        {n: s.knots for n, s in stored.items()},
+        catalogue,
+        trajectories,
         run.params,
         quantised=quantised,
         noise_std=noise,
         first_start=starts[0],
         cycle=cycle,
         dt=tables.dt,
+        designs=tracking_designs(catalogue, trajectories, run.params, design, holds, dt=tables.dt),
+        holds=holds,
+        rate_noise=design.estimator.rate_noise,
     )
     _check(schedule, tables)
     delay = int(profile["delay_steps"])

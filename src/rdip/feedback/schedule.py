@@ -60,10 +60,13 @@ def measurement_noise(quantised: bool, noise_std: float = 0.0) -> np.ndarray:
     return np.diag(var)
 
 
-def process_noise() -> np.ndarray:
+def process_noise(rate_noise=W_RATES) -> np.ndarray:
+    """(6, 6) process noise per sample from `rate_noise` (3,) on the rates [rad/s]; the angles
+    get the rates' noise integrated over half a sample."""
+    w = np.asarray(rate_noise, dtype=float)
     W = np.zeros((NE, NE))
-    W[3:6, 3:6] = np.diag(W_RATES**2)
-    W[0:3, 0:3] = np.diag((W_RATES * SAMPLE_PERIOD / 2) ** 2)
+    W[3:6, 3:6] = np.diag(w**2)
+    W[0:3, 0:3] = np.diag((w * SAMPLE_PERIOD / 2) ** 2)
     return W
 
 
@@ -185,17 +188,23 @@ def build_schedule(
     cycle: float = CYCLE,
     dt: float = SAMPLE_PERIOD,
     designs: dict | None = None,
+    holds: dict | None = None,
+    rate_noise=W_RATES,
+    command_limit: float = 1.0,
 ) -> Schedule:
     """Phases for the whole tour; `trajectories[number]` is each transition's knot trajectory
     (its transcription-consistent interpolant feeds the gain design). `designs`: precomputed
-    `TrackingDesign`s by transition number (else the discrete recursion runs here)."""
-    V, W = measurement_noise(quantised, noise_std), process_noise()
-    holds = {}
+    `TrackingDesign`s by transition number (else the discrete recursion runs here with the
+    paper's weights); `holds`: `HoldDesign`s by equilibrium name (else the paper's hold);
+    `rate_noise` (3,) [rad/s]: the estimator's process noise on the rates; `command_limit`:
+    the controller's |u| clip as a multiple of each transition's u limit."""
+    V, W = measurement_noise(quantised, noise_std), process_noise(rate_noise)
+    holds = dict(holds or {})
 
     def hold_of(ep):
-        if ep.index not in holds:
-            holds[ep.index] = design_hold(ep, params, dt=dt)
-        return holds[ep.index]
+        if ep.name not in holds:
+            holds[ep.name] = design_hold(ep, params, dt=dt)
+        return holds[ep.name]
 
     trs: list[Transition] = list(catalogue)
     n_total = int(round(tour_duration(len(trs), first_start, cycle) / dt))
@@ -203,7 +212,7 @@ def build_schedule(
     k = 0
     x_hold = trs[0].x0.copy()
     ep = trs[0].start
-    u_max = trs[0].limits.u_max
+    u_max = trs[0].limits.u_max * command_limit
     for i, tr in enumerate(trs):
         k_start = int(round((first_start + cycle * i) / dt))
         phases.append(
@@ -234,12 +243,12 @@ def build_schedule(
                 Ad,
                 Bd,
                 L,
-                tr.limits.u_max,
+                tr.limits.u_max * command_limit,
                 tr.limits.theta_max,
             )
         )
         k = k_start + n
-        ep, x_hold, u_max = tr.end, tr.xT.copy(), tr.limits.u_max
+        ep, x_hold, u_max = tr.end, tr.xT.copy(), tr.limits.u_max * command_limit
     phases.append(
         _hold_phase(ep, x_hold, k, n_total - k, hold_of(ep), V, W, u_max, trs[-1].limits.theta_max)
     )

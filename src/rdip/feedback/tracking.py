@@ -186,10 +186,13 @@ def design_tracking(
     H_d: np.ndarray,
     dt: float = SAMPLE_PERIOD,
     continuous: bool = True,
+    Q: np.ndarray = Q_TRACK,
+    R: np.ndarray = R_TRACK,
 ) -> TrackingDesign:
-    """Both designs along `traj` (the knot interpolant). `continuous=False` skips the DRE."""
-    t, K_d, Ad, Bd, eig_d = discrete_tracking(traj, params, H_d, dt)
+    """Both designs along `traj` (the knot interpolant) with weights Q (7, 7), R (1, 1).
+    `continuous=False` skips the DRE."""
+    t, K_d, Ad, Bd, eig_d = discrete_tracking(traj, params, H_d, dt, Q, R)
     K_c = eig_c = None
     if continuous:
-        K_c, eig_c = continuous_tracking(traj, params, H_c, t)
+        K_c, eig_c = continuous_tracking(traj, params, H_c, t, Q, R)
     return TrackingDesign(dt, t, K_d, Ad, Bd, eig_d, K_c, eig_c)

@@ -44,6 +44,7 @@ class SolveJob:
     verbose: bool = False
     min_time: bool = False
     guesses: tuple = ()
+    choose: object | None = None  # the candidate rule (rdip.feedforward.pipeline.solve_transition)
 
 
 @dataclass(frozen=True)
@@ -81,6 +82,7 @@ def _solve_one(job: SolveJob) -> SolveOutcome:
             settings,
             progress=_log if job.verbose else (lambda _m: None),
             guesses=job.guesses,
+            choose=job.choose,
         )
     except SolveError:
         if (
@@ -89,11 +91,16 @@ def _solve_one(job: SolveJob) -> SolveOutcome:
             return SolveOutcome(job.transition.number, None, None)
         raise
     sidecar = build_sidecar(result, job.settings.as_dict(), job.key)
+    if job.choose is not None:
+        sidecar["candidate_measure"] = job.choose.score(job.transition, result.trajectory)
     return SolveOutcome(job.transition.number, sidecar, result.sampled)
 
 
 def _objective(meta: dict) -> float:
-    """What the solve minimised (the sidecar's cost: J for fixed T, T + w_E J for free T)."""
+    """What the kept solution minimises: the candidate rule's measure when there is one, else
+    the sidecar's cost (J for fixed T, T + w_E J for free T)."""
+    if "candidate_measure" in meta:
+        return float(meta["candidate_measure"]["measure"])
     return float(meta["cost"])
 
 
@@ -128,8 +135,10 @@ def solve_transitions(
     verbose: bool = False,
     progress=_log,
     min_time: bool = False,
+    choose=None,
 ) -> list[BatchItem]:
-    """Solve (or take from the cache) every transition. Raises the first SolveError; every
+    """Solve (or take from the cache) every transition. `choose`: the candidate rule
+    (None: the lowest cost; else an object with `score` and `key()`, part of the cache key). Raises the first SolveError; every
     transition solved before it is in the cache already (stored as each is verified). A cache
     that cannot be used, or an entry that fails its checks, is one warning line on `progress`
     (solving without it). Returns the items in the given order."""
@@ -138,7 +147,8 @@ def solve_transitions(
     items: dict[int, BatchItem] = {}
     todo = []
     for tr in transitions:
-        key = cache_key(params, tr, {**settings.as_dict(), "min_time": min_time})
+        extra = {} if choose is None else {"candidate": choose.key()}
+        key = cache_key(params, tr, {**settings.as_dict(), "min_time": min_time, **extra})
         hit = cache.lookup(key, _problem(tr, params, min_time), settings) if cache else None
         if hit is not None:
             items[tr.number] = BatchItem(hit, True, 0.0)
@@ -147,7 +157,7 @@ def solve_transitions(
                 f"{1e3 * cache.last_check_s:.0f} ms)"
             )
         else:
-            todo.append(SolveJob(tr, params, settings, key, verbose, min_time))
+            todo.append(SolveJob(tr, params, settings, key, verbose, min_time, choose=choose))
     keys = {job.transition.number: job.key for job in todo}
 
     def store(scratch: Path, number: int) -> None:

@@ -101,10 +101,14 @@ def solve_transition(
     settings: SolverSettings | None = None,
     progress: ProgressFn = _quiet,
     guesses: tuple[tuple[str, Trajectory], ...] = (),
+    choose=None,
 ) -> FeedforwardResult:
     """Run the pipeline for one transition. `guesses`: extra (label, trajectory) starting
     points, e.g. a neighbouring or time-reversed solution (time is stretched to this T).
-    Raises SolveError when nothing verifies."""
+    `choose`: None keeps the lowest-cost verified solution; a rule with
+    `score(transition, trajectory) -> {"measure": float, ...}` (e.g.
+    rdip.design.apply.TubeRule) has every distinct motion refined and keeps the verified one
+    of smallest measure. Raises SolveError when nothing verifies."""
     settings = settings or SolverSettings()
     if problem.free_time and settings.backoff < 2e-3:
         # Minimum-time inputs are bang-bang: the quadratic u overshoots more at the switches.
@@ -123,30 +127,30 @@ def solve_transition(
         if c is not None:
             polished.append(c)
     polished = distinct(polished, settings.refine_top, problem)
-    best = None
+    verified = []
     for c in polished:  # cheapest first; the next takes over if one fails
         coarse = Trajectory.from_solution(c.solution, problem.params)
         n_first = first_fine_mesh(problem, c, settings)
         step = refine_step(problem, coarse, n_first, c.origin, settings, attempts, progress)
         if step is None:
             continue
-        best = refine(problem, step, settings, attempts, progress)
-        if best is not None:
-            break
-    if best is None:
+        refined = refine(problem, step, settings, attempts, progress)
+        if refined is not None:
+            verified.append(refined)
+            if choose is None:
+                break
+    if not verified:
         raise SolveError(
             _failure_message(problem, attempts, "no refined solution passed verification")
         )
+    best, rule_text = _keep(problem, verified, choose)
     others = ", ".join(
         f"{c.origin}: J = {c.solution.energy:.2f} on N = {c.solution.n_segments}"
         for c in polished
         if c.origin != best.origin
     )
     sol = best.solution
-    why = (
-        f"kept {best.origin} refined to {sol.transcription} N = {sol.n_segments}: "
-        f"lowest-cost verified solution, J = {sol.energy:.2f}"
-    )
+    why = f"kept {best.origin} refined to {sol.transcription} N = {sol.n_segments}: {rule_text}"
     if others:
         why += f" (other motions on the coarse mesh: {others})"
     progress(f"{problem.label}: {why}")
@@ -159,6 +163,24 @@ def solve_transition(
         tuple(attempts),
         why,
         time.perf_counter() - t_start,
+    )
+
+
+def _keep(problem: TransitionProblem, verified: list, choose) -> tuple:
+    """The kept refinement step and why: the first (lowest cost) verified one, or the one of
+    smallest `choose.score(...)["measure"]`."""
+    if choose is None:
+        best = verified[0]
+        return best, f"lowest-cost verified solution, J = {best.solution.energy:.2f}"
+    scores = [choose.score(problem.transition, v.trajectory)["measure"] for v in verified]
+    i = min(range(len(verified)), key=scores.__getitem__)
+    listed = ", ".join(
+        f"{v.origin}: J = {v.solution.energy:.2f}, measure {m:.3f}"
+        for v, m in zip(verified, scores, strict=True)
+    )
+    return verified[i], (
+        f"smallest {type(choose).__name__} measure {scores[i]:.3f} of {len(verified)} verified "
+        f"solution(s) ({listed}), J = {verified[i].solution.energy:.2f}"
     )
 
 

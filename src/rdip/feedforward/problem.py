@@ -36,7 +36,7 @@ class TransitionProblem:
     time_weight: float = 0.0
     limits_override: Limits | None = None
     dynamics: object | None = (
-        None  # a CasADi Function (x (7), u (1), p (19)) -> xdot; None: the rig
+        None  # a CasADi Function (x (7), u (1), p (NP)) -> xdot; None: the rig
     )
 
     @property

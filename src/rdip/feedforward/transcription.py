@@ -20,7 +20,7 @@ L = number of states with a finite path bound. The interior-point limits make th
 between the points, not only at them (verified afterwards on a dense grid).
 
 Objective: time_weight * T + energy_weight * quadrature of u^2 consistent with the transcription
-(trapezoid rule; Simpson rule). NLP parameters: the model parameter vector p (19,) and the two
+(trapezoid rule; Simpson rule). NLP parameters: the model parameter vector p (NP,) and the two
 weights.
 """
 

@@ -7,10 +7,12 @@ Modules, one job each:
     experiments  excitation command sequences at 1 kHz (free decay, sine, chirp) and their files
     synthetic    recordings made by the package's simulated rig (for tests and accuracy studies)
     estimate     output-error least squares, standard errors, correlations, identifiability
+    coulomb      Coulomb friction beside the viscous one, where the record tells them apart
     report       the printed table and the parameter file's [provenance]
     figure       measured versus simulated angles
 """
 
+from rdip.identify.coulomb import identify_with_coulomb
 from rdip.identify.estimate import (
     ArmInput,
     Estimate,
@@ -22,9 +24,18 @@ from rdip.identify.estimate import (
 )
 from rdip.identify.experiments import ArmLimits, Excitation, chirp, free_decay, sine
 from rdip.identify.recording import Recording, RecordingError, read_recording, write_recording
-from rdip.identify.reduced import DOUBLE, SINGLE, get_model, single_pendulum_coefficients
+from rdip.identify.reduced import (
+    COULOMB_FREE,
+    DEFAULT_FREE,
+    DOUBLE,
+    SINGLE,
+    get_model,
+    single_pendulum_coefficients,
+)
 
 __all__ = [
+    "COULOMB_FREE",
+    "DEFAULT_FREE",
     "DOUBLE",
     "SINGLE",
     "ArmInput",
@@ -40,6 +51,7 @@ __all__ = [
     "free_decay",
     "get_model",
     "identify",
+    "identify_with_coulomb",
     "pendulum_invariants",
     "read_recording",
     "sine",

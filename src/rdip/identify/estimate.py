@@ -15,7 +15,10 @@ so the fit locks onto the oscillation phase before it sees the long record.
 
 Uncertainty: cov = s^2 (J'J)^-1 at the solution (s^2 the weighted residual variance), standard
 errors and correlations from it; z1, z2 by the delta method. These assume white measurement
-noise and a correct model; an unmodelled effect (e.g. Coulomb friction) makes them optimistic.
+noise and a correct model; an unmodelled effect (e.g. Coulomb friction left out of `free`) makes
+them optimistic. A Coulomb friction within two standard errors of 0 is stated as such (no
+Coulomb friction detected) rather than as poorly excited; whether a record separates Coulomb
+from viscous friction at all is rdip.identify.coulomb's question.
 Identifiability: the singular values of the column-normalised Jacobian; a ratio below
 RANK_TOL means the data determine only a combination of parameters (named in the statement).
 """
@@ -37,12 +40,15 @@ RANK_TOL = 1e-7  # smallest / largest singular value below this: rank deficient
 COND_WARN = 1e3  # condition number above this: badly conditioned
 REL_SE_WARN = 0.10  # relative standard error above this: parameter poorly excited
 CORR_WARN = 0.98
+INVALID = "the estimates do not form a valid parameter set"  # how that statement starts
 _INDEX = Params.index()
 _KIND = {n: f.metadata["kind"] for n, f in Params.__dataclass_fields__.items()}
+# The unit a free parameter is scaled by when its prior is 0: the size of a lab rig's friction.
+_ZERO_SCALE = {"damping": 1e-6, "coulomb": 1e-5}  # N m s/rad, N m
 
 
-# The fields z1, z2 of each pendulum depend on (g aside).
-_OWN = {"1": ("M1", "Ixx1", "l1", "c1"), "2": ("M2", "Ixx2", "l2", "c2")}
+# The fields of each pendulum (g aside) whose estimate reports its z1, z2.
+_OWN = {"1": ("M1", "Ixx1", "l1", "c1", "fc1"), "2": ("M2", "Ixx2", "l2", "c2", "fc2")}
 
 
 class IdentificationError(RdipError):
@@ -180,7 +186,12 @@ def _statements(names, values, se, corr, svals, J_rel, nfree) -> tuple[bool, lis
         )
     for i in range(nfree):
         rel = se[i] / abs(values[i]) if values[i] != 0 else np.inf
-        if identifiable and rel > REL_SE_WARN:
+        if identifiable and _KIND[names[i]] == "coulomb" and abs(values[i]) < 2 * se[i]:
+            out.append(
+                f"{names[i]} = {values[i]:.2g} +- {se[i]:.2g} N m is consistent with 0 (within "
+                "2 standard errors): the record shows no Coulomb friction in that joint"
+            )
+        elif identifiable and rel > REL_SE_WARN:
             out.append(
                 f"{names[i]} is poorly excited by this record: standard error {100 * rel:.0f} % "
                 "of its value (record longer, start from a larger deflection, or excite the arm)"
@@ -223,9 +234,7 @@ def identify(
             guess["Ixx1"] = ixx if ixx > 0.05 * m * l**2 else guess["Ixx1"]
     scale = np.ones_like(p0)
     for n in free:
-        scale[_INDEX[n]] = (
-            abs(guess[n]) if guess[n] != 0 else (1e-6 if _KIND[n] == "damping" else 1.0)
-        )
+        scale[_INDEX[n]] = abs(guess[n]) if guess[n] != 0 else _ZERO_SCALE.get(_KIND[n], 1.0)
     free_params = tuple(_INDEX[n] for n in free)
     free_states = tuple(model.angle_index) + tuple(model.rate_index)
     rollout = Rollout(model, free_params, free_states, substeps)
@@ -235,7 +244,7 @@ def identify(
     for k, n in enumerate(free):
         if _KIND[n] in ("inertia", "mass", "length", "gravity"):
             lower[k] = 1e-6
-        elif _KIND[n] == "damping":
+        elif _KIND[n] in ("damping", "coulomb"):
             lower[k] = 0.0
     z = np.maximum(z, lower + 1e-12 * (lower > -np.inf))
     sigma = np.array([rec.resolution[("theta", "alpha", "beta").index(o)] for o in model.outputs])
@@ -317,7 +326,7 @@ def identify(
     J_rel = J / phys_scale * rel
     identifiable, statements = _statements(names, values, se, corr, svals, J_rel, nfp)
 
-    if arm.differentiated and any(_KIND[n] == "damping" for n in free):
+    if arm.differentiated and any(_KIND[n] in ("damping", "coulomb") for n in free):
         statements.append(
             "the arm moves and its acceleration was differentiated from the recorded theta: "
             "the light friction is sensitive to errors of that input (a few % in "
@@ -330,7 +339,7 @@ def identify(
     except ParamsError as e:
         params = None
         statements.append(
-            f"the estimates do not form a valid parameter set with the fixed values: {e}. "
+            f"{INVALID} with the fixed values: {e}. "
             "Check the fixed inertias (e.g. from CAD) against the estimated ones"
         )
     derived = _derived(model, p_hat, free_params, cov[:nfp, :nfp])

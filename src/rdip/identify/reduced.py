@@ -5,12 +5,13 @@ Double pendulum: `rdip.core.model.continuous_dynamics` itself, 7 states
 
 Single pendulum (pendulum 2 removed, the paper's section 2.3 set-up): the double pendulum's
 Lagrangian with pendulum 2 massless. Concretely, `rdip.core.model.pendulum_terms` is evaluated on the
-parameter vector with M2, Ixx2, Iyy2, Izz2, Ixz2 and c2 set to zero (the vector bypasses `Params`
+parameter vector with M2, Ixx2, Iyy2, Izz2, Ixz2, c2 and fc2 set to zero (the vector bypasses `Params`
 validation; it never leaves this module). Then h2 = h4 = h6 = h7 = h9 = 0, the coupling
 m12 = h6 + h4 cos(beta) vanishes and the alpha row of `n u + M q_ddot + d = 0` no longer depends on
 beta; with M2 = 0 it reads
 
-    h3 alpha_ddot + h1 cos(alpha) u + c1 alpha_dot - h5 sin(alpha) - thd^2 h8/2 sin(2 alpha) = 0
+    h3 alpha_ddot + h1 cos(alpha) u + c1 alpha_dot + fc1 tanh(alpha_dot / w_eps)
+        - h5 sin(alpha) - thd^2 h8/2 sin(2 alpha) = 0
 
 with h1 = M1 l1 r1 - Ixz1, h3 = Ixx1 + M1 l1^2, h5 = g M1 l1, h8 = M1 l1^2 + Iyy1 - Izz1. Dividing
 by h3 gives the paper's eq. 3 with z1 = h5/h3 = m g l / (Ixx + m l^2) and z2 = c1/h3, plus the two
@@ -20,7 +21,7 @@ expression is taken from `pendulum_terms` row 0 (tests/test_identification_model
 structure and that beta drops out).
 
 Single-pendulum state `xs = [theta, alpha, theta_dot, alpha_dot]`, units [rad, rad, rad/s, rad/s];
-input u = theta_ddot [rad/s^2]; p = Params.vector() (19,), pendulum-2 entries ignored.
+input u = theta_ddot [rad/s^2]; p = Params.vector() (NP,), pendulum-2 entries ignored.
 """
 
 from __future__ import annotations
@@ -35,12 +36,12 @@ from rdip.core.model import NP, continuous_dynamics, h_terms, pendulum_terms
 from rdip.core.params import Params
 
 # Fields that describe pendulum 2; zeroed to remove it.
-PENDULUM2_FIELDS = ("M2", "Ixx2", "Iyy2", "Izz2", "Ixz2", "c2")
+PENDULUM2_FIELDS = ("M2", "Ixx2", "Iyy2", "Izz2", "Ixz2", "c2", "fc2")
 _INDEX = Params.index()
 
 
 def without_pendulum2(p):
-    """p (CasADi SX/MX or NumPy, (19,)) with pendulum 2's mass, inertias and friction set to 0."""
+    """p (CasADi SX/MX or NumPy, (NP,)) with pendulum 2's mass, inertias and friction set to 0."""
     if isinstance(p, np.ndarray):
         q = np.asarray(p, dtype=float).copy()
         for name in PENDULUM2_FIELDS:
@@ -123,10 +124,13 @@ SINGLE = ReducedModel("single", 4, ("alpha",), (1,), (3,), (0, 2))
 DOUBLE = ReducedModel("double", 7, ("alpha", "beta"), (1, 2), (4, 5), (0, 3))
 
 
-# Identifying pendulum k: the fields measured on the bench (mass, pivot-to-CoM distance) and
-# those estimated from the recording by default (inertia about the arm axis, joint friction).
+# Identifying pendulum k: the fields measured on the bench (mass, pivot-to-CoM distance), those
+# estimated from the recording by default (inertia about the arm axis, viscous joint friction)
+# and the joint's Coulomb friction, estimated beside them where the record separates it from
+# the viscous one (rdip.identify.estimate.identify's `optional`; docs/identification.md).
 MEASURED_FIELDS = {1: ("M1", "l1"), 2: ("M2", "l2")}
 DEFAULT_FREE = {1: ("Ixx1", "c1"), 2: ("Ixx2", "c2")}
+COULOMB_FREE = {1: ("fc1",), 2: ("fc2",)}
 
 
 def get_model(pendulums: int) -> ReducedModel:

@@ -1,8 +1,12 @@
-"""Accuracy study behind docs/identification.md: `python -m rdip.identify.study` prints the table.
+"""Accuracy study behind docs/identification.md: `python -m rdip.identify.study` prints the table
+(`python -m rdip.identify.study coulomb`: the Coulomb friction table).
 
 Recordings of a rig with known parameters (TRUE, deliberately not the paper's values) are made by
 the simulated rig (quantised encoders, optional Gaussian noise) and identified back from the
-paper's values as the prior; the table lists the errors and the reported standard errors.
+paper's values as the prior; the table lists the errors and the reported standard errors. The
+Coulomb table identifies free decays of a rig with the rig profile's Coulomb friction (or none)
+the way `rdip identify` does by default (Ixx, c, and fc where the record separates it:
+rdip.identify.coulomb).
 """
 
 from __future__ import annotations
@@ -12,9 +16,10 @@ import math
 import numpy as np
 
 from rdip.core.params import Params
+from rdip.identify.coulomb import identify_with_coulomb
 from rdip.identify.estimate import arm_input_from_commands, arm_input_from_recording, identify
 from rdip.identify.experiments import chirp, free_decay
-from rdip.identify.reduced import DOUBLE, SINGLE
+from rdip.identify.reduced import COULOMB_FREE, DEFAULT_FREE, DOUBLE, SINGLE
 from rdip.identify.synthetic import synthesise
 
 TRUE = Params().replace(Ixx1=1.1e-3, c1=3.0e-6, Ixx2=9.3e-4, c2=1.5e-6)
@@ -78,5 +83,63 @@ def accuracy_table(cases=CASES, seed: int = 1) -> str:
     return "\n".join(lines)
 
 
+# (pendulum, record [s], deflection(s) from hanging [rad], noise [rad], plant, Coulomb friction
+# of the true rig: "rig" (rdip.rig.plant.RIG_COULOMB) or "none")
+COULOMB_CASES = [
+    (1, 20.0, (0.4, 0.0), 0.0, "builtin", "rig"),
+    (1, 60.0, (0.4, 0.0), 0.0, "builtin", "rig"),
+    (1, 60.0, (1.5, 0.0), 0.0, "builtin", "rig"),
+    (1, 60.0, (1.5, 0.0), 0.0, "builtin", "none"),
+    (1, 60.0, (1.5, 0.0), 1e-3, "builtin", "rig"),
+    (1, 60.0, (1.5, 0.0), 0.0, "mujoco", "rig"),
+    (2, 60.0, (0.3, 0.4), 1e-4, "builtin", "rig"),
+]
+
+
+def _coulomb_case(pendulum, length, deflection, noise, plant, friction, seed):
+    from rdip.rig.plant import RIG_COULOMB
+
+    fc = RIG_COULOMB if friction == "rig" else (0.0, 0.0)
+    true = TRUE.replace(fc1=fc[0], fc2=fc[1])
+    a0, b0 = (-math.pi + deflection[0], deflection[1])
+    rng = np.random.default_rng(seed)
+    rec = synthesise(
+        true, free_decay(length), a0, b0, rng=rng, noise_std=noise, single=pendulum == 1,
+        plant=plant,
+    )  # fmt: skip
+    if pendulum == 1:
+        model, prior = SINGLE, Params()
+    else:
+        model, prior = DOUBLE, true.replace(Ixx2=Params().Ixx2, c2=Params().c2, fc2=0.0)
+    free, coulomb = DEFAULT_FREE[pendulum], COULOMB_FREE[pendulum]
+    est = identify_with_coulomb(rec, model, prior, free, coulomb, arm_input_from_recording(rec))
+    return true, prior, est, coulomb[0], free[1]
+
+
+def coulomb_table(cases=COULOMB_CASES, seed: int = 1) -> str:
+    lines = [
+        "| pendulum | record [s] | from [rad] | noise [mrad] | plant | true fc [N m] "
+        "| fc estimate [N m] | fc s.e. [N m] | c error [%] | c s.e. [%] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for case in cases:
+        pendulum, length, deflection, noise, plant, _ = case
+        true, prior, est, fc, c = _coulomb_case(*case, seed)
+        if fc in est.names:
+            fc_text = f"{est.value(fc):.4g} | {est.std_error(fc):.2g}"
+        else:
+            fc_text = f"not estimated (kept at {getattr(prior, fc):g}) | -"
+        frm = ", ".join(f"{v:g}" for v in deflection[:pendulum])
+        c_err = 100 * (est.value(c) / getattr(true, c) - 1)
+        c_se = 100 * est.std_error(c) / getattr(true, c)
+        lines.append(
+            f"| {pendulum} | {length:g} | {frm} | {1e3 * noise:g} | {plant} "
+            f"| {getattr(true, fc):g} | {fc_text} | {c_err:+.2f} | {c_se:.2f} |"
+        )
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":
-    print(accuracy_table())
+    import sys
+
+    print(coulomb_table() if sys.argv[1:] == ["coulomb"] else accuracy_table())

@@ -3,10 +3,11 @@
 The rig integrates the full double-pendulum model (RK4, 4 substeps per 1 ms sample) under the
 commands held per sample and reads the three encoders (quantised to 2 pi / CPR, optionally with
 Gaussian noise). A single-pendulum recording uses `pendulum2_removed`: pendulum 2's mass,
-inertias and friction scaled by 1e-9 (Params requires positive masses; a 1e-10 kg pendulum is
-outside the plausible ranges, so it is built with `Params.without_ranges`). Its natural frequency
-and damping ratio are scale-free, so it still moves normally, but its reaction on pendulum 1 is
-1e-9 of the real one: the record is that of pendulum 1 alone to far below encoder resolution.
+inertias and (viscous and Coulomb) friction scaled by 1e-9 (Params requires positive masses; a
+1e-10 kg pendulum is outside the plausible ranges, so it is built with `Params.without_ranges`).
+Its natural frequency, damping ratio and Coulomb deceleration are scale-free, so it still moves
+normally, but its reaction on pendulum 1 is 1e-9 of the real one: the record is that of
+pendulum 1 alone to far below encoder resolution.
 """
 
 from __future__ import annotations

@@ -2,8 +2,11 @@
 actuator and encoders of a `PlantProfile`.
 
 The plant integrates the model with its own parameters (which may differ from the
-controller's) by RK4 (`rdip.core.integrate.rk4`) over each sample in `profile.substeps` steps;
-with an actuator lag the delivered acceleration is an eighth state integrated with the others.
+controller's; plus the profile's Coulomb friction, `rdip.rig.plant.rig_params`) by RK4
+(`rdip.core.integrate.rk4`) over each sample in `profile.substeps` steps; with an actuator lag
+the delivered acceleration is an eighth state integrated with the others. The command is
+scaled by the profile's actuator gain and saturated first; the encoders carry zero offsets
+drawn once at construction; pushes add to a joint rate at their sample (`rdip.rig.plant`).
 """
 
 from __future__ import annotations
@@ -18,12 +21,19 @@ from rdip.core.hardware import SAMPLE_PERIOD
 from rdip.core.integrate import rk4
 from rdip.core.model import NX, symbolic
 from rdip.core.params import Params
-from rdip.rig.plant import PlantProfile, read_encoders
+from rdip.rig.plant import (
+    PlantProfile,
+    apply_pushes,
+    encoder_offsets,
+    push_table,
+    read_encoders,
+    rig_params,
+)
 
 
 @functools.cache
 def _step_function(substeps: int, with_lag: bool) -> ca.Function:
-    """One sample: (x_aug (8), u_cmd, p (19), lag) -> x_aug; x_aug = [x (7), u_actual]."""
+    """One sample: (x_aug (8), u_cmd, p (NP), lag) -> x_aug; x_aug = [x (7), u_actual]."""
     f = symbolic().f
     xa = ca.SX.sym("xa", NX + 1)
     uc = ca.SX.sym("u_cmd")
@@ -59,9 +69,13 @@ class SimulatedRig:
         self.params = params
         self.profile = profile
         self.rng = rng
-        self._p = params.vector()
+        self._p = rig_params(params, profile).vector()
         self._fn = _fast_step(profile.substeps, profile.lag > 0)
         self._z = np.append(np.asarray(x0, dtype=float), 0.0)
+        self._offsets = encoder_offsets(profile, rng)
+        self._pushes = push_table(profile)
+        self._k = 0  # the current sample
+        apply_pushes(self._z, self._pushes, 0)
 
     @property
     def state(self) -> np.ndarray:
@@ -73,11 +87,14 @@ class SimulatedRig:
 
     def measure(self) -> np.ndarray:
         """Encoder angles (theta, alpha, beta) [rad] of the current state."""
-        return read_encoders(self._z[:3], self.profile, self.rng)
+        return read_encoders(self._z[:3], self.profile, self.rng, self._offsets)
 
     def step(self, u_cmd: float) -> None:
-        """Hold u_cmd for one sample (after the actuator's saturation and lag)."""
-        u = float(np.clip(u_cmd, -self.profile.accel_limit, self.profile.accel_limit))
-        self._z = self._fn(self._z, u, self._p, max(self.profile.lag, 1e-9))
-        if self.profile.lag <= 0:
+        """Hold u_cmd for one sample (after the actuator's gain, saturation and lag)."""
+        prof = self.profile
+        u = float(np.clip(prof.actuator_gain * u_cmd, -prof.accel_limit, prof.accel_limit))
+        self._z = self._fn(self._z, u, self._p, max(prof.lag, 1e-9))
+        if prof.lag <= 0:
             self._z[NX] = u
+        self._k += 1
+        apply_pushes(self._z, self._pushes, self._k)

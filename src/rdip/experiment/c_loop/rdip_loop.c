@@ -1,8 +1,9 @@
 /* rdip_loop.c: the closed loop of rdip.experiment.loop.run_experiment in one native call:
- * per 1 kHz step the encoders (noise drawn beforehand, then quantisation), the controller
- * (rdip_controller.c, RDIP_SIM), the loop's computation delay and drive cut-off and the plant
- * step (CasADi's generated C of rdip.rig.simulated._step_function, plant_step.c), logged into
- * the caller's arrays. rdip.experiment.fastloop drives it. */
+ * per 1 kHz step the encoders (zero offsets and noise drawn beforehand, then quantisation), the
+ * controller (rdip_controller.c, RDIP_SIM), the loop's delay ring buffer and drive cut-off, the
+ * actuator gain and saturation, the plant step (CasADi's generated C of
+ * rdip.rig.simulated._step_function, plant_step.c) and the pushes, logged into the caller's
+ * arrays. rdip.experiment.fastloop drives it. */
 #include <math.h>
 #include <stddef.h>
 #include <time.h>
@@ -26,12 +27,17 @@ typedef struct {
     /* the controller's settings (TransitionController's) */
     int32_t delay_steps, encoder_checks;
     double theta_margin, neighbourhood, encoder_gate, brake_tau, rest_rate;
-    /* the plant (PlantProfile, Params.vector()) */
+    /* the plant (PlantProfile, rig_params(...).vector()) */
     const double *p;
-    double tau, accel_limit;
-    int32_t with_lag, quantise, loop_delay;
-    const double *noise; /* (n_steps, 3) [rad] or NULL */
-    double res[3];       /* encoder resolution [rad] */
+    double tau, accel_limit, gain;
+    int32_t with_lag, quantise, loop_delay; /* loop_delay: samples, PlantProfile.loop_delay */
+    double *ring;          /* (max(loop_delay, 1)) commands not yet applied, zeros */
+    const double *offset;  /* (3) encoder zero offsets [rad] or NULL */
+    const double *noise;   /* (n_steps, 3) [rad] or NULL */
+    double res[3];         /* encoder resolution [rad] */
+    int32_t n_push;        /* pushes, sorted by sample (stable): sample, state index, dv */
+    const int32_t *push_step, *push_index;
+    const double *push_dv;
     double z[8];         /* x (7), u_actual: the start, then the end state */
     double *w;           /* CasADi work vectors */
     casadi_int *iw;
@@ -115,12 +121,23 @@ static void start(const rdip_loop_t *L, rdip_ctrl_t *c)
     c->rest_rate = L->rest_rate;
 }
 
+/* The pushes of sample k on the state (SimulatedRig's apply_pushes); ip: the next push. */
+static int32_t push(rdip_loop_t *L, int32_t k, int32_t ip)
+{
+    for (; ip < L->n_push && L->push_step[ip] <= k; ++ip) {
+        if (L->push_step[ip] == k) {
+            L->z[L->push_index[ip]] = L->z[L->push_index[ip]] + L->push_dv[ip];
+        }
+    }
+    return ip;
+}
+
 /* Fly steps 0 .. n_steps - 1 from c (rdip_ctrl_init'ed here); the fault record stays in c. */
 int rdip_loop_run(rdip_loop_t *L, rdip_ctrl_t *c)
 {
-    int32_t k, i;
+    int32_t k, i, ip;
     int mode;
-    double pending = 0.0, z_next[8], u_cmd;
+    double z_next[8], u_cmd;
     const double *arg[4];
     double *res[1];
     start(L, c);
@@ -129,10 +146,14 @@ int rdip_loop_run(rdip_loop_t *L, rdip_ctrl_t *c)
     arg[2] = L->p;
     arg[3] = &L->tau;
     res[0] = z_next;
+    ip = push(L, 0, 0);
     for (k = 0; k < L->n_steps; ++k) {
         double *y = L->y + 3 * (ptrdiff_t)k, u, applied;
-        for (i = 0; i < 3; ++i) { /* read_encoders: noise, then quantisation */
-            y[i] = L->noise ? L->z[i] + L->noise[3 * (ptrdiff_t)k + i] : L->z[i];
+        for (i = 0; i < 3; ++i) { /* read_encoders: offsets, noise, then quantisation */
+            y[i] = L->offset ? L->z[i] + L->offset[i] : L->z[i];
+            if (L->noise) {
+                y[i] = y[i] + L->noise[3 * (ptrdiff_t)k + i];
+            }
             if (L->quantise) {
                 y[i] = nearbyint(y[i] / L->res[i]) * L->res[i]; /* np.round: half to even */
             }
@@ -148,18 +169,19 @@ int rdip_loop_run(rdip_loop_t *L, rdip_ctrl_t *c)
         }
         L->u[k] = u;
         L->mode[k] = (int8_t)mode;
-        if (L->loop_delay) {
-            applied = pending;
-            pending = u;
+        if (L->loop_delay) { /* the ring buffer: the command of step k - loop_delay */
+            applied = L->ring[k % L->loop_delay];
+            L->ring[k % L->loop_delay] = u;
         } else {
             applied = u;
         }
         if (!c->drive_enabled) {
             applied = 0.0; /* the drive is off */
         }
-        /* SimulatedRig.step: saturation, then the sample (the lag inside, or u_actual = u) */
-        u_cmd = applied < -L->accel_limit ? -L->accel_limit
-                                          : (applied > L->accel_limit ? L->accel_limit : applied);
+        /* SimulatedRig.step: gain, saturation, then the sample (the lag inside, or u_actual = u) */
+        u_cmd = L->gain * applied;
+        u_cmd = u_cmd < -L->accel_limit ? -L->accel_limit
+                                        : (u_cmd > L->accel_limit ? L->accel_limit : u_cmd);
         if (plant_step(arg, res, L->iw, L->w, 0)) {
             return -1;
         }
@@ -169,6 +191,7 @@ int rdip_loop_run(rdip_loop_t *L, rdip_ctrl_t *c)
         if (!L->with_lag) {
             L->z[RDIP_NX] = u_cmd;
         }
+        ip = push(L, k + 1, ip);
     }
     return 0;
 }

@@ -12,7 +12,20 @@ Bodies and frames (world: z up, MuJoCo's gravity -g z):
     pend2  at (0, 0, L1) in pend1, hinge `beta` about -x (relative angle), CoM at (r2, 0, l2),
            mass M2, inertia as for pendulum 1 with the index 2.
 
-Joint damping c1 (alpha) and c2 (beta); no armature, no friction loss, no contacts.
+Joint damping c1 (alpha) and c2 (beta); Coulomb friction fc1, fc2 as MuJoCo's `frictionloss` on
+the same joints (a soft constraint its solver resolves at every integrator stage, not the model's
+tanh law: docs/mujoco.md#coulomb-friction); no contacts. With friction loss two settings differ
+from MuJoCo's defaults: `solreffriction` at the shortest time constant MuJoCo accepts, 2 x the
+time step (the default 0.02 s let the friction reverse ~10 ms before the joint does), and the
+solver tolerance 1e-15 (at the default 1e-8 the solver stopped before applying a friction of
+1e-5 N m at all, and one of 1e-4 N m in part).
+
+With friction loss the arm gets the armature ARM_ARMATURE. The drive computes the arm torque
+before MuJoCo solves its constraints, so a friction force on a pendulum joint would also
+accelerate the arm through the coupled mass matrix (1e-3 rad/s^2 at the rig profile's friction);
+a kinematically driven arm is an infinitely heavy one, and the armature makes it one to 2e-9
+rad/s^2 (it does not enter the pendulum equations, see below). Without friction loss there is no
+armature (the model of before, to the bit).
 
 Actuators:
     arm_lag    no force (gain 0); its activation is the actuator's lagged acceleration
@@ -34,6 +47,7 @@ from __future__ import annotations
 from rdip.core.params import Params
 
 ARM_MASS = 0.1  # kg; irrelevant for the kinematically driven arm (see module docstring)
+ARM_ARMATURE = 1e4  # kg m^2 on theta with friction loss (module docstring)
 INTEGRATORS = ("RK4", "Euler", "implicitfast", "implicit")
 
 
@@ -71,6 +85,12 @@ def rig_mjcf(
         if lag > 0
         else ""
     )
+    friction = p.fc1 > 0 or p.fc2 > 0
+    armature = f' armature="{_f(ARM_ARMATURE)}"' if friction else ""
+    solver = ' tolerance="1e-15"' if friction else ""
+    stiff = f' solreffriction="{_f(2 * timestep)} 1"'
+    loss1 = f' frictionloss="{_f(p.fc1)}"{stiff}' if p.fc1 > 0 else ""
+    loss2 = f' frictionloss="{_f(p.fc2)}"{stiff}' if p.fc2 > 0 else ""
     hub = (
         f'          <geom name="pend2_hub" type="capsule" fromto="0 0 0 {_vec(p.r2, 0, 0)}" '
         f'size="{_f(rad)}" rgba=".6 .6 .6 1"/>\n'
@@ -79,7 +99,7 @@ def rig_mjcf(
     )
     return f"""<mujoco model="rdip">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
-  <option timestep="{_f(timestep)}" integrator="{integrator}" gravity="0 0 {_f(-p.g)}">
+  <option timestep="{_f(timestep)}" integrator="{integrator}" gravity="0 0 {_f(-p.g)}"{solver}>
     <flag contact="disable"/>
   </option>
   <visual>
@@ -104,19 +124,19 @@ def rig_mjcf(
           size="0.02" rgba=".3 .3 .3 1"/>
     <camera name="side" pos="0.55 -0.75 0.25" xyaxes="0.8 0.6 0 -0.15 0.2 0.97"/>
     <body name="arm">
-      <joint name="theta" type="hinge" axis="0 0 1" pos="0 0 0" damping="0"/>
+      <joint name="theta" type="hinge" axis="0 0 1" pos="0 0 0" damping="0"{armature}/>
       <inertial pos="{_vec(arm_len / 2, 0, 0)}" mass="{_f(arm_mass)}"
                 fullinertia="{_vec(i_ax, i_rod, i_rod, 0, 0, 0)}"/>
       <geom name="arm" type="capsule" fromto="0 0 0 {_vec(R1, 0, 0)}" size="{_f(rad)}"
             rgba=".2 .4 .8 1"/>
       <body name="pend1" pos="{_vec(R1, 0, 0)}">
-        <joint name="alpha" type="hinge" axis="-1 0 0" pos="0 0 0" damping="{_f(p.c1)}"/>
+        <joint name="alpha" type="hinge" axis="-1 0 0" pos="0 0 0" damping="{_f(p.c1)}"{loss1}/>
         <inertial pos="{_vec(p.r1 - R1, 0, p.l1)}" mass="{_f(p.M1)}"
                   fullinertia="{_vec(p.Ixx1, p.Iyy1, p.Izz1, 0, p.Ixz1, 0)}"/>
         <geom name="pend1" type="capsule" fromto="0 0 0 {_vec(0, 0, p.L1)}" size="{_f(rad)}"
               rgba=".85 .3 .2 1"/>
         <body name="pend2" pos="{_vec(0, 0, p.L1)}">
-          <joint name="beta" type="hinge" axis="-1 0 0" pos="0 0 0" damping="{_f(p.c2)}"/>
+          <joint name="beta" type="hinge" axis="-1 0 0" pos="0 0 0" damping="{_f(p.c2)}"{loss2}/>
           <inertial pos="{_vec(p.r2, 0, p.l2)}" mass="{_f(p.M2)}"
                     fullinertia="{_vec(p.Ixx2, p.Iyy2, p.Izz2, 0, p.Ixz2, 0)}"/>
 {hub}          <geom name="pend2" type="capsule" fromto="{_vec(p.r2, 0, 0)} {_vec(p.r2, 0, 2 * p.l2)}"

@@ -1,11 +1,13 @@
 """`MujocoRig`: the simulated rig with MuJoCo integrating the mechanics.
 
 Same interface as `rdip.rig.simulated.SimulatedRig` (`state`, `u_actual`, `measure()`, `step(u_cmd)`)
-and the same profile semantics: the command is saturated at `accel_limit`, passes a first-order
-lag `lag` (a MuJoCo filter actuator's activation, integrated with the state), and the arm is
-driven kinematically at that lagged acceleration (rdip.rig.mujoco.drive). Encoders quantise
-(theta, alpha, beta) to 2 pi / CPR with optional Gaussian noise from the seeded Generator; the
-one-sample delay lives in the experiment loop, as for the built-in plant.
+and the same profile semantics: the command is scaled by `actuator_gain`, saturated at
+`accel_limit`, passes a first-order lag `lag` (a MuJoCo filter actuator's activation,
+integrated with the state), and the arm is driven kinematically at that lagged acceleration
+(rdip.rig.mujoco.drive). Encoders read (theta, alpha, beta) with the zero offsets drawn at
+construction, optional Gaussian noise from the seeded Generator and quantisation to 2 pi / CPR;
+the profile's Coulomb friction is added to the MJCF's friction loss (`rig_params`); pushes add
+to qvel at their sample. The delays live in the experiment loop, as for the built-in plant.
 
 Integration: MuJoCo's RK4 with timestep SAMPLE_PERIOD / substeps (default: the profile's `substeps`, i.e.
 0.25 ms, the built-in plant's RK4 step). RK4 because the pendulums are lightly damped
@@ -28,7 +30,14 @@ from rdip.core.hardware import SAMPLE_PERIOD
 from rdip.core.params import Params
 from rdip.rig.mujoco.drive import arm_torque
 from rdip.rig.mujoco.mjcf import compile_model
-from rdip.rig.plant import PlantProfile
+from rdip.rig.plant import (
+    PlantProfile,
+    apply_pushes,
+    encoder_offsets,
+    push_table,
+    read_encoders,
+    rig_params,
+)
 
 
 class MujocoRig:
@@ -52,7 +61,10 @@ class MujocoRig:
         self.substeps = int(substeps or profile.substeps)
         self._lag = float(profile.lag)
         self.model = compile_model(
-            params, timestep=SAMPLE_PERIOD / self.substeps, integrator=integrator, lag=self._lag
+            rig_params(params, profile),
+            timestep=SAMPLE_PERIOD / self.substeps,
+            integrator=integrator,
+            lag=self._lag,
         )
         self.data = mujoco.MjData(self.model)
         self._motor = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_ACTUATOR, "arm_motor")
@@ -67,6 +79,10 @@ class MujocoRig:
         self.data.qpos[:] = x0[:3]
         self.data.qvel[:] = x0[3:6]
         self._int_theta = float(x0[6])
+        self._offsets = encoder_offsets(profile, rng)
+        self._pushes = push_table(profile)
+        self._k = 0  # the current sample
+        self._push(0)
         mujoco.mj_forward(self.model, self.data)
 
     # ---- the interface of SimulatedRig ---------------------------------------------------------
@@ -82,13 +98,12 @@ class MujocoRig:
 
     def measure(self) -> np.ndarray:
         """Encoder angles (theta, alpha, beta) [rad] of the current state."""
-        from rdip.rig.plant import read_encoders
-
-        return read_encoders(self.data.qpos, self.profile, self.rng)
+        return read_encoders(self.data.qpos, self.profile, self.rng, self._offsets)
 
     def step(self, u_cmd: float) -> None:
-        """Hold u_cmd for one 1 ms sample (after the actuator's saturation and lag)."""
-        u = float(np.clip(u_cmd, -self.profile.accel_limit, self.profile.accel_limit))
+        """Hold u_cmd for one 1 ms sample (after the actuator's gain, saturation and lag)."""
+        prof = self.profile
+        u = float(np.clip(prof.actuator_gain * u_cmd, -prof.accel_limit, prof.accel_limit))
         m, d = self.model, self.data
         th0, thd0 = float(d.qpos[0]), float(d.qvel[0])
         ua0 = self.u_actual
@@ -103,8 +118,17 @@ class MujocoRig:
         finally:
             mujoco.set_mjcb_control(previous)
         self._int_theta += _arm_integral(th0, thd0, ua0, u, self._lag, SAMPLE_PERIOD)
+        self._k += 1
+        self._push(self._k)
 
     # ---- internals -----------------------------------------------------------------------------
+
+    def _push(self, k: int) -> None:
+        """The pushes of sample k on qvel (the state's rates 3..5 are qvel 0..2)."""
+        if k in self._pushes:
+            x = self.state
+            apply_pushes(x, self._pushes, k)
+            self.data.qvel[:] = x[3:6]
 
     def _control(self, m, d) -> None:
         """MuJoCo's control callback: at every integrator stage, the arm torque for theta_ddot =

@@ -1,0 +1,337 @@
+"""The `Design` of a tour and its TOML file (the one owner of the design-file format).
+
+    format = "rdip-design"      # required
+    version = 1                 # required
+    name = "robust"
+    description = "..."
+
+    [hold]                      # LQ hold at every equilibrium: Q diag (7), R
+    q = [10.0, 300.0, 500.0, 1.0, 10.0, 40.0, 10.0]
+    r = 1.0
+
+    [tracking]                  # time-varying LQ along each transition
+    q = [1.0, 300.0, 500.0, 1.0, 1.0, 1.0, 1.0]
+    r = 1.0
+    terminal_scale = 1.0        # P(T) = terminal_scale x the hold's Riccati matrix
+
+    [estimator]
+    rate_noise = [3e-3, 3e-2, 3e-2]   # process noise per sample on the rates [rad/s]
+
+    [feedforward]               # fractions of the catalogue's limits kept free for feedback
+    theta_margin = 0.0
+    theta_dot_margin = 0.0
+    u_margin = 0.0
+    candidate = "energy"        # "energy": the cheapest verified solution; "tube": the one whose
+                                # linearised closed loop strays least under parameter errors
+
+    [controller]
+    command_limit = 1.0         # |u| clip as a multiple of the catalogue's u limit
+
+State order of q: theta, alpha, beta, theta_dot, alpha_dot, beta_dot, int_theta
+(rdip.core.model.STATE_NAMES). Every section and key may be left out (its default, the paper's
+choice, applies) but `format` and `version`; unknown keys are refused by name.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import tomllib
+from dataclasses import asdict, dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rdip.core.errors import RdipError
+from rdip.core.fileio import atomic_write_text
+from rdip.core.model import NX, STATE_NAMES
+from rdip.feedback.hold import Q_HOLD, R_HOLD
+from rdip.feedback.schedule import W_RATES
+from rdip.feedback.tracking import Q_TRACK, R_TRACK
+
+FORMAT = "rdip-design"
+VERSION = 1
+CANDIDATE_RULES = ("energy", "tube")
+DEFAULT_DESIGN = "robust"
+TOP_KEYS = (
+    "format",
+    "version",
+    "name",
+    "description",
+    "hold",
+    "tracking",
+    "estimator",
+    "feedforward",
+    "controller",
+)
+MAX_MARGIN = 0.5  # a margin takes at most half of a limit: the rest must still solve
+
+
+class DesignError(RdipError, ValueError):
+    """A design file or value is invalid; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class WeightsDesign:
+    """LQ weights: q (7,) the diagonal of Q in STATE_NAMES order, r the input weight."""
+
+    q: tuple[float, ...]
+    r: float = 1.0
+
+    @property
+    def Q(self) -> np.ndarray:
+        return np.diag(np.asarray(self.q, dtype=float))
+
+    @property
+    def R(self) -> np.ndarray:
+        return np.array([[float(self.r)]])
+
+
+@dataclass(frozen=True)
+class EstimatorDesign:
+    """rate_noise (3,): process noise per sample on (theta_dot, alpha_dot, beta_dot) [rad/s]."""
+
+    rate_noise: tuple[float, float, float] = tuple(float(w) for w in W_RATES)
+
+
+@dataclass(frozen=True)
+class FeedforwardDesign:
+    """Margins: the fractions of the catalogue's theta, theta_dot and u limits the feedforward
+    leaves free for feedback; `candidate`: the rule that picks the kept solution."""
+
+    theta_margin: float = 0.0
+    theta_dot_margin: float = 0.0
+    u_margin: float = 0.0
+    candidate: str = "energy"
+
+    @property
+    def has_margins(self) -> bool:
+        return max(self.theta_margin, self.theta_dot_margin, self.u_margin) > 0
+
+
+@dataclass(frozen=True)
+class Design:
+    """Every choice of a tour's design (see the module docstring for the file)."""
+
+    name: str = "paper"
+    description: str = ""
+    # The paper's choices, owned by rdip.feedback.hold, .tracking and .schedule.
+    hold: WeightsDesign = WeightsDesign(tuple(np.diag(Q_HOLD).tolist()), float(R_HOLD[0, 0]))
+    tracking: WeightsDesign = WeightsDesign(tuple(np.diag(Q_TRACK).tolist()), float(R_TRACK[0, 0]))
+    terminal_scale: float = 1.0
+    estimator: EstimatorDesign = field(default_factory=EstimatorDesign)
+    feedforward: FeedforwardDesign = field(default_factory=FeedforwardDesign)
+    command_limit: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check(self, "design")
+
+    def as_dict(self) -> dict[str, Any]:
+        """The file's content as plain data (what `to_toml_text` writes)."""
+        d = asdict(self)
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "name": self.name,
+            "description": self.description,
+            "hold": {"q": list(d["hold"]["q"]), "r": d["hold"]["r"]},
+            "tracking": {
+                "q": list(d["tracking"]["q"]),
+                "r": d["tracking"]["r"],
+                "terminal_scale": self.terminal_scale,
+            },
+            "estimator": {"rate_noise": list(d["estimator"]["rate_noise"])},
+            "feedforward": dict(d["feedforward"]),
+            "controller": {"command_limit": self.command_limit},
+        }
+
+    def content_hash(self) -> str:
+        """16 hex digits of SHA-256 over every choice (not the name or description)."""
+        d = self.as_dict()
+        d.pop("name"), d.pop("description")
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+    def renamed(self, name: str, description: str = "") -> Design:
+        return replace(self, name=name, description=description)
+
+    def to_toml_text(self, provenance: dict[str, Any] | None = None) -> str:
+        d = self.as_dict()
+        lines = [
+            "# rdip design file: every choice the design of a tour makes (docs/robustness.md).",
+            f"# State order of q: {', '.join(STATE_NAMES)}.",
+            f"# content hash of these choices: {self.content_hash()}",
+            f'format = "{FORMAT}"',
+            f"version = {VERSION}",
+            f"name = {json.dumps(self.name)}",
+            f"description = {json.dumps(self.description)}",
+        ]
+        for section in ("hold", "tracking", "estimator", "feedforward", "controller"):
+            lines += ["", f"[{section}]"]
+            lines += [f"{k} = {_toml_value(v)}" for k, v in d[section].items()]
+        if provenance:
+            lines += ["", "[provenance]"]
+            lines += [f"{k} = {json.dumps(v)}" for k, v in provenance.items()]
+        return "\n".join(lines) + "\n"
+
+    def to_toml(self, path: str | Path, provenance: dict[str, Any] | None = None) -> None:
+        atomic_write_text(Path(path), self.to_toml_text(provenance))
+
+    @classmethod
+    def from_mapping(cls, data: dict[str, Any], source: str) -> Design:
+        data = dict(data)
+        data.pop("provenance", None)
+        _expect_keys(data, TOP_KEYS, source)
+        if data.get("format") != FORMAT:
+            raise DesignError(
+                f"{source}: 'format' must be \"{FORMAT}\", got {data.get('format')!r}"
+            )
+        if data.get("version") != VERSION:
+            raise DesignError(f"{source}: 'version' must be {VERSION}, got {data.get('version')!r}")
+        base = cls()
+        tables = {}
+        for name in ("hold", "tracking", "estimator", "feedforward", "controller"):
+            t = data.get(name, {})
+            if not isinstance(t, dict):
+                raise DesignError(f"{source}: [{name}] must be a table, got {t!r}")
+            tables[name] = t
+        _expect_keys(tables["hold"], ("q", "r"), f"{source} [hold]")
+        _expect_keys(tables["tracking"], ("q", "r", "terminal_scale"), f"{source} [tracking]")
+        _expect_keys(tables["estimator"], ("rate_noise",), f"{source} [estimator]")
+        _expect_keys(
+            tables["feedforward"],
+            ("theta_margin", "theta_dot_margin", "u_margin", "candidate"),
+            f"{source} [feedforward]",
+        )
+        _expect_keys(tables["controller"], ("command_limit",), f"{source} [controller]")
+        h, t, e = tables["hold"], tables["tracking"], tables["estimator"]
+        ff, ctl = tables["feedforward"], tables["controller"]
+
+        def num(table, key, default, where):
+            v = table.get(key, default)
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise DesignError(f"{source}: [{where}] {key} must be a number, got {v!r}")
+            return float(v)
+
+        def vec(table, key, default, n, where):
+            v = table.get(key, default)
+            if not isinstance(v, list | tuple) or len(v) != n:
+                raise DesignError(f"{source}: [{where}] {key} must be a list of {n} numbers")
+            return tuple(num({key: x}, key, 0, where) for x in v)
+
+        try:
+            return cls(
+                name=str(data.get("name", Path(source).stem)),
+                description=str(data.get("description", "")),
+                hold=WeightsDesign(
+                    vec(h, "q", base.hold.q, NX, "hold"), num(h, "r", base.hold.r, "hold")
+                ),
+                tracking=WeightsDesign(
+                    vec(t, "q", base.tracking.q, NX, "tracking"),
+                    num(t, "r", base.tracking.r, "tracking"),
+                ),
+                terminal_scale=num(t, "terminal_scale", base.terminal_scale, "tracking"),
+                estimator=EstimatorDesign(
+                    vec(e, "rate_noise", base.estimator.rate_noise, 3, "estimator")
+                ),
+                feedforward=FeedforwardDesign(
+                    num(ff, "theta_margin", 0.0, "feedforward"),
+                    num(ff, "theta_dot_margin", 0.0, "feedforward"),
+                    num(ff, "u_margin", 0.0, "feedforward"),
+                    str(ff.get("candidate", "energy")),
+                ),
+                command_limit=num(ctl, "command_limit", base.command_limit, "controller"),
+            )
+        except DesignError as err:
+            raise DesignError(f"{source}: {err}") from None
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Design:
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_bytes().decode("utf-8"))
+        except FileNotFoundError:
+            raise DesignError(
+                f"{path}: no such design file (or a design name: {', '.join(design_names())})"
+            ) from None
+        except OSError as e:
+            raise DesignError(f"{path}: cannot read the design file ({e.strerror})") from None
+        except UnicodeDecodeError as e:
+            raise DesignError(f"{path}: not valid UTF-8 ({e})") from None
+        except tomllib.TOMLDecodeError as e:
+            raise DesignError(f"{path}: not valid TOML ({e})") from None
+        return cls.from_mapping(data, str(path))
+
+
+def _check(d: Design, source: str) -> None:
+    for where, w in (("hold", d.hold), ("tracking", d.tracking)):
+        q = np.asarray(w.q, dtype=float)
+        if q.shape != (NX,) or not np.all(np.isfinite(q)) or np.any(q < 0):
+            raise DesignError(f"[{where}] q must be {NX} finite numbers >= 0, got {list(w.q)}")
+        if not (np.isfinite(w.r) and w.r > 0):
+            raise DesignError(f"[{where}] r must be a finite number > 0, got {w.r}")
+    if not (np.isfinite(d.terminal_scale) and d.terminal_scale > 0):
+        raise DesignError(f"[tracking] terminal_scale must be > 0, got {d.terminal_scale}")
+    rn = np.asarray(d.estimator.rate_noise, dtype=float)
+    if rn.shape != (3,) or not np.all(np.isfinite(rn)) or np.any(rn <= 0):
+        raise DesignError(f"[estimator] rate_noise must be 3 numbers > 0 [rad/s], got {list(rn)}")
+    ff = d.feedforward
+    for key in ("theta_margin", "theta_dot_margin", "u_margin"):
+        v = getattr(ff, key)
+        if not (0.0 <= v <= MAX_MARGIN):
+            raise DesignError(f"[feedforward] {key} must be in [0, {MAX_MARGIN}], got {v}")
+    if ff.candidate not in CANDIDATE_RULES:
+        raise DesignError(
+            f"[feedforward] candidate must be one of {', '.join(CANDIDATE_RULES)}, "
+            f"got {ff.candidate!r}"
+        )
+    if not (1.0 <= d.command_limit <= 10.0):
+        raise DesignError(f"[controller] command_limit must be in [1, 10], got {d.command_limit}")
+
+
+def _expect_keys(table: dict, allowed: tuple[str, ...], source: str) -> None:
+    unknown = sorted(set(table) - set(allowed))
+    if unknown:
+        raise DesignError(
+            f"{source}: unknown key {unknown[0]!r} (expected one of {', '.join(allowed)})"
+        )
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(float(v))
+
+
+def design_of_summary(summary: dict, source: str) -> Design:
+    """The design a run folder's summary.json records; folders written before design files
+    existed flew the paper's design."""
+    if "design" not in summary:
+        return load_design("paper")
+    if not isinstance(summary["design"], dict):
+        raise DesignError(f"{source}: field 'design' must be a table")
+    return Design.from_mapping(summary["design"], f"{source} field 'design'")
+
+
+def design_names() -> tuple[str, ...]:
+    """The named designs shipped with the package."""
+    root = resources.files("rdip") / "data" / "designs"
+    return tuple(sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml")))
+
+
+def load_design(spec: str | Path | None = None) -> Design:
+    """A named design ('paper', 'robust', ...) or a design file; None: the default design."""
+    spec = DEFAULT_DESIGN if spec is None else spec
+    if isinstance(spec, str) and spec in design_names():
+        text = (resources.files("rdip") / "data" / "designs" / f"{spec}.toml").read_text("utf-8")
+        return Design.from_mapping(tomllib.loads(text), f"design '{spec}'")
+    path = Path(spec)
+    if not path.suffix and not path.exists():
+        raise DesignError(
+            f"unknown design {str(spec)!r} (expected a design file or one of "
+            f"{', '.join(design_names())})"
+        )
+    return Design.from_toml(path)

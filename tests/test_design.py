@@ -1,0 +1,213 @@
+"""Design files: the round trip, refusals by name, what a design does to the schedule, the
+margins in the feedforward, and the linearised closed-loop sensitivity the tube rule uses."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from rdip.core.params import Params
+from rdip.design import DesignError, load_design
+from rdip.design.apply import TubeRule, design_holds, tightened, with_margins
+from rdip.feedback.hold import Q_HOLD, R_HOLD, design_hold
+from rdip.feedback.schedule import W_RATES, build_schedule
+from rdip.feedback.sensitivity import closed_loop_sensitivity, state_sigma
+from rdip.feedback.tracking import Q_TRACK, R_TRACK, discrete_tracking
+from rdip.feedforward.catalogue import load_catalogue
+from rdip.feedforward.pipeline import SolverSettings, solve_transition
+from rdip.feedforward.problem import TransitionProblem
+
+CAT = load_catalogue()
+PARAMS = Params()
+FAST = SolverSettings(starts=1)
+
+
+# ---- the file -----------------------------------------------------------------------------------
+
+
+def test_the_paper_design_is_the_code_s_paper_choices():
+    d = load_design("paper")
+    np.testing.assert_array_equal(d.hold.Q, Q_HOLD)
+    np.testing.assert_array_equal(d.hold.R, R_HOLD)
+    np.testing.assert_array_equal(d.tracking.Q, Q_TRACK)
+    np.testing.assert_array_equal(d.tracking.R, R_TRACK)
+    np.testing.assert_array_equal(d.estimator.rate_noise, W_RATES)
+    assert d.terminal_scale == 1.0 and d.command_limit == 1.0
+    assert not d.feedforward.has_margins and d.feedforward.candidate == "energy"
+
+
+@pytest.mark.parametrize("name", ["paper", "robust"])
+def test_a_design_survives_its_file(name, tmp_path):
+    d = load_design(name)
+    path = tmp_path / "d.toml"
+    d.to_toml(path, provenance={"note": "test"})
+    back = load_design(path)
+    assert back == d
+    assert back.content_hash() == d.content_hash()
+    assert tomllib.loads(path.read_text())["provenance"]["note"] == "test"
+
+
+def test_the_hash_follows_the_choices_not_the_name():
+    d = load_design("paper")
+    assert d.renamed("other", "x").content_hash() == d.content_hash()
+    w = replace(d.tracking, r=2.0)
+    assert replace(d, tracking=w).content_hash() != d.content_hash()
+
+
+@pytest.mark.parametrize(
+    "edit, names",
+    [
+        ('format = "other"', "'format'"),
+        ("version = 2", "'version'"),
+        ("[hold]\nq = [1, 2, 3]", "[hold] q"),
+        ("[tracking]\nr = -1.0", "[tracking] r"),
+        ("[tracking]\nterminal_scale = 0", "terminal_scale"),
+        ("[feedforward]\nu_margin = 0.9", "u_margin"),
+        ('[feedforward]\ncandidate = "luck"', "candidate"),
+        ("[feedforward]\nspare = 1", "'spare'"),
+        ("[estimator]\nrate_noise = [0.1, 0.0, 0.1]", "rate_noise"),
+        ("[controller]\ncommand_limit = 0.5", "command_limit"),
+        ("colour = 1", "'colour'"),
+    ],
+)
+def test_a_bad_design_file_is_refused_naming_the_key(edit, names, tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(f'format = "rdip-design"\nversion = 1\n{edit}\n')
+    if edit.startswith("format") or edit.startswith("version"):
+        path.write_text(
+            edit
+            + ("\nversion = 1\n" if edit.startswith("format") else '\nformat = "rdip-design"\n')
+        )
+    with pytest.raises(DesignError) as info:
+        load_design(path)
+    assert names in str(info.value) and str(path) in str(info.value)
+
+
+# ---- what a design does -------------------------------------------------------------------------
+
+
+def test_margins_tighten_the_three_limits_and_nothing_else():
+    ff = replace(
+        load_design("paper").feedforward, theta_margin=0.2, theta_dot_margin=0.1, u_margin=0.3
+    )
+    tight = with_margins(CAT, ff)
+    for a, b in zip(CAT, tight, strict=True):
+        assert b.limits.theta_max == pytest.approx(0.8 * a.limits.theta_max)
+        assert b.limits.theta_dot_max == pytest.approx(0.9 * a.limits.theta_dot_max)
+        assert b.limits.u_max == pytest.approx(0.7 * a.limits.u_max)
+        assert (b.T, b.start, b.end) == (a.T, a.start, a.end)
+        np.testing.assert_array_equal(b.x0, a.x0)
+    assert with_margins(CAT, load_design("paper").feedforward) is CAT
+
+
+# The tests below share two solves of transition 8 (~1 min): marked slow.
+
+
+@pytest.fixture(scope="module")
+def transition_8():
+    """The cheapest transition, solved at the catalogue's limits and inside a 30 % u margin."""
+    tr = CAT.get(8)
+    ff = replace(load_design("paper").feedforward, u_margin=0.3, theta_dot_margin=0.2)
+    tight = solve_transition(
+        TransitionProblem(tr.with_(limits=tightened(tr.limits, ff)), PARAMS), FAST
+    )
+    # The catalogue's limits, from the margin's solution (feasible there too): a local solve can
+    # only descend from it, so the difference is the energy the margin costs at this optimum.
+    from_tight = replace(FAST, explore=(), starts=0)
+    plain = solve_transition(
+        TransitionProblem(tr, PARAMS), from_tight, guesses=(("margin solution", tight.trajectory),)
+    )
+    return tr, ff, plain, tight
+
+
+@pytest.mark.slow
+def test_a_solution_inside_margins_respects_them_and_costs_energy(transition_8):
+    tr, ff, plain, tight = transition_8
+    t = np.linspace(0.0, tr.T, 4001)
+    x, u = tight.trajectory.state(t), tight.trajectory.input(t)
+    assert np.abs(u).max() <= tr.limits.u_max * (1 - ff.u_margin) * (1 + 1e-6)
+    assert np.abs(x[:, 3]).max() <= tr.limits.theta_dot_max * (1 - ff.theta_dot_margin) * (1 + 1e-6)
+    assert tight.verification.passed
+    # Without the margin the same motion uses more u than the margin leaves (else the test
+    # proves nothing), and it is cheaper: the margin has a price.
+    assert np.abs(plain.trajectory.input(t)).max() > tr.limits.u_max * (1 - ff.u_margin)
+    assert tight.energy >= plain.energy * (1 - 1e-6)
+
+
+@pytest.mark.slow
+def test_the_paper_design_builds_the_paper_schedule(transition_8):
+    tr, _, plain, _ = transition_8
+    from rdip.feedforward.catalogue import Catalogue
+
+    one = Catalogue("one", (tr,), "test")
+    trajs = {8: plain.trajectory}
+    a = build_schedule(one, trajs, PARAMS)
+    d = load_design("paper")
+    b = build_schedule(
+        one, trajs, PARAMS, holds=design_holds(d, PARAMS), rate_noise=d.estimator.rate_noise
+    )
+    for pa, pb in zip(a.phases, b.phases, strict=True):
+        for f in ("K", "Ad", "Bd", "L", "x_ref", "u_ref"):
+            np.testing.assert_array_equal(getattr(pa, f), getattr(pb, f))
+    c = build_schedule(one, trajs, PARAMS, command_limit=1.5)
+    assert [p.u_max for p in c.phases] == [1.5 * p.u_max for p in a.phases]
+
+
+# ---- the tube ---------------------------------------------------------------------------------
+
+
+def _fly_full_state(traj, params, K, x0, dt=1e-3):
+    """The transition flown with exact full-state TVLQR on a plant of `params` (RK4, 4 substeps
+    per sample, u held over each sample): the state at T."""
+    from rdip.core.model import dynamics
+
+    M = K.shape[0]
+    t = np.arange(M + 1) * dt
+    xr, ur = traj.state(t), traj.input(t)
+    x = x0.copy()
+    h = dt / 4
+    for k in range(M):
+        u = ur[k] - K[k] @ (x - xr[k])
+        for _ in range(4):
+            k1 = dynamics(x, u, params)
+            k2 = dynamics(x + h / 2 * k1, u, params)
+            k3 = dynamics(x + h / 2 * k2, u, params)
+            k4 = dynamics(x + h * k3, u, params)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x, xr[-1]
+
+
+@pytest.mark.slow
+def test_the_sensitivity_predicts_the_closed_loop_s_response_to_a_parameter_error(transition_8):
+    tr, _, plain, _ = transition_8
+    traj = plain.trajectory
+    hd = design_hold(tr.end, PARAMS)
+    _, K, Ad, Bd, _ = discrete_tracking(traj, PARAMS, hd.P_d)
+    X = closed_loop_sensitivity(traj, PARAMS, K, Ad, Bd)
+    x_nom, _ = _fly_full_state(traj, PARAMS, K, tr.x0)
+    e = 2e-3
+    for name in ("L1", "M2"):
+        j = Params.index()[name]
+        off = PARAMS.replace(**{name: getattr(PARAMS, name) * (1 + e)})
+        x_off, _ = _fly_full_state(traj, off, K, tr.x0)
+        got = (x_off - x_nom)[:6]
+        want = X[-1, :6, j] * e
+        # Linear in e: the second-order remainder and the ZOH of F are ~1 % here.
+        assert np.abs(got - want).max() <= 0.05 * np.abs(want).max() + 1e-7, (name, got, want)
+    assert np.all(X[:, :, Params.index()["g"]] == 0)
+    assert state_sigma(X).shape == (X.shape[0], 7)
+
+
+@pytest.mark.slow
+def test_the_tube_rule_scores_a_trajectory_by_its_sensitivity(transition_8):
+    tr, _, plain, _ = transition_8
+    d = load_design("paper")
+    rule = TubeRule(PARAMS, d.hold.q, d.hold.r, d.tracking.q, d.tracking.r, d.terminal_scale)
+    s = rule.score(tr, plain.trajectory)
+    assert s["measure"] == pytest.approx(s["theta"] + s["pendulums"])
+    t = np.linspace(0, tr.T, 2001)
+    assert s["theta"] > np.abs(plain.trajectory.state(t)[:, 0]).max() / tr.limits.theta_max
+    assert rule.key()["rule"] == "tube"
