@@ -18,7 +18,7 @@ from scipy.optimize import brentq
 
 from rdip.core.equilibria import equilibrium_by_name
 from rdip.core.model import NP, NX
-from rdip.feedforward.catalogue import Limits, Transition
+from rdip.feedforward.catalogue import Limits, Transition, load_catalogue
 from rdip.feedforward.guesses import straight_line
 from rdip.feedforward.problem import TransitionProblem
 from rdip.feedforward.transcription import HermiteSimpson, Trapezoidal
@@ -353,3 +353,25 @@ def test_degenerate_problem_solves_on_every_mesh(double_integrator, tr, N):
     problem = make_problem(double_integrator)
     sol = tr.solve(problem, N, straight_line(problem, tr, N))
     assert sol.success, sol.status
+
+
+@pytest.mark.parametrize("tr", [Trapezoidal(), HermiteSimpson()], ids=lambda t: t.name)
+def test_the_mapped_nlp_is_the_expanded_one(tr):
+    """Fine meshes use the segment function mapped over the mesh instead of one expanded SX
+    graph: the same constraints, row for row, and the same objective at any point."""
+    problem = TransitionProblem(load_catalogue().get(11))
+    N = 7
+    limited = problem.limited_states()
+    rng = np.random.default_rng(3)
+    z = rng.normal(size=tr.n_points(N) * (NX + 1) + 1)
+    z[-1] = 2.5
+    p = np.concatenate([problem.params.vector(), [0.3, 1.0]])
+    out = []
+    for expand in (True, False):
+        nlp = tr.nlp(N, limited, problem.f, expand=expand)
+        fg = ca.Function(
+            "fg", [nlp.problem["x"], nlp.problem["p"]], [nlp.problem["f"], nlp.problem["g"]]
+        )
+        out.append([np.asarray(v).ravel() for v in fg(z, p)])
+    np.testing.assert_allclose(out[1][1], out[0][1], rtol=1e-12, atol=1e-12)
+    assert out[1][0][0] == pytest.approx(out[0][0][0], rel=1e-14)

@@ -39,6 +39,10 @@ from rdip.core.model import NX, STATE_NAMES, symbolic
 from rdip.feedforward.problem import TransitionProblem
 
 NW = NX + 1  # variables per point: x (7) and u (1)
+# Building the expanded (SX) NLP grows faster than linearly with N (2-5 s at N = 300), which
+# fine meshes solved in 5-20 warm iterations never earn back; coarse meshes, solved from many
+# starts for hundreds of iterations, do.
+EXPAND_MAX_SEGMENTS = 100
 
 
 @dataclass(frozen=True)
@@ -91,8 +95,16 @@ class Transcription:
         raise NotImplementedError  # pragma: no cover - abstract
 
     # -- NLP ------------------------------------------------------------------------------------
-    def nlp(self, n_segments: int, limited: tuple[int, ...], f=None) -> _NLP:
-        return _build_nlp(self, n_segments, limited, f if f is not None else symbolic().f)
+    def nlp(
+        self, n_segments: int, limited: tuple[int, ...], f=None, expand: bool | None = None
+    ) -> _NLP:
+        """The NLP on n_segments. `expand` (default: N <= EXPAND_MAX_SEGMENTS): one SX graph,
+        slow to build but fast to iterate; else the segment's SX function mapped over the
+        mesh, built in ~0.1 s at any N (the same NLP; each iteration costs ~2x)."""
+        f = f if f is not None else symbolic().f
+        if expand is None:
+            expand = n_segments <= EXPAND_MAX_SEGMENTS
+        return _build_nlp(self, n_segments, limited, f, expand)
 
     def solve(
         self,
@@ -111,7 +123,7 @@ class Transcription:
         to a solution (refinement), so the barrier starts small and the guess is kept nearly
         as given instead of being pushed into the interior."""
         limited = problem.limited_states()
-        nlp = _build_nlp(self, n_segments, limited, problem.f)
+        nlp = self.nlp(n_segments, limited, problem.f)
         P = self.n_points(n_segments)
         if guess.shape != (P, NW):
             raise ValueError(f"guess: expected shape ({P}, {NW}), got {guess.shape}")
@@ -226,6 +238,7 @@ class _NLP:
     problem: dict
     energy_fn: ca.Function
     _solvers: dict
+    expand: bool = True
 
     def solver(self, max_iter: int, warm: bool = False) -> ca.Function:
         if (max_iter, warm) not in self._solvers:
@@ -239,7 +252,7 @@ class _NLP:
                 "ipopt.acceptable_iter": 0,
                 "ipopt.mu_strategy": "monotone",
                 "ipopt.linear_solver": "mumps",
-                "expand": True,
+                "expand": self.expand,
             }
             if warm:
                 opts.update(
@@ -257,22 +270,46 @@ class _NLP:
 
 
 @functools.cache
-def _build_nlp(tr: Transcription, n_segments: int, limited: tuple[int, ...], f) -> _NLP:
+def _build_nlp(
+    tr: Transcription, n_segments: int, limited: tuple[int, ...], f, expand: bool = True
+) -> _NLP:
     P = tr.n_points(n_segments)
     z = ca.MX.sym("z", P * NW + 1)
     p = ca.MX.sym("p", symbolic().p.shape[0] + 2)
     W = ca.reshape(z[:-1], NW, P)
-    X, U, T = W[:NX, :], W[NX, :], z[-1]
-    F = f.map(P, "serial")(X, U, ca.repmat(p[:-2], 1, P))
+    U, T = W[NX, :], z[-1]
     h = T / n_segments
-    g = tr._segment_constraints(X, U, F, h, limited)
+    if expand:
+        F = f.map(P, "serial")(W[:NX, :], U, ca.repmat(p[:-2], 1, P))
+        g = tr._segment_constraints(W[:NX, :], U, F, h, limited)
+    else:
+        # Segment k's points as columns k*(pps+1) ... of one matrix; a shared knot is
+        # evaluated by both its segments.
+        pps = tr.points_per_segment
+        cols = (np.arange(n_segments)[:, None] * pps + np.arange(pps + 1)[None, :]).ravel()
+        g = _segment_function(tr, limited, f).map(n_segments, "serial")(
+            W[:, cols.tolist()], h, p[:-2]
+        )
     # Interleave the per-segment rows so the constraint Jacobian is block-banded.
     g = ca.reshape(g, -1, 1) if g.shape[1] > 1 else g
     energy = tr._energy_quadrature(U, h)
     cost = p[-2] * T + p[-1] * energy
     problem = {"x": z, "p": p, "f": cost, "g": g}
     energy_fn = ca.Function("energy", [z], [energy])
-    return _NLP(n_segments, P, problem, energy_fn, {})
+    return _NLP(n_segments, P, problem, energy_fn, {}, expand)
+
+
+@functools.cache
+def _segment_function(tr: Transcription, limited: tuple[int, ...], f) -> ca.Function:
+    """One segment's constraint rows as an SX function: (points (8, pps+1), h, p) -> rows."""
+    n = tr.points_per_segment + 1
+    w = ca.SX.sym("w", NW, n)
+    h = ca.SX.sym("h")
+    p = ca.SX.sym("p", symbolic().p.shape[0])
+    F = f(w[:NX, :], w[NX, :], ca.repmat(p, 1, n))
+    return ca.Function(
+        "segment", [w, h, p], [tr._segment_constraints(w[:NX, :], w[NX, :], F, h, limited)]
+    )
 
 
 def _variable_bounds(problem: TransitionProblem, P: int, backoff: float = 0.0):
