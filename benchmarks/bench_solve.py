@@ -1,115 +1,208 @@
-"""Benchmark: solve and verify all 12 transitions from a cold start, against a plain baseline.
+"""Benchmark: solve and verify all 12 transitions from a cold start, against a plain baseline,
+for the paper's rig and for a rig whose every parameter is 10 % off (benchmarks/off_rig.py).
 
-Each repetition runs in a fresh Python process (cold: no compiled NLP, no cache). Reported:
-median wall time over --repeats runs of
-  baseline  plain Hermite-Simpson, N = 100, straight-line guess, one solve per transition,
-            no verification, no refinement (what a first CasADi + IPOPT script does);
-  pipeline  `rdip solve --all --no-cache` (exploration, multi-start, polish, refinement to the
-            1 kHz accuracy target, independent verification), with --workers 1 and 2;
-  single    the pipeline on each transition alone (one worker).
-and the ratio pipeline / baseline measured in the same script.
+Each run is a fresh Python process (cold: no compiled NLP, no cache); the runs alternate in
+each repetition (baseline, pipeline; paper's rig, 10 %-off rig), so that the load of a shared
+machine falls on all of them alike. Reported, per rig: median wall time and median CPU time (the
+process and its workers; steadier than wall time when other jobs share the cores) of
+  baseline  plain Hermite-Simpson, N = 100, straight-line guess, one solve per transition, no
+            verification, no refinement (what a first CasADi + IPOPT script does; it misses the
+            1 kHz accuracy target);
+  pipeline  `rdip solve --all --no-cache --workers 2` (exploration, multi-start, polish,
+            refinement to the 1 kHz accuracy target, independent verification, reverse pass);
+their ratio, how many transitions each solved (the pipeline: verified), and each pipeline cost
+against the reference: the costs of the pipeline before the speed work (commit f31d0d2, the
+same command; goal: each within +0.5 %).
 
-    python benchmarks/bench_solve.py --repeats 5
+    python benchmarks/bench_solve.py --repeats 3
+    python benchmarks/bench_solve.py --min-time     # goal 2: shortest times against the targets
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import resource
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
+
+from off_rig import off_rig
+
+# `rdip solve --all --no-cache` at commit f31d0d2 (before the speed work), J [rad^2/s^3].
+REFERENCE = {
+    "paper": {
+        1: 477.19, 2: 347.97, 3: 513.81, 4: 1672.45, 5: 506.77, 6: 461.28,
+        7: 492.40, 8: 487.70, 9: 764.12, 10: 991.96, 11: 610.30, 12: 610.17,
+    },
+    "10 % off": {
+        1: 417.73, 2: 223.31, 3: 326.08, 4: 1537.74, 5: 260.33, 6: 559.12,
+        7: 777.67, 8: 474.66, 9: 793.89, 10: 855.96, 11: 519.36, 12: 519.21,
+    },
+}  # fmt: skip
+COST_SLACK = 0.005  # goal 1: each cost within +0.5 % of the reference
+# Goal 2: the best known minimum times [s] of transitions 1-12 (paper's rig).
+MIN_TIME_TARGETS = (
+    1.395,
+    1.175,
+    1.132,
+    1.078,
+    1.175,
+    1.263,
+    1.154,
+    1.395,
+    1.294,
+    1.293,
+    1.484,
+    1.480,
+)
 
 BASELINE = r"""
-import json, time
+import json, sys, time
+from rdip.core.params import Params
 from rdip.feedforward.catalogue import load_catalogue
 from rdip.feedforward.guesses import straight_line
 from rdip.feedforward.problem import TransitionProblem
 from rdip.feedforward.transcription import get_transcription
 t0 = time.perf_counter()
+params = Params.from_toml(sys.argv[1])
 hs = get_transcription("hermite-simpson")
 ok, costs = 0, {}
 for tr in load_catalogue():
-    prob = TransitionProblem(tr)
+    prob = TransitionProblem(tr, params)
     sol = hs.solve(prob, 100, straight_line(prob, hs, 100))
     ok += sol.success
-    costs[tr.number] = round(sol.energy, 2) if sol.success else None
+    costs[tr.number] = sol.energy if sol.success else None
 print(json.dumps({"wall": time.perf_counter() - t0, "ok": ok, "costs": costs}))
 """
 
 PIPELINE = r"""
 import json, sys, time
+from rdip.core.params import Params
 from rdip.feedforward.batch import solve_transitions
 from rdip.feedforward.catalogue import load_catalogue
 from rdip.feedforward.pipeline import SolverSettings
-from rdip.core.params import Params
-workers, only = int(sys.argv[1]), sys.argv[2]
-cat = load_catalogue()
-trs = list(cat) if only == "all" else [cat.get(int(only))]
 t0 = time.perf_counter()
-items = solve_transitions(trs, Params(), SolverSettings(), None, workers, progress=lambda m: None)
-print(json.dumps({"wall": time.perf_counter() - t0, "ok": len(items),
-                  "costs": {i.stored.number: round(i.stored.cost, 2) for i in items}}))
+params = Params.from_toml(sys.argv[1])
+workers, min_time = int(sys.argv[2]), sys.argv[3] == "min-time"
+items = solve_transitions(list(load_catalogue()), params, SolverSettings(), None, workers,
+                          progress=lambda m: None, min_time=min_time)
+print(json.dumps({
+    "wall": time.perf_counter() - t0,
+    "ok": sum(i.stored.meta["verification"]["passed"] for i in items),
+    "costs": {i.stored.number: i.stored.meta["energy"] for i in items},
+    "T": {i.stored.number: i.stored.meta["T"] for i in items},
+}))
 """
 
 
 def run(code: str, *args: str) -> dict:
+    """One cold process; its wall time as it measured it, its CPU time (with its workers)."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     out = subprocess.run(
         [sys.executable, "-c", code, *args], capture_output=True, text=True, check=True
     )
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    res["cpu"] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return res
 
 
-def median_of(label: str, repeats: int, code: str, *args: str) -> dict:
-    walls, last = [], None
-    for i in range(repeats):
-        last = run(code, *args)
-        walls.append(last["wall"])
+def rigs(tmp: Path) -> dict[str, str]:
+    from rdip.core.params import Params
+
+    files = {"paper": tmp / "paper.toml", "10 % off": tmp / "off.toml"}
+    Params().to_toml(files["paper"])
+    off_rig().to_toml(files["10 % off"])
+    return {k: str(v) for k, v in files.items()}
+
+
+def solve_goal(repeats: int, workers: int) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        files = rigs(Path(tmp))
+        runs = {(rig, kind): [] for rig in files for kind in ("baseline", "pipeline")}
+        for i in range(repeats):
+            for rig, path in files.items():
+                for kind in ("baseline", "pipeline"):
+                    r = (
+                        run(BASELINE, path)
+                        if kind == "baseline"
+                        else run(PIPELINE, path, str(workers), "fixed")
+                    )
+                    runs[rig, kind].append(r)
+                    print(
+                        f"  {rig}, {kind} run {i + 1}/{repeats}: {r['wall']:.2f} s wall, "
+                        f"{r['cpu']:.1f} s CPU ({r['ok']}/12)",
+                        file=sys.stderr,
+                        flush=True,
+                    )
+    print("\n| rig | run | median wall [s] | median CPU [s] | solved | wall ratio | CPU ratio |")
+    print("|---|---|---|---|---|---|---|")
+    for rig in files:
+        base, pipe = runs[rig, "baseline"], runs[rig, "pipeline"]
+        bw, bc = _median(base, "wall"), _median(base, "cpu")
+        for _kind, rs, what in (
+            ("baseline", base, "plain HS N=100, straight line, not verified"),
+            ("pipeline", pipe, f"`rdip solve --all --no-cache --workers {workers}`, verified"),
+        ):
+            w, c = _median(rs, "wall"), _median(rs, "cpu")
+            print(
+                f"| {rig} | {what} | {w:.2f} | {c:.1f} | {rs[-1]['ok']}/12 | {w / bw:.2f} | "
+                f"{c / bc:.2f} |"
+            )
+    for rig in files:
+        costs = runs[rig, "pipeline"][-1]["costs"]
+        ref = REFERENCE[rig]
+        excess = {k: costs[str(k)] / ref[k] - 1 for k in ref}
+        worst = max(excess, key=excess.get)
+        print(f"\n{rig} rig: pipeline J against the reference (commit f31d0d2)")
+        print("| # | reference J | J | change |")
+        print("|---|---|---|---|")
+        for k in ref:
+            print(f"| {k} | {ref[k]:.2f} | {costs[str(k)]:.2f} | {100 * excess[k]:+.2f} % |")
         print(
-            f"  {label} run {i + 1}/{repeats}: {last['wall']:.2f} s ({last['ok']}/12 ok)",
-            file=sys.stderr,
-            flush=True,
+            f"largest change {100 * excess[worst]:+.2f} % (transition {worst}): "
+            f"{'within' if excess[worst] <= COST_SLACK else 'NOT within'} +{100 * COST_SLACK:g} %"
         )
-    return {
-        "median": statistics.median(walls),
-        "runs": walls,
-        "ok": last["ok"],
-        "costs": last["costs"],
-    }
+
+
+def min_time_goal(workers: int) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        path = rigs(Path(tmp))["paper"]
+        r = run(PIPELINE, path, str(workers), "min-time")
+    print(
+        f"\n`rdip solve --all --min-time --no-cache --workers {workers}`: {r['wall']:.1f} s wall, "
+        f"{r['cpu']:.1f} s CPU, {r['ok']}/12 verified\n"
+    )
+    print("| # | target T [s] | reached T [s] | reached / target |")
+    print("|---|---|---|---|")
+    met = 0
+    for k, target in enumerate(MIN_TIME_TARGETS, start=1):
+        T = r["T"][str(k)]
+        met += T <= target
+        print(f"| {k} | {target:.3f} | {T:.3f} | {T / target:.3f} |")
+    print(f"\n{met}/12 at or below the target")
+
+
+def _median(rs: list[dict], key: str) -> float:
+    return statistics.median(r[key] for r in rs)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--singles", action="store_true", help="also time each transition alone")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--min-time", action="store_true", help="goal 2 instead: minimum times")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    base = median_of("baseline", args.repeats, BASELINE)
-    pipe1 = median_of("pipeline, 1 worker", args.repeats, PIPELINE, "1", "all")
-    pipe2 = median_of("pipeline, 2 workers", args.repeats, PIPELINE, "2", "all")
-    print("\n| run | median wall [s] | solved | ratio to baseline |")
-    print("|---|---|---|---|")
-    print(
-        f"| baseline: plain HS N=100, straight line, no verification | {base['median']:.2f} | "
-        f"{base['ok']}/12 | 1.00 |"
-    )
-    for name, r in (("pipeline, 1 worker", pipe1), ("pipeline, 2 workers", pipe2)):
-        print(
-            f"| {name} (verified, refined) | {r['median']:.2f} | {r['ok']}/12 verified | "
-            f"{r['median'] / base['median']:.2f} |"
-        )
-    print("\n| # | baseline J (unverified) | pipeline J (verified) |")
-    print("|---|---|---|")
-    for k in range(1, 13):
-        print(f"| {k} | {base['costs'].get(str(k))} | {pipe2['costs'].get(str(k))} |")
-    if args.singles:
-        print("\n| # | pipeline alone, median wall [s] |")
-        print("|---|---|")
-        for k in range(1, 13):
-            r = median_of(f"transition {k}", args.repeats, PIPELINE, "1", str(k))
-            print(f"| {k} | {r['median']:.2f} |")
-    print(f"\n(benchmark took {time.perf_counter() - t0:.0f} s; {args.repeats} repeats)")
+    if args.min_time:
+        min_time_goal(args.workers)
+    else:
+        solve_goal(args.repeats, args.workers)
+    print(f"\n(benchmark took {time.perf_counter() - t0:.0f} s)")
 
 
 if __name__ == "__main__":

@@ -167,6 +167,24 @@ def test_solving_the_reverse_transition_costs_no_more(catalogue, forward, fricti
     assert result.cost == pytest.approx(forward.cost, rel=1e-4)
 
 
+def test_a_ceiling_skips_the_refinement_of_motions_that_cannot_win(
+    catalogue, forward, frictionless
+):
+    """The reverse pass refines a coarse motion only if it may beat the solution in hand: with
+    a ceiling far below the optimum nothing is refined (one solve on the coarse mesh, then a
+    SolveError naming the ceiling); with the optimum's own cost as ceiling it is."""
+    problem12 = TransitionProblem(catalogue.get(12), frictionless)
+    rev = forward.trajectory.time_reversed(frictionless)
+    only_guess = SolverSettings(starts=0, explore=())
+    with pytest.raises(SolveError, match="not refined"):
+        solve_transition(problem12, only_guess, guesses=(("reversed 11", rev),), ceiling=100.0)
+    result = solve_transition(
+        problem12, only_guess, guesses=(("reversed 11", rev),), ceiling=forward.cost
+    )
+    assert result.verification.passed
+    assert result.cost == pytest.approx(forward.cost, rel=1e-4)
+
+
 # ---- (c) a real transition ----------------------------------------------------------------------
 
 

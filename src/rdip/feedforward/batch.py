@@ -13,7 +13,6 @@ import os
 import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,6 +29,7 @@ from rdip.feedforward.files import (
 from rdip.feedforward.pipeline import SolveError, SolverSettings, solve_transition
 from rdip.feedforward.problem import TransitionProblem
 from rdip.feedforward.trajectory import Trajectory
+from rdip.feedforward.workers import JobRunner
 
 
 @dataclass(frozen=True)
@@ -44,6 +44,7 @@ class SolveJob:
     verbose: bool = False
     min_time: bool = False
     guesses: tuple = ()
+    ceiling: float | None = None
 
 
 @dataclass(frozen=True)
@@ -81,6 +82,7 @@ def _solve_one(job: SolveJob) -> SolveOutcome:
             settings,
             progress=_log if job.verbose else (lambda _m: None),
             guesses=job.guesses,
+            ceiling=job.ceiling,
         )
     except SolveError:
         if (
@@ -97,21 +99,35 @@ def _objective(meta: dict) -> float:
     return float(meta["cost"])
 
 
-def _reverse_jobs(todo: list[SolveJob], items, params) -> list[SolveJob]:
-    """Jobs re-solving each transition from the time-reversed solution of its reverse
-    transition (with little friction the reversal is nearly feasible): local optima found for
-    one direction are offered to the other."""
-    by_edge = {(j.transition.start.index, j.transition.end.index): j.transition for j in todo}
-    jobs = []
-    for job in todo:
-        tr = job.transition
-        partner = by_edge.get((tr.end.index, tr.start.index))
-        if partner is None or partner.number not in items:
-            continue
-        rev = items[partner.number].stored.knots.time_reversed(params)
-        label = f"time-reversed solution of transition {partner.number}"
-        jobs.append(dataclasses.replace(job, guesses=((label, rev),)))
-    return jobs
+def _reverse_job(job: SolveJob, first: dict, by_edge: dict, params) -> SolveJob | None:
+    """The job re-solving `job`'s transition from the time-reversed first-pass solution of its
+    reverse transition (with little friction the reversal is nearly feasible): local optima
+    found for one direction are offered to the other. None until both are solved; its coarse
+    motions are refined only when they may beat the first pass (`ceiling`)."""
+    tr = job.transition
+    partner = by_edge.get((tr.end.index, tr.start.index))
+    if partner is None or partner.number not in first or tr.number not in first:
+        return None
+    rev = first[partner.number].stored.knots.time_reversed(params)
+    label = f"time-reversed solution of transition {partner.number}"
+    ceiling = _objective(first[tr.number].stored.meta)
+    return dataclasses.replace(job, guesses=((label, rev),), ceiling=ceiling)
+
+
+def _prepare(todo: list[SolveJob]):
+    """A function building, in this process, the coarse NLPs every job explores with."""
+
+    def prepare() -> None:
+        from rdip.feedforward.transcription import get_transcription
+
+        for job in todo:
+            problem = _problem(job.transition, job.params, job.min_time)
+            s = job.settings
+            for name in {*s.explore, s.final}:
+                nlp = get_transcription(name).nlp(s.n_coarse, problem.limited_states(), problem.f)
+                nlp.solver(s.max_iter)
+
+    return prepare
 
 
 def _problem(tr: Transition, params: Params, min_time: bool) -> TransitionProblem:
@@ -154,26 +170,37 @@ def solve_transitions(
         if cache is not None:
             cache.store(keys[number], scratch, number)
 
-    with tempfile.TemporaryDirectory(prefix="rdip-solve-") as scratch:
+    by_edge = {(j.transition.start.index, j.transition.end.index): j.transition for j in todo}
+    jobs = {j.transition.number: j for j in todo}
+    # Most expensive first keeps both cores busy to the end (longer T, more work).
+    order = sorted(todo, key=lambda j: -j.transition.T) if workers > 1 else todo
+    with (
+        tempfile.TemporaryDirectory(prefix="rdip-solve-") as scratch,
+        JobRunner(_solve_one, min(workers, len(todo)), _prepare(todo)) as runner,
+    ):
         scratch = Path(scratch)
-        first = {}
-        for out in _run(todo, workers, progress):
-            write_trajectory(scratch, out.number, out.sampled, out.sidecar)
-            first[out.number] = BatchItem(
-                read_trajectory(scratch / csv_name(out.number)), False, out.seconds
-            )
-            store(scratch, out.number)
-        reverse = _reverse_jobs(todo, first, params)
-        if reverse:
-            progress(
-                f"reverse pass: {len(reverse)} transition(s) re-solved from the time-reversed "
-                f"solution of their reverse transition"
-            )
-        for out in _run(reverse, workers, progress, quiet=True):
-            number, sidecar, sampled, elapsed = out.number, out.sidecar, out.sampled, out.seconds
-            if sidecar is None:
+        first: dict[int, BatchItem] = {}  # the first pass: the reversed guesses come from it
+        reverse: set[int] = set()
+        for job in order:
+            runner.submit(job)
+        for job, out in runner.results():
+            number = out.number
+            if not job.guesses:
+                progress(_done_line(out.sidecar, out.sidecar["pipeline_wall_time_s"]))
+                write_trajectory(scratch, number, out.sampled, out.sidecar)
+                first[number] = items[number] = BatchItem(
+                    read_trajectory(scratch / csv_name(number)), False, out.seconds
+                )
+                store(scratch, number)
+                for k in sorted(jobs.keys() - reverse):  # this solve may complete a pair
+                    rj = _reverse_job(jobs[k], first, by_edge, params)
+                    if rj is not None:
+                        reverse.add(k)
+                        runner.submit(rj)
                 continue
-            old = first[number].stored.meta
+            if out.sidecar is None:  # a reverse-pass start that led nowhere
+                continue
+            sidecar, old = out.sidecar, first[number].stored.meta
             if _objective(sidecar) < _objective(old) * (1 - 1e-4):
                 sidecar["kept"] += (
                     f"; reverse pass improved the first pass's "
@@ -181,18 +208,22 @@ def solve_transitions(
                 )
                 sidecar["attempts"] = old["attempts"] + sidecar["attempts"]
                 sidecar["pipeline_wall_time_s"] += old["pipeline_wall_time_s"]
-                write_trajectory(scratch, number, sampled, sidecar)
+                write_trajectory(scratch, number, out.sampled, sidecar)
                 progress(
                     f"transition {number}: reverse pass improved {_objective(old):.4g} -> "
                     f"{_objective(sidecar):.4g}"
                 )
-                first[number] = BatchItem(
+                items[number] = BatchItem(
                     read_trajectory(scratch / csv_name(number)),
                     False,
-                    first[number].wall_time + elapsed,
+                    first[number].wall_time + out.seconds,
                 )
                 store(scratch, number)
-        items.update(first)
+    if reverse:
+        progress(
+            f"reverse pass: {len(reverse)} transition(s) re-solved from the time-reversed "
+            f"solution of their reverse transition"
+        )
     progress(
         f"{len(transitions)} transitions ready in {time.perf_counter() - t0:.1f} s "
         f"({sum(1 for i in items.values() if i.from_cache)} from cache)"
@@ -206,43 +237,6 @@ def write_items(directory: Path, items: list[BatchItem]) -> None:
         write_trajectory(directory, item.stored.number, item.stored.sampled, item.stored.meta)
 
 
-def _run(todo: list[SolveJob], workers: int, progress, quiet: bool = False):
-    """Yield a SolveOutcome as each solve finishes."""
-    if quiet:
-        progress = _quiet_progress
-    if not todo:
-        return
-    if workers <= 1 or len(todo) == 1:
-        for job in todo:
-            t = time.perf_counter()
-            out = _solve_one(job)
-            dt = time.perf_counter() - t
-            progress(_done_line(out.sidecar, dt))
-            yield dataclasses.replace(out, seconds=dt)
-        return
-    # Most expensive first keeps both cores busy to the end (longer T, more work).
-    order = sorted(todo, key=lambda j: -j.transition.T)
-    ctx = _mp_context()
-    t_start = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        futures = {pool.submit(_solve_one, j): j for j in order}
-        try:
-            for fut in as_completed(futures):
-                out = fut.result()
-                dt = time.perf_counter() - t_start
-                side = out.sidecar
-                progress(_done_line(side, side["pipeline_wall_time_s"] if side else 0.0))
-                yield dataclasses.replace(out, seconds=dt)
-        except BaseException:
-            for fut in futures:
-                fut.cancel()
-            raise
-
-
-def _quiet_progress(_msg: str) -> None:
-    pass
-
-
 def _done_line(sidecar: dict | None, seconds: float) -> str:
     if sidecar is None:
         return "a reverse-pass solve found no verified solution"
@@ -252,13 +246,6 @@ def _done_line(sidecar: dict | None, seconds: float) -> str:
         f"J = {sidecar['energy']:.2f}, {sidecar['transcription']} N = {sidecar['n_segments']}, "
         f"dynamics error {v['dynamics_error_angles_rad']:.1e} rad ({seconds:.1f} s)"
     )
-
-
-def _mp_context():
-    import multiprocessing as mp
-
-    # fork is fastest (no re-import) where available; CasADi holds no threads at this point.
-    return mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
 
 
 def default_workers() -> int:

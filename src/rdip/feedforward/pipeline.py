@@ -32,6 +32,10 @@ from rdip.feedforward.trajectory import Trajectory
 from rdip.feedforward.transcription import CollocationSolution
 from rdip.feedforward.verify import Tolerances, Verification
 
+# How much a coarse (N = n_coarse) Hermite-Simpson cost may exceed the refined cost of the
+# same motion: measured up to 15 % (transition 9's reversed start: 875.9 coarse, 764.1 refined).
+CEILING_MARGIN = 1.25
+
 
 class SolveError(RdipError):
     """No verified solution: the message names the transition, the active limits, what to try."""
@@ -101,9 +105,12 @@ def solve_transition(
     settings: SolverSettings | None = None,
     progress: ProgressFn = _quiet,
     guesses: tuple[tuple[str, Trajectory], ...] = (),
+    ceiling: float | None = None,
 ) -> FeedforwardResult:
     """Run the pipeline for one transition. `guesses`: extra (label, trajectory) starting
     points, e.g. a neighbouring or time-reversed solution (time is stretched to this T).
+    `ceiling`: the objective of a solution already in hand; a coarse motion costing more
+    than CEILING_MARGIN times it is not refined (it would not replace that solution).
     Raises SolveError when nothing verifies."""
     settings = settings or SolverSettings()
     if problem.free_time and settings.backoff < 2e-3:
@@ -123,6 +130,13 @@ def solve_transition(
         if c is not None:
             polished.append(c)
     polished = distinct(polished, settings.refine_top, problem)
+    if ceiling is not None:
+        polished = [c for c in polished if c.solution.cost <= CEILING_MARGIN * ceiling]
+        if not polished:
+            raise SolveError(
+                f"{problem.label}: no coarse motion within {CEILING_MARGIN:g} x the "
+                f"objective in hand ({ceiling:.4g}); not refined"
+            )
     best = None
     for c in polished:  # cheapest first; the next takes over if one fails
         coarse = Trajectory.from_solution(c.solution, problem.params)
