@@ -16,6 +16,8 @@ same command; goal: each within +0.5 %).
 
     python benchmarks/bench_solve.py --repeats 3
     python benchmarks/bench_solve.py --min-time     # goal 2: shortest times against the targets
+    python benchmarks/bench_solve.py --min-time-from DIR   # the same from `rdip solve --all
+                                                           # --min-time --out DIR`
 """
 
 from __future__ import annotations
@@ -94,7 +96,7 @@ print(json.dumps({
     "wall": time.perf_counter() - t0,
     "ok": sum(i.stored.meta["verification"]["passed"] for i in items),
     "costs": {i.stored.number: i.stored.meta["energy"] for i in items},
-    "T": {i.stored.number: i.stored.meta["T"] for i in items},
+    "T": {i.stored.number: i.stored.knots.T for i in items},
 }))
 """
 
@@ -175,16 +177,33 @@ def min_time_goal(workers: int) -> None:
         r = run(PIPELINE, path, str(workers), "min-time")
     print(
         f"\n`rdip solve --all --min-time --no-cache --workers {workers}`: {r['wall']:.1f} s wall, "
-        f"{r['cpu']:.1f} s CPU, {r['ok']}/12 verified\n"
+        f"{r['cpu']:.1f} s CPU, {r['ok']}/12 verified"
     )
-    print("| # | target T [s] | reached T [s] | reached / target |")
-    print("|---|---|---|---|")
+    min_time_table({int(k): T for k, T in r["T"].items()}, {int(k): True for k in r["T"]})
+
+
+def min_time_from(folder: Path) -> None:
+    """The target table of a `rdip solve --all --min-time --out DIR` folder (its sidecars)."""
+    from rdip.feedforward.files import csv_name, read_trajectory
+
+    T, ok = {}, {}
+    for k in range(1, len(MIN_TIME_TARGETS) + 1):
+        stored = read_trajectory(folder / csv_name(k))
+        T[k], ok[k] = stored.knots.T, stored.meta["verification"]["passed"]
+    min_time_table(T, ok)
+
+
+def min_time_table(T: dict[int, float], verified: dict[int, bool]) -> None:
+    print("\n| # | target T [s] | reached T [s] | reached - target [ms] | verified |")
+    print("|---|---|---|---|---|")
     met = 0
     for k, target in enumerate(MIN_TIME_TARGETS, start=1):
-        T = r["T"][str(k)]
-        met += T <= target
-        print(f"| {k} | {target:.3f} | {T:.3f} | {T / target:.3f} |")
-    print(f"\n{met}/12 at or below the target")
+        met += T[k] <= target and verified[k]
+        print(
+            f"| {k} | {target:.3f} | {T[k]:.4f} | {1e3 * (T[k] - target):+.1f} | "
+            f"{'yes' if verified[k] else 'NO'} |"
+        )
+    print(f"\n{met}/12 verified and at or below the target")
 
 
 def _median(rs: list[dict], key: str) -> float:
@@ -196,9 +215,12 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--min-time", action="store_true", help="goal 2 instead: minimum times")
+    ap.add_argument("--min-time-from", metavar="DIR", help="goal 2 from a solve folder")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    if args.min_time:
+    if args.min_time_from:
+        min_time_from(Path(args.min_time_from))
+    elif args.min_time:
         min_time_goal(args.workers)
     else:
         solve_goal(args.repeats, args.workers)

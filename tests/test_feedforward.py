@@ -235,3 +235,22 @@ def test_kept_explains_the_choice(result7):
     assert refined, r.attempts
     assert any(a.guess == m["origin"] for a in refined)
     assert min(a.energy for a in refined) == pytest.approx(r.energy, rel=1e-12)
+
+
+# ---- (d) minimum time ---------------------------------------------------------------------------
+
+
+@pytest.mark.slow  # ~20 s
+def test_minimum_time_reaches_the_best_known_time_of_transition_2(catalogue):
+    """Transition 2 (EP1 -> EP2) has the best known minimum time 1.175 s: the pipeline's
+    minimum-time solution (straight-line starts only) reaches it and passes the same
+    verification as every solution, the 1 kHz window check included. Its T/catalogue-T and
+    bang-bang u: |u| touches its limit, nowhere beyond it between the points."""
+    problem = TransitionProblem(catalogue.get(2)).minimum_time()
+    r = solve_transition(problem, SolverSettings(min_time_starts=0))
+    assert r.verification.passed, r.verification.reasons
+    assert r.verification.window_error <= 1e-4
+    assert r.solution.T <= 1.175
+    assert r.solution.T < 0.5 * catalogue.get(2).T
+    assert r.cost == pytest.approx(r.solution.T + problem.energy_weight * r.energy, rel=1e-12)
+    assert 99.9 <= r.verification.limit_use["u"] <= 100.0 * (1 + 1e-6)

@@ -375,3 +375,35 @@ def test_the_mapped_nlp_is_the_expanded_one(tr):
         out.append([np.asarray(v).ravel() for v in fg(z, p)])
     np.testing.assert_allclose(out[1][1], out[0][1], rtol=1e-12, atol=1e-12)
     assert out[1][0][0] == pytest.approx(out[0][0][0], rel=1e-14)
+
+
+def test_the_hull_row_bounds_the_whole_quadratic_input():
+    """Minimum time bounds u by the middle Bernstein coefficient 2 u_m - (u_0 + u_1)/2 of the
+    quadratic: with it and the end values inside [-1, 1], the quadratic is inside on the whole
+    segment; the values at s = 1/4, 3/4 alone allow overshoots (bang-bang switches). And the
+    free-time NLP's first u row of each segment is that coefficient."""
+    from rdip.core.interpolants import quadratic
+
+    rng = np.random.default_rng(5)
+    u0, um, u1 = rng.uniform(-1, 1, (3, 20000, 1))
+    s = np.linspace(0.0, 1.0, 401)[None, :]
+    q = np.abs(quadratic(u0, um, u1, s))
+    hull = np.abs(2 * um - (u0 + u1) / 2)[:, 0] <= 1
+    assert np.max(q[hull]) <= 1 + 1e-12
+    quarter = (np.abs(quadratic(u0, um, u1, 0.25)) <= 1) & (
+        np.abs(quadratic(u0, um, u1, 0.75)) <= 1
+    )
+    assert np.max(q[quarter[:, 0]]) > 1.05
+    problem = TransitionProblem(load_catalogue().get(2)).minimum_time()
+    tr, N = HermiteSimpson(), 3
+    limited = problem.limited_states()
+    nlp = tr.nlp(N, limited, problem.f, hull=True)
+    g_fn = ca.Function("g", [nlp.problem["x"], nlp.problem["p"]], [nlp.problem["g"]])
+    z = rng.normal(size=tr.n_points(N) * (NX + 1) + 1)
+    p = np.concatenate([problem.params.vector(), [1.0, 1e-7]])
+    rows = np.asarray(g_fn(z, p)).ravel().reshape(N, -1)
+    U = z[:-1].reshape(-1, NX + 1)[:, NX]
+    first_u_row = tr.n_defects + 2 * len(limited)
+    np.testing.assert_allclose(
+        rows[:, first_u_row], 2 * U[1::2] - (U[0:-1:2] + U[2::2]) / 2, rtol=1e-13, atol=1e-13
+    )

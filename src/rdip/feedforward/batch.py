@@ -124,7 +124,8 @@ def _prepare(todo: list[SolveJob]):
             problem = _problem(job.transition, job.params, job.min_time)
             s = job.settings
             for name in {*s.explore, s.final}:
-                nlp = get_transcription(name).nlp(s.n_coarse, problem.limited_states(), problem.f)
+                tr = get_transcription(name)
+                nlp = tr.nlp(s.n_coarse, problem.limited_states(), problem.f, hull=job.min_time)
                 nlp.solver(s.max_iter)
 
     return prepare

@@ -59,17 +59,34 @@ def explore(problem, settings, attempts, progress, guesses=()) -> list[Candidate
             rescued = _continuation(problem, tr, N, settings, attempts, progress)
             if rescued is not None:
                 found.append(rescued)
-        for i in range(settings.starts if name == settings.explore[0] else 0):
-            guess = seeded(problem, tr, N, rng)
-            sol = tr.solve(problem, N, guess, max_iter=settings.max_iter, backoff=settings.backoff)
+        n_seeded = settings.min_time_starts if problem.free_time else settings.starts
+        for i in range(n_seeded if name == settings.explore[0] else 0):
+            guess, T_guess = _seeded_start(problem, tr, N, rng, i)
+            sol = tr.solve(problem, N, guess, T_guess, settings.max_iter, settings.backoff)
             attempts.append(Attempt.of("explore", f"seed {i}", sol))
             if sol.success:
                 found.append(Candidate(sol, f"{name} seeded start {i}"))
         progress(
-            f"{problem.label}: {name} N={N}: {settings.starts} seeded starts, "
+            f"{problem.label}: {name} N={N}: {n_seeded} seeded starts, "
             f"{sum(1 for c in found if c.origin.startswith(name))} converged so far"
         )
     return found
+
+
+# Minimum time: every other seeded tour is drawn over MIN_TIME_T_GUESS x the catalogue's T,
+# with 5 or 10 modes: the shortest motions often swing harder and sooner than any tour at the
+# catalogue's T, from which alone the solver stopped 3-25 % above the shortest known times.
+MIN_TIME_T_GUESS = (0.45, 0.9)
+MIN_TIME_MODES = (5, 10)
+
+
+def _seeded_start(problem, tr, N, rng, i: int):
+    """The i-th seeded guess and its T: at the catalogue's T, but for odd i in minimum time."""
+    if not problem.free_time or i % 2 == 0:
+        return seeded(problem, tr, N, rng), problem.T
+    T = problem.T * rng.uniform(*MIN_TIME_T_GUESS)
+    modes = MIN_TIME_MODES[(i // 2) % len(MIN_TIME_MODES)]
+    return seeded(problem.with_duration(T), tr, N, rng, n_modes=modes), T
 
 
 def _continuation(problem, tr, N, settings, attempts, progress) -> Candidate | None:

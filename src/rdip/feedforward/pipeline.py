@@ -50,6 +50,7 @@ class SolverSettings:
     n_coarse: int = 50
     mesh_ladder: tuple[int, ...] = (80, 100, 120, 150, 180, 220, 270, 330, 400, 500, 640, 800)
     starts: int = 5
+    min_time_starts: int = 30
     refine_top: int = 3
     seed: int = 0
     sample_rate: float = SAMPLE_RATE
@@ -58,6 +59,10 @@ class SolverSettings:
     refine_max_iter: int = 150
     max_mesh_growth: float = 2.5
     backoff: float = 5e-4
+    # Minimum time presses the limits on whole arcs, so the back-off costs T (transition 2:
+    # 1.17509 s at 5e-4, 1.17484 s at 1e-4); the control polygon bound (transcription `hull`)
+    # leaves u no overshoot to absorb.
+    min_time_backoff: float = 1e-4
 
     def as_dict(self) -> dict:
         d = dict(self.__dict__)
@@ -113,9 +118,8 @@ def solve_transition(
     than CEILING_MARGIN times it is not refined (it would not replace that solution).
     Raises SolveError when nothing verifies."""
     settings = settings or SolverSettings()
-    if problem.free_time and settings.backoff < 2e-3:
-        # Minimum-time inputs are bang-bang: the quadratic u overshoots more at the switches.
-        settings = dataclasses.replace(settings, backoff=2e-3)
+    if problem.free_time:
+        settings = dataclasses.replace(settings, backoff=settings.min_time_backoff)
     t_start = time.perf_counter()
     attempts: list[Attempt] = []
     candidates = explore(problem, settings, attempts, progress, guesses)

@@ -21,7 +21,9 @@ from rdip.core.model import NX
 from rdip.core.params import Params
 from rdip.feedforward.catalogue import Limits, Transition
 
-MIN_TIME_ENERGY_WEIGHT = 1e-4  # minimum time: the small energy term that keeps u smooth
+# Minimum time: the small energy term that keeps u smooth where no limit is active. It costs
+# time: 1e-4 * J (J ~ 2,000 rad^2/s^3) is 0.2 s, traded against T; at 1e-7 it is < 1 ms.
+MIN_TIME_ENERGY_WEIGHT = 1e-7
 
 
 @dataclass(frozen=True)

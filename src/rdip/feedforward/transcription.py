@@ -17,7 +17,12 @@ Constraints g, segment by segment (segment k = [t_k, t_k+1]), in this order:
                       limited states of the cubic interpolant at s = 1/4, 3/4 (2 L), and the
                       quadratic u at s = 1/4, 3/4 (2)
 L = number of states with a finite path bound. The interior-point limits make the limits hold
-between the points, not only at them (verified afterwards on a dense grid).
+between the points, not only at them (verified afterwards on a dense grid). Minimum time
+(`hull`): the u row at s = 1/4 becomes the middle Bernstein coefficient 2 u_m - (u_k + u_k+1)/2
+of the quadratic u, which bounds it on the whole segment (bang-bang inputs).
+
+Coarse meshes (N <= EXPAND_MAX_SEGMENTS) are one expanded SX graph; finer ones map one
+segment's SX function over the mesh (the same rows, far cheaper to build).
 
 Objective: time_weight * T + energy_weight * quadrature of u^2 consistent with the transcription
 (trapezoid rule; Simpson rule). NLP parameters: the model parameter vector p (19,) and the two
@@ -85,7 +90,7 @@ class Transcription:
         return np.linspace(0.0, T, self.n_points(n_segments))
 
     # -- to be defined by subclasses ----------------------------------------------------------
-    def _segment_constraints(self, X, U, F, h, limited):  # pragma: no cover - abstract
+    def _segment_constraints(self, X, U, F, h, limited, hull=False):  # pragma: no cover
         raise NotImplementedError
 
     def _energy_quadrature(self, U, h):  # pragma: no cover - abstract
@@ -96,15 +101,21 @@ class Transcription:
 
     # -- NLP ------------------------------------------------------------------------------------
     def nlp(
-        self, n_segments: int, limited: tuple[int, ...], f=None, expand: bool | None = None
+        self,
+        n_segments: int,
+        limited: tuple[int, ...],
+        f=None,
+        expand: bool | None = None,
+        hull: bool = False,
     ) -> _NLP:
         """The NLP on n_segments. `expand` (default: N <= EXPAND_MAX_SEGMENTS): one SX graph,
         slow to build but fast to iterate; else the segment's SX function mapped over the
-        mesh, built in ~0.1 s at any N (the same NLP; each iteration costs ~2x)."""
+        mesh, built in ~0.1 s at any N (the same NLP; each iteration costs ~2x). `hull`: bound
+        u between the points by its control polygon (minimum time: bang-bang inputs)."""
         f = f if f is not None else symbolic().f
         if expand is None:
             expand = n_segments <= EXPAND_MAX_SEGMENTS
-        return _build_nlp(self, n_segments, limited, f, expand)
+        return _build_nlp(self, n_segments, limited, f, expand, hull)
 
     def solve(
         self,
@@ -123,7 +134,7 @@ class Transcription:
         to a solution (refinement), so the barrier starts small and the guess is kept nearly
         as given instead of being pushed into the interior."""
         limited = problem.limited_states()
-        nlp = self.nlp(n_segments, limited, problem.f)
+        nlp = self.nlp(n_segments, limited, problem.f, hull=problem.free_time)
         P = self.n_points(n_segments)
         if guess.shape != (P, NW):
             raise ValueError(f"guess: expected shape ({P}, {NW}), got {guess.shape}")
@@ -178,8 +189,8 @@ class Trapezoidal(Transcription):
     points_per_segment = 1
     n_defects = NX
 
-    def _segment_constraints(self, X, U, F, h, limited):
-        xk, xk1 = X[:, :-1], X[:, 1:]
+    def _segment_constraints(self, X, U, F, h, limited, hull=False):
+        xk, xk1 = X[:, :-1], X[:, 1:]  # u is linear: no overshoot, `hull` changes nothing
         fk, fk1 = F[:, :-1], F[:, 1:]
         defect = xk1 - xk - h / 2 * (fk + fk1)
         mid = trapezoid_midpoint(xk, fk, fk1, h)
@@ -200,7 +211,7 @@ class HermiteSimpson(Transcription):
     points_per_segment = 2
     n_defects = 2 * NX
 
-    def _segment_constraints(self, X, U, F, h, limited):
+    def _segment_constraints(self, X, U, F, h, limited, hull=False):
         xk, xm, xk1 = X[:, 0:-1:2], X[:, 1::2], X[:, 2::2]
         fk, fm, fk1 = F[:, 0:-1:2], F[:, 1::2], F[:, 2::2]
         uk, um, uk1 = U[:, 0:-1:2], U[:, 1::2], U[:, 2::2]
@@ -210,8 +221,13 @@ class HermiteSimpson(Transcription):
         for s in (0.25, 0.75):
             xs = hermite_cubic(xk, xk1, fk * h, fk1 * h, s)
             rows += [xs[i, :] for i in limited]
-        for s in (0.25, 0.75):
-            rows.append(quadratic(uk, um, uk1, s))
+        if hull:
+            # The middle Bernstein coefficient of the quadratic u: inside the limits, the
+            # whole quadratic is (its control polygon holds it). Bang-bang inputs overshoot
+            # between s = 1/4 and 3/4 by up to 4 % otherwise.
+            rows += [2 * um - (uk + uk1) / 2, quadratic(uk, um, uk1, 0.75)]
+        else:
+            rows += [quadratic(uk, um, uk1, s) for s in (0.25, 0.75)]
         return ca.vertcat(*rows)
 
     def _energy_quadrature(self, U, h):
@@ -271,7 +287,12 @@ class _NLP:
 
 @functools.cache
 def _build_nlp(
-    tr: Transcription, n_segments: int, limited: tuple[int, ...], f, expand: bool = True
+    tr: Transcription,
+    n_segments: int,
+    limited: tuple[int, ...],
+    f,
+    expand: bool = True,
+    hull: bool = False,
 ) -> _NLP:
     P = tr.n_points(n_segments)
     z = ca.MX.sym("z", P * NW + 1)
@@ -281,13 +302,13 @@ def _build_nlp(
     h = T / n_segments
     if expand:
         F = f.map(P, "serial")(W[:NX, :], U, ca.repmat(p[:-2], 1, P))
-        g = tr._segment_constraints(W[:NX, :], U, F, h, limited)
+        g = tr._segment_constraints(W[:NX, :], U, F, h, limited, hull)
     else:
         # Segment k's points as columns k*(pps+1) ... of one matrix; a shared knot is
         # evaluated by both its segments.
         pps = tr.points_per_segment
         cols = (np.arange(n_segments)[:, None] * pps + np.arange(pps + 1)[None, :]).ravel()
-        g = _segment_function(tr, limited, f).map(n_segments, "serial")(
+        g = _segment_function(tr, limited, f, hull).map(n_segments, "serial")(
             W[:, cols.tolist()], h, p[:-2]
         )
     # Interleave the per-segment rows so the constraint Jacobian is block-banded.
@@ -300,7 +321,7 @@ def _build_nlp(
 
 
 @functools.cache
-def _segment_function(tr: Transcription, limited: tuple[int, ...], f) -> ca.Function:
+def _segment_function(tr: Transcription, limited: tuple[int, ...], f, hull: bool) -> ca.Function:
     """One segment's constraint rows as an SX function: (points (8, pps+1), h, p) -> rows."""
     n = tr.points_per_segment + 1
     w = ca.SX.sym("w", NW, n)
@@ -308,7 +329,7 @@ def _segment_function(tr: Transcription, limited: tuple[int, ...], f) -> ca.Func
     p = ca.SX.sym("p", symbolic().p.shape[0])
     F = f(w[:NX, :], w[NX, :], ca.repmat(p, 1, n))
     return ca.Function(
-        "segment", [w, h, p], [tr._segment_constraints(w[:NX, :], w[NX, :], F, h, limited)]
+        "segment", [w, h, p], [tr._segment_constraints(w[:NX, :], w[NX, :], F, h, limited, hull)]
     )
 
 
