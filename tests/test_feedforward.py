@@ -167,6 +167,24 @@ def test_solving_the_reverse_transition_costs_no_more(catalogue, forward, fricti
     assert result.cost == pytest.approx(forward.cost, rel=1e-4)
 
 
+def test_a_ceiling_skips_the_refinement_of_motions_that_cannot_win(
+    catalogue, forward, frictionless
+):
+    """The reverse pass refines a coarse motion only if it may beat the solution in hand: with
+    a ceiling far below the optimum nothing is refined (one solve on the coarse mesh, then a
+    SolveError naming the ceiling); with the optimum's own cost as ceiling it is."""
+    problem12 = TransitionProblem(catalogue.get(12), frictionless)
+    rev = forward.trajectory.time_reversed(frictionless)
+    only_guess = SolverSettings(starts=0, explore=())
+    with pytest.raises(SolveError, match="not refined"):
+        solve_transition(problem12, only_guess, guesses=(("reversed 11", rev),), ceiling=100.0)
+    result = solve_transition(
+        problem12, only_guess, guesses=(("reversed 11", rev),), ceiling=forward.cost
+    )
+    assert result.verification.passed
+    assert result.cost == pytest.approx(forward.cost, rel=1e-4)
+
+
 # ---- (c) a real transition ----------------------------------------------------------------------
 
 
@@ -217,3 +235,22 @@ def test_kept_explains_the_choice(result7):
     assert refined, r.attempts
     assert any(a.guess == m["origin"] for a in refined)
     assert min(a.energy for a in refined) == pytest.approx(r.energy, rel=1e-12)
+
+
+# ---- (d) minimum time ---------------------------------------------------------------------------
+
+
+@pytest.mark.slow  # ~20 s
+def test_minimum_time_reaches_the_best_known_time_of_transition_2(catalogue):
+    """Transition 2 (EP1 -> EP2) has the best known minimum time 1.175 s: the pipeline's
+    minimum-time solution (straight-line starts only) reaches it and passes the same
+    verification as every solution, the 1 kHz window check included. Its T/catalogue-T and
+    bang-bang u: |u| touches its limit, nowhere beyond it between the points."""
+    problem = TransitionProblem(catalogue.get(2)).minimum_time()
+    r = solve_transition(problem, SolverSettings(min_time_starts=0))
+    assert r.verification.passed, r.verification.reasons
+    assert r.verification.window_error <= 1e-4
+    assert r.solution.T <= 1.175
+    assert r.solution.T < 0.5 * catalogue.get(2).T
+    assert r.cost == pytest.approx(r.solution.T + problem.energy_weight * r.energy, rel=1e-12)
+    assert 99.9 <= r.verification.limit_use["u"] <= 100.0 * (1 + 1e-6)

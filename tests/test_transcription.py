@@ -19,7 +19,7 @@ from scipy.optimize import brentq
 from rdip.core.equilibria import equilibrium_by_name
 from rdip.core.model import NP, NX
 from rdip.core.params import Params
-from rdip.feedforward.catalogue import Limits, Transition
+from rdip.feedforward.catalogue import Limits, Transition, load_catalogue
 from rdip.feedforward.guesses import straight_line
 from rdip.feedforward.problem import TransitionProblem
 from rdip.feedforward.transcription import HermiteSimpson, Trapezoidal
@@ -354,3 +354,57 @@ def test_degenerate_problem_solves_on_every_mesh(double_integrator, tr, N):
     problem = make_problem(double_integrator)
     sol = tr.solve(problem, N, straight_line(problem, tr, N))
     assert sol.success, sol.status
+
+
+@pytest.mark.parametrize("tr", [Trapezoidal(), HermiteSimpson()], ids=lambda t: t.name)
+def test_the_mapped_nlp_is_the_expanded_one(tr):
+    """Fine meshes use the segment function mapped over the mesh instead of one expanded SX
+    graph: the same constraints, row for row, and the same objective at any point."""
+    problem = TransitionProblem(load_catalogue().get(11))
+    N = 7
+    limited = problem.limited_states()
+    rng = np.random.default_rng(3)
+    z = rng.normal(size=tr.n_points(N) * (NX + 1) + 1)
+    z[-1] = 2.5
+    p = np.concatenate([problem.params.vector(), [0.3, 1.0]])
+    out = []
+    for expand in (True, False):
+        nlp = tr.nlp(N, limited, problem.f, expand=expand)
+        fg = ca.Function(
+            "fg", [nlp.problem["x"], nlp.problem["p"]], [nlp.problem["f"], nlp.problem["g"]]
+        )
+        out.append([np.asarray(v).ravel() for v in fg(z, p)])
+    np.testing.assert_allclose(out[1][1], out[0][1], rtol=1e-12, atol=1e-12)
+    assert out[1][0][0] == pytest.approx(out[0][0][0], rel=1e-14)
+
+
+def test_the_hull_row_bounds_the_whole_quadratic_input():
+    """Minimum time bounds u by the middle Bernstein coefficient 2 u_m - (u_0 + u_1)/2 of the
+    quadratic: with it and the end values inside [-1, 1], the quadratic is inside on the whole
+    segment; the values at s = 1/4, 3/4 alone allow overshoots (bang-bang switches). And the
+    free-time NLP's first u row of each segment is that coefficient."""
+    from rdip.core.interpolants import quadratic
+
+    rng = np.random.default_rng(5)
+    u0, um, u1 = rng.uniform(-1, 1, (3, 20000, 1))
+    s = np.linspace(0.0, 1.0, 401)[None, :]
+    q = np.abs(quadratic(u0, um, u1, s))
+    hull = np.abs(2 * um - (u0 + u1) / 2)[:, 0] <= 1
+    assert np.max(q[hull]) <= 1 + 1e-12
+    quarter = (np.abs(quadratic(u0, um, u1, 0.25)) <= 1) & (
+        np.abs(quadratic(u0, um, u1, 0.75)) <= 1
+    )
+    assert np.max(q[quarter[:, 0]]) > 1.05
+    problem = TransitionProblem(load_catalogue().get(2)).minimum_time()
+    tr, N = HermiteSimpson(), 3
+    limited = problem.limited_states()
+    nlp = tr.nlp(N, limited, problem.f, hull=True)
+    g_fn = ca.Function("g", [nlp.problem["x"], nlp.problem["p"]], [nlp.problem["g"]])
+    z = rng.normal(size=tr.n_points(N) * (NX + 1) + 1)
+    p = np.concatenate([problem.params.vector(), [1.0, 1e-7]])
+    rows = np.asarray(g_fn(z, p)).ravel().reshape(N, -1)
+    U = z[:-1].reshape(-1, NX + 1)[:, NX]
+    first_u_row = tr.n_defects + 2 * len(limited)
+    np.testing.assert_allclose(
+        rows[:, first_u_row], 2 * U[1::2] - (U[0:-1:2] + U[2::2]) / 2, rtol=1e-13, atol=1e-13
+    )

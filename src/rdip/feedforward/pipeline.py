@@ -32,6 +32,10 @@ from rdip.feedforward.trajectory import Trajectory
 from rdip.feedforward.transcription import CollocationSolution
 from rdip.feedforward.verify import Tolerances, Verification
 
+# How much a coarse (N = n_coarse) Hermite-Simpson cost may exceed the refined cost of the
+# same motion: measured up to 15 % (transition 9's reversed start: 875.9 coarse, 764.1 refined).
+CEILING_MARGIN = 1.25
+
 
 class SolveError(RdipError):
     """No verified solution: the message names the transition, the active limits, what to try."""
@@ -46,6 +50,7 @@ class SolverSettings:
     n_coarse: int = 50
     mesh_ladder: tuple[int, ...] = (80, 100, 120, 150, 180, 220, 270, 330, 400, 500, 640, 800)
     starts: int = 5
+    min_time_starts: int = 30
     refine_top: int = 3
     seed: int = 0
     sample_rate: float = SAMPLE_RATE
@@ -54,6 +59,10 @@ class SolverSettings:
     refine_max_iter: int = 150
     max_mesh_growth: float = 2.5
     backoff: float = 5e-4
+    # Minimum time presses the limits on whole arcs, so the back-off costs T (transition 2:
+    # 1.17509 s at 5e-4, 1.17484 s at 1e-4); the control polygon bound (transcription `hull`)
+    # leaves u no overshoot to absorb.
+    min_time_backoff: float = 1e-4
 
     def as_dict(self) -> dict:
         d = dict(self.__dict__)
@@ -101,18 +110,20 @@ def solve_transition(
     settings: SolverSettings | None = None,
     progress: ProgressFn = _quiet,
     guesses: tuple[tuple[str, Trajectory], ...] = (),
+    ceiling: float | None = None,
     choose=None,
 ) -> FeedforwardResult:
     """Run the pipeline for one transition. `guesses`: extra (label, trajectory) starting
     points, e.g. a neighbouring or time-reversed solution (time is stretched to this T).
+    `ceiling`: the objective of a solution already in hand; a coarse motion costing more
+    than CEILING_MARGIN times it is not refined (it would not replace that solution).
     `choose`: None keeps the lowest-cost verified solution; a rule with
     `score(transition, trajectory) -> {"measure": float, ...}` (e.g.
     rdip.design.apply.TubeRule) has every distinct motion refined and keeps the verified one
     of smallest measure. Raises SolveError when nothing verifies."""
     settings = settings or SolverSettings()
-    if problem.free_time and settings.backoff < 2e-3:
-        # Minimum-time inputs are bang-bang: the quadratic u overshoots more at the switches.
-        settings = dataclasses.replace(settings, backoff=2e-3)
+    if problem.free_time:
+        settings = dataclasses.replace(settings, backoff=settings.min_time_backoff)
     t_start = time.perf_counter()
     attempts: list[Attempt] = []
     candidates = explore(problem, settings, attempts, progress, guesses)
@@ -127,6 +138,13 @@ def solve_transition(
         if c is not None:
             polished.append(c)
     polished = distinct(polished, settings.refine_top, problem)
+    if ceiling is not None:
+        polished = [c for c in polished if c.solution.cost <= CEILING_MARGIN * ceiling]
+        if not polished:
+            raise SolveError(
+                f"{problem.label}: no coarse motion within {CEILING_MARGIN:g} x the "
+                f"objective in hand ({ceiling:.4g}); not refined"
+            )
     verified = []
     for c in polished:  # cheapest first; the next takes over if one fails
         coarse = Trajectory.from_solution(c.solution, problem.params)
