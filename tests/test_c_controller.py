@@ -153,9 +153,11 @@ def check_closed_loop(flight: Flight) -> None:
     metrics = transition_metrics(log, res.schedule)
     assert all(m["success"] for m in metrics) and log.fault is None
     assert [m["success"] for m in res.metrics] == [m["success"] for m in metrics]
-    dev = np.abs(log.x_true - res.log.x_true).max(axis=0)
+    # The six physical states: the plant's seventh, the integral of theta over the whole
+    # tour, sums every small difference and is no measure of how alike the flights are.
+    dev = np.abs(log.x_true - res.log.x_true)[:, :6].max(axis=0)
     ref = fly(res, RoundedCommand(res.schedule, delay_steps=res.profile.delay_steps))
-    yardstick = np.abs(ref.x_true - res.log.x_true).max(axis=0)
+    yardstick = np.abs(ref.x_true - res.log.x_true)[:, :6].max(axis=0)
     differ = np.flatnonzero(np.any(log.y != res.log.y, axis=1))
     print(
         f"\nclosed loop: {sum(m['success'] for m in metrics)}/{len(metrics)} succeeded; first "

@@ -67,6 +67,7 @@ def test_the_hash_follows_the_choices_not_the_name():
         ("[tracking]\nterminal_scale = 0", "terminal_scale"),
         ("[feedforward]\nu_margin = 0.9", "u_margin"),
         ('[feedforward]\ncandidate = "luck"', "candidate"),
+        ("[feedforward]\nmax_price = -1", "max_price"),
         ("[feedforward]\nspare = 1", "'spare'"),
         ("[estimator]\nrate_noise = [0.1, 0.0, 0.1]", "rate_noise"),
         ("[controller]\ncommand_limit = 0.5", "command_limit"),
@@ -211,3 +212,26 @@ def test_the_tube_rule_scores_a_trajectory_by_its_sensitivity(transition_8):
     t = np.linspace(0, tr.T, 2001)
     assert s["theta"] > np.abs(plain.trajectory.state(t)[:, 0]).max() / tr.limits.theta_max
     assert rule.key()["rule"] == "tube"
+
+
+def test_the_tube_rule_keeps_the_least_sensitive_solution_within_its_energy_cap():
+    from types import SimpleNamespace as NS
+
+    from rdip.feedforward.pipeline import _keep
+
+    class Rule:  # the measure of each stand-in trajectory is its label
+        def __init__(self, cap):
+            self.max_price = cap
+
+        def score(self, _transition, trajectory):
+            return {"measure": trajectory}
+
+    def step(energy, measure):
+        return NS(solution=NS(energy=energy), trajectory=measure, origin=f"J={energy}")
+
+    verified = [step(100.0, 5.0), step(125.0, 3.0), step(180.0, 1.0)]
+    problem = NS(transition=None)
+    assert _keep(problem, verified, None)[0] is verified[0]  # the energy rule: the cheapest
+    assert _keep(problem, verified, Rule(1.0))[0] is verified[2]  # all within 2 x: the least
+    assert _keep(problem, verified, Rule(0.3))[0] is verified[1]  # 180 is beyond 1.3 x 100
+    assert _keep(problem, verified, Rule(0.0))[0] is verified[0]

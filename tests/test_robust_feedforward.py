@@ -152,7 +152,7 @@ def test_frozen_gains_fall_back_to_the_verified_start(verified_start):
     from rdip.feedforward.robust import robust_solve
 
     problem, settings, start = verified_start
-    res = robust_solve(problem, start, RobustRule(n_dir=2, rounds=3), settings)
+    res = robust_solve(problem, start, RobustRule(n_dir=2, rounds=3, gains="frozen"), settings)
     assert res.kept.startswith("robust solve not kept"), res.kept
     assert res.trajectory is start.trajectory and res.verification.passed
     assert len(res.attempts) == len(start.attempts) + 3

@@ -42,6 +42,7 @@ class TubeRule:
     q_track: tuple[float, ...]
     r_track: float
     terminal_scale: float
+    max_price: float = 1.0  # only solutions within (1 + max_price) x the cheapest verified
 
     def key(self) -> dict:
         """What the kept solution depends on (part of the solve cache's key)."""
@@ -52,6 +53,7 @@ class TubeRule:
             "q_track": list(self.q_track),
             "r_track": self.r_track,
             "terminal_scale": self.terminal_scale,
+            "max_price": self.max_price,
         }
 
     def score(self, transition, trajectory) -> dict:
@@ -82,6 +84,7 @@ def candidate_rule(design: Design, params: Params) -> TubeRule | None:
         tuple(design.tracking.q),
         design.tracking.r,
         design.terminal_scale,
+        design.feedforward.max_price,
     )
 
 

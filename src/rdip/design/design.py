@@ -23,6 +23,8 @@
     u_margin = 0.0
     candidate = "energy"        # "energy": the cheapest verified solution; "tube": the one whose
                                 # linearised closed loop strays least under parameter errors
+    max_price = 1.0             # tube: among the solutions costing at most (1 + max_price) x
+                                # the cheapest verified one
 
     [controller]
     command_limit = 1.0         # |u| clip as a multiple of the catalogue's u limit
@@ -105,6 +107,7 @@ class FeedforwardDesign:
     theta_dot_margin: float = 0.0
     u_margin: float = 0.0
     candidate: str = "energy"
+    max_price: float = 1.0  # tube rule: only solutions within (1 + max_price) x the cheapest
 
     @property
     def has_margins(self) -> bool:
@@ -201,7 +204,7 @@ class Design:
         _expect_keys(tables["estimator"], ("rate_noise",), f"{source} [estimator]")
         _expect_keys(
             tables["feedforward"],
-            ("theta_margin", "theta_dot_margin", "u_margin", "candidate"),
+            ("theta_margin", "theta_dot_margin", "u_margin", "candidate", "max_price"),
             f"{source} [feedforward]",
         )
         _expect_keys(tables["controller"], ("command_limit",), f"{source} [controller]")
@@ -240,6 +243,7 @@ class Design:
                     num(ff, "theta_dot_margin", 0.0, "feedforward"),
                     num(ff, "u_margin", 0.0, "feedforward"),
                     str(ff.get("candidate", "energy")),
+                    num(ff, "max_price", 1.0, "feedforward"),
                 ),
                 command_limit=num(ctl, "command_limit", base.command_limit, "controller"),
             )
@@ -281,6 +285,8 @@ def _check(d: Design, source: str) -> None:
         v = getattr(ff, key)
         if not (0.0 <= v <= MAX_MARGIN):
             raise DesignError(f"[feedforward] {key} must be in [0, {MAX_MARGIN}], got {v}")
+    if not (0.0 <= ff.max_price <= 10.0):
+        raise DesignError(f"[feedforward] max_price must be in [0, 10], got {ff.max_price}")
     if ff.candidate not in CANDIDATE_RULES:
         raise DesignError(
             f"[feedforward] candidate must be one of {', '.join(CANDIDATE_RULES)}, "

@@ -98,6 +98,13 @@ def _solve_one(job: SolveJob) -> SolveOutcome:
     return SolveOutcome(job.transition.number, sidecar, result.sampled)
 
 
+def _affordable(new: dict, old: dict, choose) -> bool:
+    """A reverse-pass solution may replace the first pass's only within the candidate rule's
+    energy cap (`max_price`) of it; without a rule the objective is the energy itself."""
+    cap = getattr(choose, "max_price", None)
+    return cap is None or float(new["energy"]) <= (1 + cap) * float(old["energy"])
+
+
 def _objective(meta: dict) -> float:
     """What the kept solution minimises: the candidate rule's measure when there is one, else
     the sidecar's cost (J for fixed T, T + w_E J for free T)."""
@@ -213,7 +220,9 @@ def solve_transitions(
             if out.sidecar is None:  # a reverse-pass start that led nowhere
                 continue
             sidecar, old = out.sidecar, first[number].stored.meta
-            if _objective(sidecar) < _objective(old) * (1 - 1e-4):
+            if _objective(sidecar) < _objective(old) * (1 - 1e-4) and _affordable(
+                sidecar, old, jobs[number].choose
+            ):
                 sidecar["kept"] += (
                     f"; reverse pass improved the first pass's "
                     f"{_objective(old):.4g} to {_objective(sidecar):.4g}"

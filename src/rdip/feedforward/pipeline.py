@@ -190,6 +190,10 @@ def _keep(problem: TransitionProblem, verified: list, choose) -> tuple:
     if choose is None:
         best = verified[0]
         return best, f"lowest-cost verified solution, J = {best.solution.energy:.2f}"
+    cap = getattr(choose, "max_price", None)
+    if cap is not None:  # robustness bought at any price is no bargain
+        cheapest = min(v.solution.energy for v in verified)
+        verified = [v for v in verified if v.solution.energy <= (1 + cap) * cheapest]
     scores = [choose.score(problem.transition, v.trajectory)["measure"] for v in verified]
     i = min(range(len(verified)), key=scores.__getitem__)
     listed = ", ".join(

@@ -1,5 +1,9 @@
 """Robust feedforward ("DIRTREL-lite"): trade energy for a smaller closed-loop tube.
 
+Experimental: no design file uses it yet (docs/design.md#robust-trajectory-optimisation): the
+consistent form below (the Riccati equation inside the NLP) takes tens of minutes per
+transition on two cores.
+
 The energy-optimal transition is flown with time-varying LQ gains; with the rig's parameters
 off, the linearised closed loop strays by dx ~ X e (`rdip.feedback.sensitivity`, the one
 measure used here to judge every result). The robust solve, from the verified start:

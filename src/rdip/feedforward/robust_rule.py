@@ -48,7 +48,7 @@ class RobustRule:
     min_gain: float = 0.05
     rho: float = 1e5
     exact_hessian: bool = True
-    gains: str = "frozen"
+    gains: str = "riccati"
     trust: float = 1e3
     max_iter: int = 500
 
