@@ -24,28 +24,7 @@ from rdip.experiment import runfolder as rf
 from rdip.experiment.runfolder_checks import read_robustness
 from test_export_runfolder import two_transition_run
 from test_robustness import two_transition_design
-
-TWO = """schema = 1
-name = "EP0-EP3-EP0"
-
-[[transition]]
-number = 11
-start = "EP0"
-end = "EP3"
-T = 2.5
-theta_max = 1.5
-theta_dot_max = 7.0
-u_max = 50.0
-
-[[transition]]
-number = 12
-start = "EP3"
-end = "EP0"
-T = 2.5
-theta_max = 1.5
-theta_dot_max = 8.0
-u_max = 50.0
-"""
+from test_scaling import TWO  # the tour EP0-EP3-EP0 (transitions 11, 12) as a catalogue
 
 
 @pytest.fixture

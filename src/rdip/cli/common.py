@@ -170,6 +170,22 @@ def add_params(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_scheduler(p: argparse.ArgumentParser, what: str = "tours") -> None:
+    """--scheduler: where the `what` of a study run (rdip.experiment.executors)."""
+    from rdip.experiment.executors import scheduler_arg
+
+    p.add_argument(
+        "--scheduler",
+        type=scheduler_arg,
+        default=scheduler_arg("local"),
+        metavar="{local,serial,local-dask,ADDRESS}",
+        help=f"where the {what} run: local process pool of --workers (default), serial in this "
+        "process, local-dask (a Dask cluster of --workers processes for this run), or a running "
+        "Dask scheduler: tcp://HOST:PORT or its scheduler file (needs rdip[dask]; "
+        "docs/scaling.md). The same seeds give the same results on each",
+    )
+
+
 def add_design(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--design",

@@ -10,6 +10,7 @@ from rdip.cli.common import (
     add_design,
     add_force,
     add_params,
+    add_scheduler,
     add_solver_options,
     command,
     load_design_arg,
@@ -121,7 +122,6 @@ def axes_arg(text: str) -> list:
 
 
 def register(sub) -> None:
-    from rdip.experiment.executors import scheduler_arg
     from rdip.experiment.robustness_axes import AXES, AXIS_NAMES
 
     p = command(sub, "robustness", cmd_robustness)
@@ -150,15 +150,7 @@ def register(sub) -> None:
         "test, not a benchmark",
     )
     p.add_argument("--seed", type=seed_int, default=0, help="seed of the random axes (default 0)")
-    p.add_argument(
-        "--scheduler",
-        type=scheduler_arg,
-        default=scheduler_arg("local"),
-        metavar="{local,serial,local-dask,ADDRESS}",
-        help="where the flights run: local process pool of --workers (default), serial, "
-        "local-dask, or a Dask scheduler (as rdip montecarlo; docs/scaling.md); the same seed "
-        "gives the same results on each",
-    )
+    add_scheduler(p, "flights")
     p.add_argument(
         "--out",
         metavar="DIR",

@@ -11,6 +11,7 @@ from rdip.cli.common import (
     add_force,
     add_params,
     add_plant,
+    add_scheduler,
     add_solver_options,
     command,
     load_design_arg,
@@ -163,7 +164,6 @@ def _add_loop(p) -> None:
 
 
 def register(sub) -> None:
-    from rdip.experiment.executors import scheduler_arg
     from rdip.rig.plant import PROFILES
 
     profiles = tuple(PROFILES)
@@ -212,16 +212,7 @@ def register(sub) -> None:
         help="perturbation level(s) in percent (default 5)",
     )
     p.add_argument("--seed", type=seed_int, default=0)
-    p.add_argument(
-        "--scheduler",
-        type=scheduler_arg,
-        default=scheduler_arg("local"),
-        metavar="{local,serial,local-dask,ADDRESS}",
-        help="where the tours run: local process pool of --workers (default), serial in this "
-        "process, local-dask (a Dask cluster of --workers processes for this run), or a running "
-        "Dask scheduler: tcp://HOST:PORT or its scheduler file (needs rdip[dask]; "
-        "docs/scaling.md). The same seeds give the same results on each",
-    )
+    add_scheduler(p)
     p.add_argument(
         "--out",
         metavar="DIR",
