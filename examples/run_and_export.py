@@ -14,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rdip.experiment import tour as runner
 from rdip.core.params import Params
+from rdip.design import load_design
+from rdip.experiment import tour as runner
 from rdip.experiment.report import write_report
 from rdip.export import export_run
 from rdip.feedforward.catalogue import Catalogue, load_catalogue
@@ -36,6 +37,8 @@ def fly_short_tour(run_dir: Path) -> None:
         workers=1,
         continuous_gains=False,
         progress=lambda m: None,
+        # The exports carry every design but the default's adaptive tracking (not yet).
+        design=load_design("robust"),
     )
     runner.write_run(run_dir, res)
     ok = sum(m["success"] for m in res.metrics)

@@ -71,6 +71,7 @@ def test_the_hash_follows_the_choices_not_the_name():
         ("[feedforward]\nspare = 1", "'spare'"),
         ("[estimator]\nrate_noise = [0.1, 0.0, 0.1]", "rate_noise"),
         ("[controller]\ncommand_limit = 0.5", "command_limit"),
+        ("[controller]\ndrive_lag = 1", "drive_lag"),
         ("colour = 1", "'colour'"),
     ],
 )
@@ -235,3 +236,57 @@ def test_the_tube_rule_keeps_the_least_sensitive_solution_within_its_energy_cap(
     assert _keep(problem, verified, Rule(1.0))[0] is verified[2]  # all within 2 x: the least
     assert _keep(problem, verified, Rule(0.3))[0] is verified[1]  # 180 is beyond 1.3 x 100
     assert _keep(problem, verified, Rule(0.0))[0] is verified[0]
+
+
+@pytest.mark.slow
+def test_adaptive_tracking_estimates_and_compensates_a_rig_that_is_off(transition_8):
+    """On the rig profile with L1, M2 and l2 off by 5 %, the adaptive filter's estimate points
+    along the true error (in its own directions) and the law flies closer to the reference
+    than the same gains without it; on the nominal rig it changes next to nothing."""
+    from rdip.design.apply import adaptive_settings
+    from rdip.experiment.loop import run_experiment
+    from rdip.feedback.controller import TransitionController
+    from rdip.feedforward.catalogue import Catalogue
+    from rdip.rig.kinds import make_plant
+    from rdip.rig.plant import get_profile
+
+    tr, _, plain, _ = transition_8
+    one = Catalogue("one", (tr,), "test")
+    base = load_design("paper")
+    adaptive = replace(base, estimator=replace(base.estimator, parameter_directions=6))
+    schedules = {
+        name: build_schedule(one, {8: plain.trajectory}, PARAMS, adaptive=adaptive_settings(d))
+        for name, d in (("plain", base), ("adaptive", adaptive))
+    }
+    ph = next(p for p in schedules["adaptive"].phases if p.adaptive is not None)
+    off = PARAMS.replace(L1=PARAMS.L1 * 1.05, M2=PARAMS.M2 * 0.95, l2=PARAMS.l2 * 1.05)
+    e = off.vector() / np.where(PARAMS.vector() == 0, 1, PARAMS.vector()) - 1
+    profile = get_profile("rig")
+    err, seen = {}, {}
+    for rig_name, rig in (("nominal", PARAMS), ("off", off)):
+        for name, sch in schedules.items():
+            ctl = TransitionController(sch, delay_steps=profile.delay_steps)
+            estimates = []
+            track = ctl._track
+
+            def spy(k, y, track=track, ctl=ctl, estimates=estimates):
+                u = track(k, y)
+                if ctl._c is not None and ctl.mode == "transition":
+                    estimates.append(ctl._c.copy())
+                return u
+
+            ctl._track = spy
+            plant = make_plant("builtin", rig, profile, tr.x0, np.random.default_rng(1))
+            log = run_experiment(sch, plant, ctl, profile)
+            assert log.fault_reason is None, (rig_name, name, log.fault_reason)
+            k = slice(ph.start, ph.start + ph.n)
+            d = log.x_true[k, :3] - log.x_ref[k, :3]
+            err[rig_name, name] = float(np.abs(d).max())
+            if estimates:
+                seen[rig_name] = estimates[-1]
+    assert err["off", "adaptive"] < 0.7 * err["off", "plain"], err
+    assert err["nominal", "adaptive"] < 1.2 * err["nominal", "plain"] + 0.01, err
+    truth = ph.adaptive.V.T @ e
+    cos = seen["off"] @ truth / (np.linalg.norm(seen["off"]) * np.linalg.norm(truth))
+    assert cos > 0.8, (seen["off"], truth)
+    assert np.linalg.norm(seen["nominal"]) < 0.3 * np.linalg.norm(truth)

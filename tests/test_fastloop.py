@@ -160,6 +160,7 @@ def tour(tmp_path_factory, solve_cache):
     """The headline flight (`rdip run`: rig profile, seed 1, default solver settings)."""
     from rdip.cli.common import solve_inputs
     from rdip.cli.main import build_parser
+    from rdip.design import load_design
     from rdip.experiment.tour import run_tour
     from rdip.rig.plant import get_profile
 
@@ -171,6 +172,7 @@ def tour(tmp_path_factory, solve_cache):
     return run_tour(
         inp.params, inp.catalogue, get_profile("rig"), args.seed, inp.settings, inp.cache,
         inp.workers, continuous_gains=False, progress=lambda m: None,
+        design=load_design("paper"),  # the compiled code flies any design without adaptation
     )  # fmt: skip
 
 

@@ -45,9 +45,12 @@ def two_transition_design(solve_cache):
         tour = Catalogue("EP0-EP3-EP0", (cat.get(11), cat.get(12)), "test tour")
         loose = Tolerances(dynamics_tol=2e-3, window_tol=2e-3)
         settings = SolverSettings(explore=("hermite-simpson",), starts=0, tol=loose)
+        from rdip.design import load_design
+
+        # The compiled loop's design (the adaptive default flies in Python: test_adaptive).
         _DESIGN["d"] = design_tour(
             Params(), tour, settings, solve_cache, 1, quantised=True, continuous_gains=False,
-            progress=quiet,
+            progress=quiet, design=load_design("robust"),
         )  # fmt: skip
     return _DESIGN["d"]
 

@@ -88,6 +88,24 @@ def candidate_rule(design: Design, params: Params) -> TubeRule | None:
     )
 
 
+def adaptive_settings(design: Design):
+    """The adaptive tracking of `design` (rdip.feedback.adaptive), or None when it has none."""
+    from rdip.feedback.adaptive import AdaptiveSettings
+
+    est = design.estimator
+    if not est.adaptive:
+        return None
+    return AdaptiveSettings(
+        est.parameter_directions,
+        est.parameter_level,
+        tuple(est.parameter_rate_noise),
+        design.tracking.Q,
+        float(design.tracking.r),
+        design.terminal_scale,
+        est.parameter_carry,
+    )
+
+
 def design_holds(design: Design, params: Params, dt: float | None = None) -> dict:
     """The LQ hold of `design` at every equilibrium, by name."""
     from rdip.core.equilibria import equilibria

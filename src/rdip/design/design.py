@@ -16,6 +16,11 @@
 
     [estimator]
     rate_noise = [3e-3, 3e-2, 3e-2]   # process noise per sample on the rates [rad/s]
+    parameter_directions = 0    # > 0: adaptive tracking, estimating that many directions of
+                                # the parameter errors along each transition (and compensating)
+    parameter_level = 0.05      # their prior: +-5 % (relative)
+    parameter_rate_noise = [3e-4, 3e-3, 3e-3]   # the rates' process noise while adaptive
+    parameter_carry = false     # true: one set of directions for the tour, the estimate carried
 
     [feedforward]               # fractions of the catalogue's limits kept free for feedback
     theta_margin = 0.0
@@ -28,6 +33,7 @@
 
     [controller]
     command_limit = 1.0         # |u| clip as a multiple of the catalogue's u limit
+    drive_lag = 0.0             # [s] the drive's lag the transitions' feedforward leads by
 
 State order of q: theta, alpha, beta, theta_dot, alpha_dot, beta_dot, int_theta
 (rdip.core.model.STATE_NAMES). Every section and key may be left out (its default, the paper's
@@ -56,7 +62,7 @@ from rdip.feedback.tracking import Q_TRACK, R_TRACK
 FORMAT = "rdip-design"
 VERSION = 1
 CANDIDATE_RULES = ("energy", "tube")
-DEFAULT_DESIGN = "robust"
+DEFAULT_DESIGN = "adaptive"
 TOP_KEYS = (
     "format",
     "version",
@@ -68,7 +74,11 @@ TOP_KEYS = (
     "feedforward",
     "controller",
 )
-MAX_MARGIN = 0.5  # a margin takes at most half of a limit: the rest must still solve
+# Parameter directions the adaptive filter may estimate: the rig's 21 parameters less g (a
+# constant of nature) and the two Coulomb frictions (zero on the paper's rig, so no direction).
+MAX_DIRECTIONS = 18
+MAX_MARGIN = 0.5
+MAX_DRIVE_LAG = 0.05  # s: beyond it a first-order lead no longer describes the drive  # a margin takes at most half of a limit: the rest must still solve
 
 
 class DesignError(RdipError, ValueError):
@@ -93,9 +103,34 @@ class WeightsDesign:
 
 @dataclass(frozen=True)
 class EstimatorDesign:
-    """rate_noise (3,): process noise per sample on (theta_dot, alpha_dot, beta_dot) [rad/s]."""
+    """rate_noise (3,): process noise per sample on (theta_dot, alpha_dot, beta_dot) [rad/s].
+    Adaptive tracking (rdip.feedback.adaptive) when parameter_directions > 0: the filter also
+    estimates that many directions of the parameter errors along each transition, from the
+    prior +-parameter_level (relative), with parameter_rate_noise (3,) [rad/s] on the rates
+    there (the model's error is then mostly in the estimated directions), and the law
+    compensates them; parameter_carry: one set of directions for the tour, each transition
+    starting from the estimate the one before left."""
 
     rate_noise: tuple[float, float, float] = tuple(float(w) for w in W_RATES)
+    parameter_directions: int = 0
+    parameter_level: float = 0.05
+    parameter_rate_noise: tuple[float, float, float] = tuple(float(w) / 10 for w in W_RATES)
+    parameter_carry: bool = False
+
+    @property
+    def adaptive(self) -> bool:
+        return self.parameter_directions > 0
+
+    def as_dict(self) -> dict[str, Any]:
+        """The [estimator] table; the adaptive keys only when adaptive (so the hash of a
+        design without them is what it was before they existed)."""
+        d: dict[str, Any] = {"rate_noise": list(self.rate_noise)}
+        if self.adaptive:
+            d["parameter_directions"] = self.parameter_directions
+            d["parameter_level"] = self.parameter_level
+            d["parameter_rate_noise"] = list(self.parameter_rate_noise)
+            d["parameter_carry"] = self.parameter_carry
+        return d
 
 
 @dataclass(frozen=True)
@@ -127,6 +162,7 @@ class Design:
     estimator: EstimatorDesign = field(default_factory=EstimatorDesign)
     feedforward: FeedforwardDesign = field(default_factory=FeedforwardDesign)
     command_limit: float = 1.0
+    drive_lag: float = 0.0  # s: the feedforward commands u* + drive_lag du*/dt
 
     def __post_init__(self) -> None:
         _check(self, "design")
@@ -145,9 +181,10 @@ class Design:
                 "r": d["tracking"]["r"],
                 "terminal_scale": self.terminal_scale,
             },
-            "estimator": {"rate_noise": list(d["estimator"]["rate_noise"])},
+            "estimator": self.estimator.as_dict(),
             "feedforward": dict(d["feedforward"]),
-            "controller": {"command_limit": self.command_limit},
+            "controller": {"command_limit": self.command_limit}
+            | ({"drive_lag": self.drive_lag} if self.drive_lag else {}),
         }
 
     def content_hash(self) -> str:
@@ -201,26 +238,48 @@ class Design:
             tables[name] = t
         _expect_keys(tables["hold"], ("q", "r"), f"{source} [hold]")
         _expect_keys(tables["tracking"], ("q", "r", "terminal_scale"), f"{source} [tracking]")
-        _expect_keys(tables["estimator"], ("rate_noise",), f"{source} [estimator]")
+        _expect_keys(
+            tables["estimator"],
+            (
+                "rate_noise",
+                "parameter_directions",
+                "parameter_level",
+                "parameter_rate_noise",
+                "parameter_carry",
+            ),
+            f"{source} [estimator]",
+        )
         _expect_keys(
             tables["feedforward"],
             ("theta_margin", "theta_dot_margin", "u_margin", "candidate", "max_price"),
             f"{source} [feedforward]",
         )
-        _expect_keys(tables["controller"], ("command_limit",), f"{source} [controller]")
+        _expect_keys(tables["controller"], ("command_limit", "drive_lag"), f"{source} [controller]")
         h, t, e = tables["hold"], tables["tracking"], tables["estimator"]
         ff, ctl = tables["feedforward"], tables["controller"]
 
         def num(table, key, default, where):
             v = table.get(key, default)
             if isinstance(v, bool) or not isinstance(v, int | float):
-                raise DesignError(f"{source}: [{where}] {key} must be a number, got {v!r}")
+                raise DesignError(f"[{where}] {key} must be a number, got {v!r}")
             return float(v)
+
+        def flag(table, key, default, where):
+            v = table.get(key, default)
+            if not isinstance(v, bool):
+                raise DesignError(f"[{where}] {key} must be true or false, got {v!r}")
+            return v
+
+        def count(table, key, default, where):
+            v = table.get(key, default)
+            if isinstance(v, bool) or not isinstance(v, int):
+                raise DesignError(f"[{where}] {key} must be a whole number, got {v!r}")
+            return v
 
         def vec(table, key, default, n, where):
             v = table.get(key, default)
             if not isinstance(v, list | tuple) or len(v) != n:
-                raise DesignError(f"{source}: [{where}] {key} must be a list of {n} numbers")
+                raise DesignError(f"[{where}] {key} must be a list of {n} numbers")
             return tuple(num({key: x}, key, 0, where) for x in v)
 
         try:
@@ -236,7 +295,17 @@ class Design:
                 ),
                 terminal_scale=num(t, "terminal_scale", base.terminal_scale, "tracking"),
                 estimator=EstimatorDesign(
-                    vec(e, "rate_noise", base.estimator.rate_noise, 3, "estimator")
+                    vec(e, "rate_noise", base.estimator.rate_noise, 3, "estimator"),
+                    count(e, "parameter_directions", 0, "estimator"),
+                    num(e, "parameter_level", base.estimator.parameter_level, "estimator"),
+                    vec(
+                        e,
+                        "parameter_rate_noise",
+                        base.estimator.parameter_rate_noise,
+                        3,
+                        "estimator",
+                    ),
+                    flag(e, "parameter_carry", False, "estimator"),
                 ),
                 feedforward=FeedforwardDesign(
                     num(ff, "theta_margin", 0.0, "feedforward"),
@@ -246,6 +315,7 @@ class Design:
                     num(ff, "max_price", 1.0, "feedforward"),
                 ),
                 command_limit=num(ctl, "command_limit", base.command_limit, "controller"),
+                drive_lag=num(ctl, "drive_lag", 0.0, "controller"),
             )
         except DesignError as err:
             raise DesignError(f"{source}: {err}") from None
@@ -280,6 +350,21 @@ def _check(d: Design, source: str) -> None:
     rn = np.asarray(d.estimator.rate_noise, dtype=float)
     if rn.shape != (3,) or not np.all(np.isfinite(rn)) or np.any(rn <= 0):
         raise DesignError(f"[estimator] rate_noise must be 3 numbers > 0 [rad/s], got {list(rn)}")
+    est = d.estimator
+    if not (0 <= est.parameter_directions <= MAX_DIRECTIONS):
+        raise DesignError(
+            f"[estimator] parameter_directions must be 0 (off) .. {MAX_DIRECTIONS}, "
+            f"got {est.parameter_directions}"
+        )
+    if not (0.0 < est.parameter_level <= 0.5):
+        raise DesignError(
+            f"[estimator] parameter_level must be in (0, 0.5] (relative), got {est.parameter_level}"
+        )
+    prn = np.asarray(est.parameter_rate_noise, dtype=float)
+    if prn.shape != (3,) or not np.all(np.isfinite(prn)) or np.any(prn <= 0):
+        raise DesignError(
+            f"[estimator] parameter_rate_noise must be 3 numbers > 0 [rad/s], got {list(prn)}"
+        )
     ff = d.feedforward
     for key in ("theta_margin", "theta_dot_margin", "u_margin"):
         v = getattr(ff, key)
@@ -291,6 +376,10 @@ def _check(d: Design, source: str) -> None:
         raise DesignError(
             f"[feedforward] candidate must be one of {', '.join(CANDIDATE_RULES)}, "
             f"got {ff.candidate!r}"
+        )
+    if not (0.0 <= d.drive_lag <= MAX_DRIVE_LAG):
+        raise DesignError(
+            f"[controller] drive_lag must be in [0, {MAX_DRIVE_LAG}] s, got {d.drive_lag}"
         )
     if not (1.0 <= d.command_limit <= 10.0):
         raise DesignError(f"[controller] command_limit must be in [1, 10], got {d.command_limit}")
@@ -305,10 +394,14 @@ def _expect_keys(table: dict, allowed: tuple[str, ...], source: str) -> None:
 
 
 def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
     if isinstance(v, str):
         return json.dumps(v)
     if isinstance(v, list | tuple):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, int) and not isinstance(v, bool):
+        return str(v)
     return repr(float(v))
 
 

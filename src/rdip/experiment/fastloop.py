@@ -111,19 +111,36 @@ class _Loop(ctypes.Structure):  # rdip_loop.c's rdip_loop_t
 LOOPS = ("auto", "compiled", "python")
 
 
-def choose_loop(loop: str, plant_kind: str) -> str:
+def choose_loop(loop: str, plant_kind: str, schedule=None) -> str:
     """'compiled' or 'python' for `loop` in LOOPS: 'auto' is compiled for the built-in plant
-    when a C compiler is there (and RDIP_NO_COMPILE is unset), else python."""
+    when a C compiler is there (and RDIP_NO_COMPILE is unset) and `schedule` has no adaptive
+    transitions (rdip.feedback.adaptive: the compiled loop does not carry them yet), else
+    python."""
     choose(dict.fromkeys(LOOPS), loop, "loop")
+    adaptive = schedule is not None and is_adaptive(schedule)
     can = (
-        plant_kind == "builtin" and compiler() is not None and not os.environ.get("RDIP_NO_COMPILE")
+        plant_kind == "builtin"
+        and compiler() is not None
+        and not os.environ.get("RDIP_NO_COMPILE")
+        and not adaptive
     )
     if loop == "compiled" and not can:
-        why = "the built-in plant" if plant_kind != "builtin" else "a C compiler"
+        why = (
+            "a design without adaptive tracking (parameter_directions = 0)"
+            if adaptive
+            else "the built-in plant"
+            if plant_kind != "builtin"
+            else "a C compiler"
+        )
         raise RdipError(f"--loop compiled needs {why}; use --loop python")
     if loop == "auto":
         return "compiled" if can else "python"
     return loop
+
+
+def is_adaptive(schedule) -> bool:
+    """Does any phase of `schedule` estimate parameter errors (rdip.feedback.adaptive)?"""
+    return any(ph.adaptive is not None for ph in schedule.phases)
 
 
 def tables_header() -> str:

@@ -55,7 +55,7 @@ def _trial(s: TrialInputs, job: tuple[float, int]) -> TrialResult:
     plant_params = perturbed_params(s.params, level / 100.0, rng)
     profile = replace(s.profile, mismatch=level / 100.0)
     ctl = TransitionController(s.schedule, delay_steps=profile.delay_steps)
-    if choose_loop(s.loop, s.plant) == "compiled":  # decided where the trial runs
+    if choose_loop(s.loop, s.plant, s.schedule) == "compiled":  # decided where the trial runs
         log = run_experiment_compiled(s.schedule, plant_params, profile, s.x0, rng, ctl)
     else:
         plant = make_plant(s.plant, plant_params, profile, s.x0, rng)
@@ -90,7 +90,7 @@ def run_montecarlo(
     if isinstance(scheduler, str):
         scheduler = parse_scheduler(scheduler)
     jobs = [(p, i) for p in levels for i in range(trials)]
-    choose_loop(loop, plant)  # a bad choice fails here, not on every worker
+    choose_loop(loop, plant, schedule)  # a bad choice fails here, not on every worker
     inputs = TrialInputs(schedule, params, profile, x0, seed, plant, loop)
 
     def describe(job) -> str:

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rdip.core.params import Params
+from rdip.design.apply import adaptive_settings
 from rdip.experiment.executors import Scheduler, parse_scheduler, run_jobs
 from rdip.experiment.fastloop import choose_loop, run_experiment_compiled
 from rdip.experiment.loop import run_experiment, transition_metrics
@@ -106,6 +107,8 @@ def transition_schedules(design, hold_before: float = HOLD_BEFORE) -> dict[int, 
             holds=design.holds,
             rate_noise=choices.estimator.rate_noise,
             command_limit=choices.command_limit,
+            adaptive=adaptive_settings(choices),
+            drive_lag=choices.drive_lag,
         )
     return out
 
@@ -136,7 +139,7 @@ def fly_case(s: RobustnessInputs, case: Case, log_only: bool = False):
     )
     ctl = TransitionController(schedule, delay_steps=profile.delay_steps)
     x0 = schedule.phases[0].x_ref[0]  # the first hold's reference: the transition's start
-    if choose_loop(s.loop, "builtin") == "compiled":  # decided where the job runs
+    if choose_loop(s.loop, "builtin", schedule) == "compiled":  # decided where the job runs
         log = run_experiment_compiled(schedule, plant_params, profile, x0, rng, ctl)
     else:
         plant = make_plant("builtin", plant_params, profile, x0, rng)
@@ -189,7 +192,9 @@ def run_robustness(
     each): (the results in job order, the parameter levels not flown)."""
     if isinstance(scheduler, str):
         scheduler = parse_scheduler(scheduler)
-    choose_loop(inputs.loop, "builtin")  # a bad choice fails here, not on every worker
+    choose_loop(
+        inputs.loop, "builtin", next(iter(inputs.schedules.values()))
+    )  # a bad choice fails here, not on every worker
     jobs, unphysical = cases(axes, list(inputs.schedules), trials, inputs.params)
     results = run_jobs(fly_case, inputs, jobs, scheduler, workers, describe, progress)
     return results, unphysical
@@ -208,7 +213,7 @@ def benchmark_settings(schedules: dict[int, Schedule], choices, loop: str = "aut
         "cycle_s": cycle,
         "success_rule": f"over the last second of the {cycle:g} s cycle |alpha - alpha_target| "
         f"and |beta - beta_target| (mod 2 pi) < {SUCCESS_TOL:g} rad, and no fault",
-        "loop": choose_loop(loop, "builtin"),
+        "loop": choose_loop(loop, "builtin", next(iter(schedules.values()))),
         "controller": "designed once for the nominal parameters; it compensates the rig's "
         "one-sample delay, not the delay axis's",
         "design": {"name": choices.name, "content_hash": choices.content_hash()},

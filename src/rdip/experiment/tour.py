@@ -15,7 +15,13 @@ from rdip import __version__
 from rdip.core.errors import RdipError
 from rdip.core.params import Params
 from rdip.design import Design, load_design
-from rdip.design.apply import candidate_rule, design_holds, tracking_designs, with_margins
+from rdip.design.apply import (
+    adaptive_settings,
+    candidate_rule,
+    design_holds,
+    tracking_designs,
+    with_margins,
+)
 from rdip.design.price import feedforward_price, needs_price, price_text
 from rdip.experiment.fastloop import choose_loop
 from rdip.experiment.loop import (
@@ -137,6 +143,8 @@ def design_tour(
         holds=holds,
         rate_noise=design.estimator.rate_noise,
         command_limit=design.command_limit,
+        adaptive=adaptive_settings(design),
+        drive_lag=design.drive_lag,
     )
     timings["gain_design_s"] = time.perf_counter() - t1
     progress(
@@ -194,7 +202,7 @@ def run_tour(
     rng = np.random.default_rng(seed)
     plant_params = perturbed_params(params, profile.mismatch, rng)
     controller = TransitionController(schedule, delay_steps=profile.delay_steps)
-    loop = choose_loop(loop, plant_kind)
+    loop = choose_loop(loop, plant_kind, schedule)
     x0 = catalogue.transitions[0].x0
     t3 = time.perf_counter()
     if loop == "compiled":

@@ -86,6 +86,13 @@ def load_estimator(tables: RunTables) -> EstimatorTables:
     cycle = starts[1] - starts[0] if len(starts) > 1 else run.tour_duration_s - starts[0]
     quantised, noise = bool(profile["quantise"]), float(profile.get("noise_std", 0.0))
     design = design_of_summary(run.summary, str(run.path / SUMMARY))
+    if design.estimator.adaptive:
+        raise RunFolderError(
+            f"{run.path / SUMMARY}: flown with design '{design.name}', whose adaptive tracking "
+            f"(parameter_directions = {design.estimator.parameter_directions}) the exported "
+            "controller does not carry yet; export a run of a design without it "
+            "(parameter_directions = 0)"
+        )
     # The limits the controller flew (the phase tables), not the ones the feedforward was
     # solved within (the sidecars; tighter by the design's margins).
     flown = {e.transition: (e.theta_max, e.u_max) for e in tables.phases if e.transition}
@@ -112,6 +119,7 @@ def load_estimator(tables: RunTables) -> EstimatorTables:
         designs=tracking_designs(catalogue, trajectories, run.params, design, holds, dt=tables.dt),
         holds=holds,
         rate_noise=design.estimator.rate_noise,
+        drive_lag=design.drive_lag,
     )
     _check(schedule, tables)
     delay = int(profile["delay_steps"])

@@ -99,6 +99,7 @@ class TransitionController:
         self._dx_pred = np.zeros(NE)
         self._full = np.zeros(NX)
         self._dx7 = 0.0
+        self._c = None  # the parameter directions' estimate (adaptive transitions)
         self._u_next = 0.0
         self._phase = None
         self.mode = "hold"
@@ -149,10 +150,15 @@ class TransitionController:
     def _track(self, k: int, y: np.ndarray) -> float:
         ph, j = self.schedule.at(k)
         x_ref, u_ref = ph.ref(j)
+        ad = ph.adaptive
         if ph is not self._phase:
             self._phase = ph
             self._dx7 = 0.0
             self.mode, self.phase_label = ph.kind, ph.label
+            # The parameter errors' estimate starts from its prior (zero) in each transition,
+            # or from where the transition before left it (`carried`); holds leave it alone.
+            if ad is not None and (not ad.carried or self._c is None):
+                self._c = np.zeros(ad.n_dir)
         K, Ad, Bd, L = ph.gains(j)
         pred = self._dx_pred
         d0 = y[0] - x_ref[0]
@@ -168,17 +174,31 @@ class TransitionController:
         why = self._supervise(k, y, ph, d1, d2, (float(i0), float(i1), float(i2)))
         if why is not None:
             return self._fault(k, ph, *why)
+        c = None
+        if ad is not None:
+            c = self._c + ad.L_c[j] @ innov
+            self._c = c
         if self.delay_steps == 0:
-            u = _clip(u_ref - float(K @ full), ph.u_max)
+            u_fb = u_ref - float(K @ full)
+            if c is not None:
+                u_fb -= float(ad.K_c[j] @ c)
+            u = _clip(u_fb, ph.u_max)
             nxt = Ad @ full + Bd * (u - u_ref)
+            if c is not None:
+                nxt += ad.G[j] @ c  # the parameter errors' share of the next error
         else:
             nxt = Ad @ full + Bd * (self._u_next - u_ref)  # what is applied over [k, k+1)
+            if c is not None:
+                nxt += ad.G[j] @ c
             phn, jn = self.schedule.at(k + 1)
             if phn is not ph:
                 nxt[NE] = 0.0  # the next phase restarts the integral
             un_ref = phn.u_ref[min(jn, phn.u_ref.shape[0] - 1)]
             Kn = phn.K[jn if phn.K.shape[0] > 1 else 0]
-            u = _clip(un_ref - float(Kn @ nxt), phn.u_max)
+            u_fb = un_ref - float(Kn @ nxt)
+            if c is not None and phn is ph:
+                u_fb -= float(ad.K_c[jn] @ c)
+            u = _clip(u_fb, phn.u_max)
             self._u_next = u
         self._dx_pred = nxt[:NE]
         self._dx7 = nxt[NE]

@@ -28,6 +28,12 @@ from rdip.core.equilibria import Equilibrium, wrap_angle
 from rdip.core.errors import RdipError
 from rdip.core.hardware import ENCODER_RESOLUTION, SAMPLE_PERIOD
 from rdip.core.params import Params
+from rdip.feedback.adaptive import (
+    AdaptiveSettings,
+    AdaptiveTables,
+    adaptive_tables,
+    tour_directions,
+)
 from rdip.feedback.discretize import zoh
 from rdip.feedback.hold import design_hold
 from rdip.feedback.tracking import discrete_tracking
@@ -74,7 +80,8 @@ def process_noise(rate_noise=W_RATES) -> np.ndarray:
 class Phase:
     """One phase. Arrays have a leading axis of n (per step) or 1 (constant, holds).
     x_ref: (n+1 | 1, 7); u_ref: (n+1 | 1,); K: (n | 1, 7); Ad: (n | 1, 7, 7); Bd: (n | 1, 7);
-    L: (n | 1, 6, 3) Kalman gains on the 6 estimated states."""
+    L: (n | 1, 6, 3) Kalman gains on the 6 estimated states; `adaptive`: the transition's
+    parameter-error tables (rdip.feedback.adaptive; None: not adaptive)."""
 
     kind: str
     start: int
@@ -89,6 +96,7 @@ class Phase:
     L: np.ndarray
     u_max: float
     theta_max: float
+    adaptive: AdaptiveTables | None = None
 
     @property
     def label(self) -> str:
@@ -191,13 +199,18 @@ def build_schedule(
     holds: dict | None = None,
     rate_noise=W_RATES,
     command_limit: float = 1.0,
+    adaptive: AdaptiveSettings | None = None,
+    drive_lag: float = 0.0,
 ) -> Schedule:
     """Phases for the whole tour; `trajectories[number]` is each transition's knot trajectory
     (its transcription-consistent interpolant feeds the gain design). `designs`: precomputed
     `TrackingDesign`s by transition number (else the discrete recursion runs here with the
     paper's weights); `holds`: `HoldDesign`s by equilibrium name (else the paper's hold);
     `rate_noise` (3,) [rad/s]: the estimator's process noise on the rates; `command_limit`:
-    the controller's |u| clip as a multiple of each transition's u limit."""
+    the controller's |u| clip as a multiple of each transition's u limit; `adaptive`: estimate
+    and compensate parameter errors along the transitions (rdip.feedback.adaptive);
+    `drive_lag` [s]: the transitions' feedforward leads the drive's first-order lag,
+    u* + drive_lag du*/dt, so that the acceleration the drive delivers is u* to first order."""
     V, W = measurement_noise(quantised, noise_std), process_noise(rate_noise)
     holds = dict(holds or {})
 
@@ -207,6 +220,18 @@ def build_schedule(
         return holds[ep.name]
 
     trs: list[Transition] = list(catalogue)
+
+    def gains_of(tr):
+        if designs is not None and tr.number in designs:
+            d = designs[tr.number]
+            return d.t, d.K_d, d.Ad, d.Bd
+        return discrete_tracking(trajectories[tr.number], params, hold_of(tr.end).P_d, dt)[:4]
+
+    adapt = adaptive is not None and adaptive.n_dir > 0
+    V_tour = S_c = None
+    if adapt and adaptive.carry:
+        flights = [(trajectories[tr.number], *gains_of(tr)[1:]) for tr in trs]
+        V_tour = tour_directions(flights, params, adaptive.n_dir)
     n_total = int(round(tour_duration(len(trs), first_start, cycle) / dt))
     phases = []
     k = 0
@@ -221,15 +246,22 @@ def build_schedule(
         traj = trajectories[tr.number]
         check_reference(tr, traj, x_hold, phases[-1].label)
         hd = hold_of(tr.end)
-        if designs is not None and tr.number in designs:
-            d = designs[tr.number]
-            t, K, Ad, Bd = d.t, d.K_d, d.Ad, d.Bd
-        else:
-            t, K, Ad, Bd, _ = discrete_tracking(traj, params, hd.P_d, dt)
+        t, K, Ad, Bd = gains_of(tr)
         n = K.shape[0]
         Ad_h, _ = zoh(hold_of(tr.start).A, hold_of(tr.start).B, dt)
         S0 = _steady_prior(Ad_h[:NE, :NE], W, V)
-        L = tracking_kalman(Ad[:, :NE, :NE], W, V, S0)
+        ad = None
+        if adapt:
+            ad = adaptive_tables(
+                traj, params, K, Ad, Bd, adaptive.Q, adaptive.R,
+                adaptive.terminal_scale * hd.P_d, process_noise(adaptive.rate_noise), V, S0,
+                adaptive.n_dir, adaptive.level, dt, V_tour, S_c,
+            )  # fmt: skip
+            if adaptive.carry:
+                S_c = ad.S_c_end
+            L = np.ascontiguousarray(ad.L[:, :NE, :])
+        else:
+            L = tracking_kalman(Ad[:, :NE, :NE], W, V, S0)
         phases.append(
             Phase(
                 "transition",
@@ -238,13 +270,14 @@ def build_schedule(
                 tr.end,
                 tr.number,
                 traj.state(t),
-                traj.input(t),
+                _lead(traj, t, drive_lag, dt),
                 K,
                 Ad,
                 Bd,
                 L,
                 tr.limits.u_max * command_limit,
                 tr.limits.theta_max,
+                ad,
             )
         )
         k = k_start + n
@@ -287,6 +320,15 @@ def check_reference(tr: Transition, traj: Trajectory, x_before: np.ndarray, befo
                 f"{fmt(knot)} rad but {where} at {fmt(want)} rad (another transition's "
                 "trajectory?); refusing to fly it"
             )
+
+
+def _lead(traj: Trajectory, t: np.ndarray, lag: float, dt: float) -> np.ndarray:
+    """u*(t) + lag du*/dt (central differences over one sample, inside the transition)."""
+    u = traj.input(t)
+    if lag == 0.0:
+        return u
+    a, b = np.maximum(t - dt / 2, 0.0), np.minimum(t + dt / 2, traj.T)
+    return u + lag * (traj.input(b) - traj.input(a)) / (b - a)
 
 
 def _steady_prior(Ad: np.ndarray, W: np.ndarray, V: np.ndarray) -> np.ndarray:

@@ -1,0 +1,201 @@
+"""Adaptive tracking (rdip.feedback.adaptive): the filter on [dx; c] finds a parameter error
+it can see, the law's gain on c is the LQ-optimal response to it, and the design file carries
+the settings without changing the hash of designs that do not use them."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from rdip.core.equilibria import equilibria
+from rdip.core.model import dynamics
+from rdip.core.params import Params
+from rdip.design import DesignError, load_design
+from rdip.feedback.adaptive import (
+    adaptive_kalman,
+    compensation_gains,
+    parameter_directions,
+)
+from rdip.feedback.hold import design_hold
+from rdip.feedback.schedule import (
+    NE,
+    _steady_prior,
+    measurement_noise,
+    process_noise,
+)
+from rdip.feedback.sensitivity import parameter_jacobians
+from rdip.feedback.tracking import Q_TRACK, discrete_tracking
+from rdip.feedforward.trajectory import Trajectory
+
+PARAMS = Params()
+DT = 1e-3
+
+
+@pytest.fixture(scope="module")
+def swing():
+    """A 1.5 s swing of both hanging pendulums driven by the arm (the nominal model's own
+    motion, RK4 on the 1 ms knots), its TVLQR gains and its ZOH model."""
+    ep0 = equilibria()[0]
+    T = 1.5
+    t = np.arange(int(T / DT) + 1) * DT
+    u = 40.0 * np.sin(2 * np.pi * t / T) * np.sin(np.pi * t / T)
+    x = np.empty((t.size, 7))
+    x[0] = ep0.state
+    h = DT / 4
+    for k in range(t.size - 1):
+        xk, uk = x[k], u[k]  # u held over the sample: consistent with the knots' linear u to O(dt)
+        for _ in range(4):
+            k1 = dynamics(xk, uk, PARAMS)
+            k2 = dynamics(xk + h / 2 * k1, uk, PARAMS)
+            k3 = dynamics(xk + h / 2 * k2, uk, PARAMS)
+            k4 = dynamics(xk + h * k3, uk, PARAMS)
+            xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x[k + 1] = xk
+    traj = Trajectory.from_knots("trapezoidal", t, x, u, PARAMS)
+    hd = design_hold(ep0, PARAMS)
+    _, K, Ad, Bd, _ = discrete_tracking(traj, PARAMS, hd.P_d)
+    return traj, K, Ad, Bd, hd
+
+
+def _G(traj, V, n):
+    F = parameter_jacobians(traj, PARAMS, (np.arange(n) + 0.5) * DT)
+    return DT * (F * PARAMS.vector()[None, None, :]) @ V
+
+
+def test_the_directions_are_orthonormal_and_ordered_by_what_the_angles_see(swing):
+    traj, K, Ad, Bd, _ = swing
+    V = parameter_directions(traj, PARAMS, K, Ad, Bd, 4)
+    np.testing.assert_allclose(V.T @ V, np.eye(4), atol=1e-12)
+    assert np.all(V[Params.index()["g"]] == 0)  # g is a constant of nature, not estimated
+    from rdip.feedback.sensitivity import closed_loop_sensitivity
+
+    X = closed_loop_sensitivity(traj, PARAMS, K, Ad, Bd)[:, :3, :].reshape(-1, V.shape[0])
+    seen = np.linalg.norm(X @ V, axis=0)
+    assert np.all(np.diff(seen) <= 1e-12 * seen[0])
+
+
+def test_the_filter_finds_a_parameter_error_it_can_see(swing):
+    """On the linearised loop (the filter's own model), an error along the directions is
+    estimated to within a tenth of its size by the end of the swing, from quantised angles."""
+    traj, K, Ad, Bd, hd = swing
+    n = K.shape[0]
+    V = parameter_directions(traj, PARAMS, K, Ad, Bd, 3)
+    G = _G(traj, V, n)
+    W, Vm = process_noise(np.array([3e-4, 3e-3, 3e-3])), measurement_noise(True)
+    S0 = _steady_prior(Ad[0, :NE, :NE], W, Vm)
+    L, _ = adaptive_kalman(Ad, G, W, Vm, S0, level=0.05)
+    Kc = compensation_gains(Ad, Bd, G, Q_TRACK, 1.0, hd.P_d, DT)
+    rng = np.random.default_rng(3)
+    c_true = np.array([0.04, -0.03, 0.02])
+    from rdip.core.hardware import ENCODER_RESOLUTION
+
+    q = np.asarray(ENCODER_RESOLUTION)
+    x = np.zeros(7)
+    z = np.zeros(NE + 3)  # the filter's prediction of [dx; c]
+    for k in range(n):
+        y = np.round((x[:3] + rng.uniform(-0.5, 0.5, 3) * q) / q) * q  # quantised, dithered
+        z = z + L[k] @ (y - z[:3])
+        u = -K[k, :NE] @ z[:NE] - Kc[k] @ z[NE:]
+        x = Ad[k] @ x + Bd[k] * u + G[k] @ c_true
+        z[:NE] = Ad[k, :NE, :NE] @ z[:NE] + Bd[k, :NE] * u + G[k, :NE] @ z[NE:]
+    assert abs(z[NE] - c_true[0]) < 0.1 * abs(c_true[0]), (z[NE:], c_true)
+    assert np.linalg.norm(z[NE:] - c_true) < 0.5 * np.linalg.norm(c_true)
+
+
+def _cost(Ad, Bd, G, K, Kc, c, Q, R, H):
+    x = np.zeros(7)
+    J = 0.0
+    for k in range(K.shape[0]):
+        u = -K[k] @ x - Kc[k] @ c
+        J += (x @ Q @ x + R * u * u) * DT
+        x = Ad[k] @ x + Bd[k] * u + G[k] @ c
+    return J + x @ H @ x
+
+
+def test_the_gain_on_c_is_the_lq_optimal_response_to_a_known_error(swing):
+    traj, K, Ad, Bd, hd = swing
+    n = K.shape[0]
+    V = parameter_directions(traj, PARAMS, K, Ad, Bd, 2)
+    G = _G(traj, V, n)
+    Kc = compensation_gains(Ad, Bd, G, Q_TRACK, 1.0, hd.P_d, DT)
+    assert np.all(compensation_gains(Ad, Bd, 0 * G, Q_TRACK, 1.0, hd.P_d, DT) == 0)
+    np.testing.assert_allclose(
+        compensation_gains(Ad, Bd, 2 * G, Q_TRACK, 1.0, hd.P_d, DT), 2 * Kc, rtol=1e-9, atol=1e-12
+    )
+    c = np.array([0.05, -0.02])
+    best = _cost(Ad, Bd, G, K, Kc, c, Q_TRACK, 1.0, hd.P_d)
+    assert best < 0.5 * _cost(Ad, Bd, G, K, 0 * Kc, c, Q_TRACK, 1.0, hd.P_d)
+    rng = np.random.default_rng(0)
+    for _ in range(3):  # any other gain on c does worse (J is quadratic with its minimum there)
+        d = rng.normal(size=Kc.shape) * 0.05 * np.abs(Kc).max()
+        assert _cost(Ad, Bd, G, K, Kc + d, c, Q_TRACK, 1.0, hd.P_d) > best
+
+
+def test_the_design_file_carries_adaptive_tracking_and_old_hashes_stay(tmp_path):
+    robust = load_design("robust")
+    assert not robust.estimator.adaptive
+    assert "parameter_directions" not in robust.as_dict()["estimator"]
+    path = tmp_path / "a.toml"
+    text = robust.to_toml_text().replace(
+        "[estimator]\n", "[estimator]\nparameter_directions = 6\nparameter_level = 0.04\n"
+    )
+    path.write_text(text)
+    d = load_design(path)
+    assert d.estimator.parameter_directions == 6 and d.estimator.parameter_level == 0.04
+    assert d.content_hash() != robust.content_hash()
+    d.to_toml(tmp_path / "b.toml")
+    assert load_design(tmp_path / "b.toml") == d
+    off = tmp_path / "off.toml"
+    off.write_text(
+        robust.to_toml_text().replace("[estimator]\n", "[estimator]\nparameter_directions = 0\n")
+    )
+    assert load_design(off).content_hash() == robust.content_hash()
+
+
+@pytest.mark.parametrize(
+    "edit, names",
+    [
+        ("parameter_directions = -1", "parameter_directions"),
+        ("parameter_directions = 2.5", "parameter_directions"),
+        ("parameter_directions = 40", "parameter_directions"),
+        ("parameter_level = 0", "parameter_level"),
+        ("parameter_rate_noise = [0.1, 0.1]", "parameter_rate_noise"),
+        ("parameter_carry = 1", "parameter_carry"),
+    ],
+)
+def test_bad_adaptive_settings_are_refused_by_name(edit, names, tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(f'format = "rdip-design"\nversion = 1\n[estimator]\n{edit}\n')
+    with pytest.raises(DesignError) as info:
+        load_design(path)
+    assert names in str(info.value) and str(path) in str(info.value)
+
+
+def test_the_feedforward_leads_the_drive_s_lag_by_its_derivative(swing):
+    """u* + tau du*/dt through a first-order lag tau gives back u* to O(tau^2 d2u*/dt2)."""
+    from rdip.feedback.schedule import _lead
+
+    traj = swing[0]
+    t = np.arange(int(round(traj.T / DT)) + 1) * DT
+    tau = 0.003
+    assert np.array_equal(_lead(traj, t, 0.0, DT), traj.input(t))
+    cmd = _lead(traj, t, tau, DT)
+    a = np.empty_like(cmd)  # the drive: da/dt = (cmd - a) / tau, exact over each held sample
+    a[0] = traj.input(t[:1])[0]
+    decay = np.exp(-DT / tau)
+    for k in range(t.size - 1):
+        a[k + 1] = cmd[k] + (a[k] - cmd[k]) * decay
+    u = traj.input(t)
+    lagged = np.empty_like(a)
+    lagged[0] = u[0]
+    for k in range(t.size - 1):
+        lagged[k + 1] = u[k] + (lagged[k] - u[k]) * decay
+    inner = slice(100, -100)
+    assert np.abs(a - u)[inner].max() < 0.25 * np.abs(lagged - u)[inner].max()
+    d = load_design("robust")
+    assert "drive_lag" not in d.as_dict()["controller"]
+    led = replace(d, drive_lag=tau)
+    assert led.as_dict()["controller"]["drive_lag"] == tau
+    assert led.content_hash() != d.content_hash()
