@@ -19,6 +19,7 @@ solve takes about a minute on 2 cores (shared with tests/test_headline_run.py th
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import shutil
 import subprocess
@@ -217,6 +218,44 @@ def push(accel: float, n: int):
     return lambda r, p, at: DriveFault(p, at, lambda u, j: u + accel if j < n else u)
 
 
+def late_weak_drive(steps: int, limit: float):
+    """The drive applies each command `steps` samples late and at most `limit` [rad/s^2]."""
+
+    def wrap(r, p, at):
+        late = collections.deque([0.0] * steps)
+
+        def drive(u, j):
+            late.append(u)
+            return float(np.clip(late.popleft(), -limit, limit))
+
+        return DriveFault(p, 0, drive)
+
+    return wrap
+
+
+class NoisyTheta:
+    """The theta encoder with Gaussian noise of `counts` counts std (seeded: both controllers'
+    flights read the same noise) before step `until`. Quiet from there: the brake's at-rest
+    rule (0.05 rad/s) is below the arm-rate noise of 10 counts (0.22 rad/s)."""
+
+    def __init__(self, plant, counts: float, until: int):
+        self.plant, self.until, self.k = plant, until, 0
+        self.std, self.rng = counts * ENCODER_RESOLUTION[0], np.random.default_rng(5)
+
+    state = property(lambda self: self.plant.state)
+    u_actual = property(lambda self: self.plant.u_actual)
+
+    def measure(self):
+        y = self.plant.measure().copy()
+        if self.k < self.until:
+            y[0] += self.rng.normal(0.0, self.std)
+        return y
+
+    def step(self, u):
+        self.plant.step(u)
+        self.k += 1
+
+
 def theta_reading_at(target: float):
     """A theta encoder jump that puts the reading at `target` [rad] at the injection step."""
 
@@ -244,6 +283,10 @@ FAULTS = {
     "push": ("transition", "does not deliver", push(80.0, 200)),
     "drive-gain": ("transition", "does not deliver", drive_gain(2.5)),
     "saturation": ("transition", "does not deliver", lambda r, p, at: F.ActuatorSaturation(p, at, 20.0)),
+    # the drive 12 ms late (the latency search lets it fly) and at 25 % of 120 rad/s^2 (found)
+    "late-weak-drive": ("transition", "does not deliver", late_weak_drive(12, 30.0)),
+    # a jump in 10 counts of theta noise: found through the widened gate
+    "theta-jump-in-noise": ("transition", "theta encoder reads", lambda r, p, at: F.EncoderJump(NoisyTheta(p, 10.0, at), at, "theta", 200)),
     "theta-frozen-hold": ("hold", "frozen encoder", lambda r, p, at: F.FrozenEncoder(p, at, "theta")),
 }  # fmt: skip
 

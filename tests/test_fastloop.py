@@ -3,8 +3,10 @@ reference (rdip.experiment.loop.run_experiment with SimulatedRig and TransitionC
 the same log, every field, to LOG_TOL (measured: bit for bit), and the same fault record.
 
 By default on the shared two-transition run (tests/test_export_runfolder.py, a 15 s tour):
-the rig profile, the ideal profile (no delay, no lag, no quantisation), encoder noise, and two
-safe stops (a saturated drive, a theta limit the tour's arm swing exceeds). The paper's 65 s
+the rig profile, the ideal profile (no delay, no lag, no quantisation), encoder noise (slight,
+and 10 counts, where the noise-aware gates widen), and safe stops (a saturated drive, a theta
+limit the tour's arm swing exceeds, a weak drive behind 15 ms of unknown delay, theta noise
+beyond the gates' cap). The paper's 65 s
 tour (`rdip run`'s flight, seed 1) is marked slow: its cold solve takes about a minute
 (shared with tests/test_c_controller.py through `solve_cache`).
 """
@@ -17,6 +19,7 @@ import numpy as np
 import pytest
 
 from rdip.core.cbuild import compiler
+from rdip.core.hardware import ENCODER_RESOLUTION
 from rdip.experiment.fastloop import run_experiment_compiled
 from rdip.experiment.loop import run_experiment
 from rdip.feedback.controller import TransitionController
@@ -85,8 +88,9 @@ def test_the_compiled_loop_gives_the_python_log(small, blas):
     [
         {"name": "ideal", "quantise": False, "delay_steps": 0, "lag": 0.0, "accel_limit": np.inf},
         {"noise_std": 2e-4},
+        {"noise_std": 10 * float(ENCODER_RESOLUTION[0])},  # the noise-aware gates at work
     ],
-    ids=["ideal", "noise"],
+    ids=["ideal", "noise", "noise-10-counts"],
 )
 def test_other_profiles(small, change):
     profile = dataclasses.replace(small.profile, **change)
@@ -140,8 +144,12 @@ def test_the_plant_imperfections_give_the_python_log(small, name):
     [
         ("does not deliver", {"profile": {"accel_limit": 20.0}}),  # a saturated drive
         ("could not be braked", {"theta_margin": -0.8}),  # a limit the tour's arm swing exceeds
+        # a 25 % drive 15 ms late: the latency search, its best latency in the reason
+        ("latencies 0-20 ms searched", {"profile": {"accel_limit": 30.0, "extra_delay_steps": 15}}),
+        # theta noise beyond the noise-aware gate's cap: the capped gate in the reason
+        ("theta encoder reads", {"profile": {"noise_std": 30 * float(ENCODER_RESOLUTION[0])}}),
     ],
-    ids=["saturated-drive", "theta-limit"],
+    ids=["saturated-drive", "theta-limit", "late-weak-drive", "noise-beyond-the-cap"],
 )
 def test_a_safe_stop_gives_the_same_fault_record(small, case):
     words, settings = case

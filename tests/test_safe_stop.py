@@ -19,6 +19,8 @@ from rdip.core.hardware import ENCODER_RESOLUTION
 from rdip.core.params import Params
 from rdip.experiment import fault_cases as FC
 from rdip.experiment.loop import FAULT_MODES, MODES, run_experiment, transition_metrics
+from rdip.feedback import controller as C
+from rdip.feedback import supervisor as S
 from rdip.feedback.controller import TransitionController
 from rdip.feedback.schedule import ScheduleError, build_schedule
 from rdip.feedback.supervisor import (
@@ -177,7 +179,8 @@ EXPECT = {
     "alpha-frozen-hold": {"detect": ("", 3000), "source": "theta encoder"},
     "dropped-measurement": {"detect": None},
     "dropped-command": {"detect": None},
-    "saturation": {"detect": "either"},
+    # The drive at 25 %: found by the drive check, latency-tolerant (up to 20 ms later for it).
+    "saturation": {"detect": ("does not deliver", 600), "source": "theta encoder"},
     "params-off": {"detect": "either"},
     "wrong-trajectory": {"refused": True},
 }
@@ -398,6 +401,109 @@ def test_the_new_checks_only_watch_a_fault_free_flight(tour):
     assert np.abs(diffs).max() < 1e-9
     # ... and it is the true arm rate to the encoder's resolution over the window.
     assert abs(ctl.arm.rate - a.x_true[3999, 3]) < 2 * ENCODER_RESOLUTION[0] / (20 * DT) + 0.05
+
+
+# ---- the detectors' false alarms: an unknown drive latency, encoder noise ---------------------
+
+COUNT = float(ENCODER_RESOLUTION[0])  # rad: one theta count
+
+
+def _fly(tour, wrap=None, seed=None, **change):
+    """The two-transition tour on its rig (the run's seed, or `seed` for the encoder noise) with
+    the profile's fields `change`d, behind the plant wrapper `wrap(plant)` if given: the log."""
+    res, _ = tour
+    prof = dataclasses.replace(res.profile, **change)
+    rng = np.random.default_rng(res.seed if seed is None else seed)
+    plant = SimulatedRig(res.plant_params, prof, CAT.get(11).x0, rng)
+    ctl = TransitionController(res.schedule, delay_steps=prof.delay_steps)
+    return run_experiment(res.schedule, plant if wrap is None else wrap(plant), ctl, prof)
+
+
+def _succeeded(tour, log) -> bool:
+    return log.fault is None and all(
+        m["success"] for m in transition_metrics(log, tour[0].schedule)
+    )
+
+
+def _fastest(tour) -> int:
+    """The step where the first transition's reference turns the arm fastest."""
+    tr = tour[0].schedule.phases[1]
+    return tr.start + int(np.argmax(np.abs(tr.x_ref[: tr.n, 3])))
+
+
+@pytest.mark.parametrize("change", [{"extra_delay_steps": 15}, {"lag": 0.02}], ids=["delay", "lag"])
+def test_a_late_drive_flies_and_a_weak_one_still_faults(tour, change, monkeypatch):
+    """15 ms of extra command delay, or a 20 ms actuator lag (the rig's: 3 ms): the drive
+    delivers late, and the latency-tolerant drive check lets it fly (the check at latency 0
+    alone stopped it); the same drive limited to 25 % of the rig's 120 rad/s^2 is still found
+    and braked within the limit."""
+    log = _fly(tour, **change)
+    assert _succeeded(tour, log), log.fault
+    with monkeypatch.context() as m:
+        m.setattr(S, "DRIVE_LATENCY", 0)  # the check before: the modelled delay and lag only
+        log = _fly(tour, **change)
+    assert log.fault is not None and "does not deliver" in log.fault["reason"]
+    weak = _fly(tour, accel_limit=0.25 * tour[0].profile.accel_limit, **change)
+    reason = weak.fault["reason"]
+    assert "does not deliver" in reason and "drive latencies 0-20 ms searched" in reason, reason
+    assert weak.fault["peak_abs_theta_after_fault_rad"] <= weak.fault["theta_limit_rad"]
+
+
+def test_encoder_noise_is_no_fault_and_a_glitch_in_it_is(tour, monkeypatch):
+    """Gaussian noise of 10 theta counts (4 of alpha, 2 of beta) on every encoder: three seeded
+    tours fly without a fault (the fixed gates stopped every one); a 200-count theta jump in
+    that noise is still found on its second sample."""
+    noisy = {"noise_std": 10 * COUNT}
+    for seed in range(3):
+        assert _succeeded(tour, _fly(tour, seed=seed, **noisy)), seed
+        with monkeypatch.context() as m:  # the fixed gates
+            m.setattr(C, "ENCODER_SIGMAS", 0.0)
+            m.setattr(C, "DRIVE_SIGMAS", 0.0)
+            assert _fly(tour, seed=seed, **noisy).fault is not None, seed
+    at = _fastest(tour)
+    log = _fly(tour, lambda p: F.EncoderJump(p, at, "theta", 200), **noisy)
+    assert "the theta encoder reads" in log.fault["reason"], log.fault
+    assert round(log.fault["time_s"] / DT) - at <= 2
+    assert log.fault["peak_abs_theta_after_fault_rad"] <= log.fault["theta_limit_rad"]
+
+
+class RisingNoise:
+    """A plant whose theta encoder gains Gaussian noise rising linearly from 0 to `counts`
+    counts std at step `until` (seeded), then a `jump`-count miscount from step `until` on."""
+
+    def __init__(self, plant, counts: float, until: int, jump: int):
+        self.plant, self.counts, self.until, self.jump = plant, counts, until, jump
+        self.rng, self.k = np.random.default_rng(7), 0
+
+    state = property(lambda self: self.plant.state)
+    u_actual = property(lambda self: self.plant.u_actual)
+
+    def measure(self):
+        y = self.plant.measure().copy()
+        std = self.counts * min(self.k / self.until, 1.0)
+        y[0] += self.rng.normal(0.0, std) * COUNT + (
+            self.jump * COUNT if self.k >= self.until else 0
+        )
+        return y
+
+    def step(self, u):
+        self.plant.step(u)
+        self.k += 1
+
+
+def test_a_slow_rise_of_the_noise_does_not_hide_a_glitch(tour):
+    """The theta noise rises to 13 counts std over 11 s (the gate follows it, no fault), then
+    the reading jumps 200 counts: found within 2 samples. Noise beyond the gates' cap (30
+    counts) is itself a fault: the gate stops at sqrt(20^2 + (5 x 15)^2) = 78 counts."""
+    until = 11000
+    log = _fly(tour, lambda p: RisingNoise(p, 13.0, until, 200))
+    assert "the theta encoder reads" in log.fault["reason"], log.fault
+    assert 0 <= round(log.fault["time_s"] / DT) - until <= 1
+    log = _fly(tour, lambda p: RisingNoise(p, 30.0, 100, 0))
+    assert (
+        "the theta encoder reads" in log.fault["reason"]
+        and "(gate 78 counts" in log.fault["reason"]
+    )
 
 
 # ---- rdip faults ------------------------------------------------------------------------------

@@ -137,8 +137,8 @@ def tables_header() -> str:
         "RDIP_THETA_MARGIN": "0.5", "RDIP_NEIGHBOURHOOD": "1.0",
         "RDIP_ENCODER_GATE": repr(float(S.ENCODER_GATE)), "RDIP_BRAKE_TAU": repr(S.BRAKE_TAU),
         "RDIP_REST_RATE": repr(S.REST_RATE),
-        **{f"RDIP_{n}": getattr(S, n) for n in ("GATE_SAMPLES", "GATE_WARMUP", "REST_SAMPLES", "RATE_WINDOW", "HISTORY", "FROZEN_SAMPLES", "DRIVE_WINDOW")},
-        **{f"RDIP_{n}": repr(float(getattr(S, n))) for n in ("STOP_LATENCY", "FROZEN_RATE", "FROZEN_ANGLE", "FROZEN_DRIFT", "DRIVE_GATE", "RETRUST_RATE")},
+        **{f"RDIP_{n}": getattr(S, n) for n in ("GATE_SAMPLES", "GATE_WARMUP", "REST_SAMPLES", "RATE_WINDOW", "HISTORY", "FROZEN_SAMPLES", "DRIVE_WINDOW", "DRIVE_LATENCY", "NOISE_SAMPLES")},
+        **{f"RDIP_{n}": repr(float(getattr(S, n))) for n in ("STOP_LATENCY", "FROZEN_RATE", "FROZEN_ANGLE", "FROZEN_DRIFT", "DRIVE_GATE", "RETRUST_RATE", "NOISE_MAX", "ENCODER_SIGMAS", "DRIVE_SIGMAS", "RATE_NOISE_GAIN")},
     }  # fmt: skip
     lines = [f"#define {k} {v}" for k, v in rows.items()]
     return (
@@ -314,8 +314,7 @@ def _fault(f: _Fault, schedule: Schedule, ctl: TransitionController) -> FaultRec
         reckoned = sources[-1] == "dead reckoning"
         sources.append("theta encoder again" if reckoned else "dead reckoning")
     why = fault_sentence(
-        f, ph.label, ph.theta_max, ph.u_max, ctl.theta_margin, ctl.neighbourhood,
-        float(ctl.encoder_gate or 0.0),
+        f, ph.label, ph.theta_max, ph.u_max, ctl.theta_margin, ctl.neighbourhood
     )  # fmt: skip
     return FaultRecord(
         step=f.step, reason=why, phase=ph.label, u_max=f.u_max, theta_limit=f.theta_limit,

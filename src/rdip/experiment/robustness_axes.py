@@ -45,8 +45,9 @@ PARAMETER_LEVELS = _levels(-25.0, 25.0, 21)  # %
 NOT_SWEPT = ("g", "fc1", "fc2")
 SWEPT_PARAMETERS = tuple(n for n in Params.names() if n not in NOT_SWEPT)
 # Noise: 10 counts of the theta encoder (3.1 mrad) is 4 alpha and 2 beta counts; the
-# supervisor's encoder gate (20 counts on two samples running, 6.3 mrad on theta) is then
-# 2 standard deviations away.
+# supervisor's fixed encoder gate (20 counts on two samples running, 6.3 mrad on theta) would
+# then be 2 standard deviations away: its gates widen with the noise they see
+# (rdip.feedback.supervisor, docs/reliability.md "False alarms").
 NOISE_COUNTS = tuple(float(c) for c in range(11))
 # Friction: added to the rig's own (rdip.rig.plant.RIG_COULOMB, 0.01 and 0.005 mN m), a fraction
 # of each pendulum's gravity torque M g l held horizontal (rdip.core.param_ranges
@@ -112,7 +113,7 @@ AXES: tuple[Axis, ...] = (
         True,
         "noise_std",
         "counts of the finest encoder (theta, 2 pi / 20000 rad); 10 counts = 2 sigma of the "
-        "supervisor's 20-count gate",
+        "supervisor's fixed 20-count gate, which widens with the noise it sees",
     ),
     Axis(
         "lag",

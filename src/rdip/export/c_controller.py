@@ -17,7 +17,7 @@ import numpy as np
 
 from rdip.core.cbuild import build_library
 from rdip.core.hardware import ENCODER_CPR
-from rdip.feedback.supervisor import DRIVE_WINDOW, ENCODER_NAMES, FaultRecord
+from rdip.feedback.supervisor import ENCODER_NAMES, FaultRecord, drive_sentence
 
 MODES = ("hold", "transition", "fault", "brake", "stopped")  # = rdip.experiment.loop.MODES
 NX = 7
@@ -193,16 +193,17 @@ class CController:
         pub, ph = self._pub, self._phases[f.phase]
         return fault_sentence(
             f, self.label(f.phase), float(ph.theta_max), float(ph.u_max), float(pub.theta_margin),
-            float(pub.neighbourhood), float(pub.encoder_gate), self._stop_reason,
+            float(pub.neighbourhood), self._stop_reason,
         )  # fmt: skip
 
 
 def fault_sentence(
     f, label: str, theta_max: float, u_max: float, theta_margin: float, neighbourhood: float,
-    encoder_gate: float, stop_reason: str | None = None,
+    stop_reason: str | None = None,
 ) -> str:  # fmt: skip
     """The Python supervisor's sentence for a C fault record `f` (rdip_fault_t: reason, detail,
-    samples, value) in phase `label`, with the phase's limits and the controller's settings."""
+    samples, value) in phase `label`, with the phase's limits and the controller's settings (the
+    gates it applied are in the record)."""
     v = [float(x) for x in f.value]
     limit = f"the limit {theta_max:g} rad + margin {theta_margin:g} rad"
     if f.reason == 1:
@@ -220,7 +221,7 @@ def fault_sentence(
         return (
             f"{label}: the {ENCODER_NAMES[i]} encoder reads {v[0]:.0f} counts from the "
             f"estimator's prediction on {f.samples} samples running (gate "
-            f"{encoder_gate:g} counts of {ENCODER_CPR[i]} CPR): an encoder fault "
+            f"{float(np.sqrt(v[1])):.0f} counts of {ENCODER_CPR[i]} CPR): an encoder fault "
             "or a model far off"
         )
     if f.reason == 5:
@@ -230,9 +231,5 @@ def fault_sentence(
             f"rad, to {v[1]:+.2f} rad/s: a frozen encoder"
         )
     if f.reason == 6:
-        return (
-            f"{label}: over {DRIVE_WINDOW} ms the arm's rate changed by {v[0]:+.2f} rad/s "
-            f"where the commands asked for {v[1]:+.2f} rad/s: the drive does not deliver "
-            "(saturated, weak or failing)"
-        )
+        return drive_sentence(label, v[0], v[1], f.detail, v[2])
     return stop_reason or f"{label}: stopped from outside the controller"

@@ -170,7 +170,13 @@ def _defines(tables: RunTables, est: EstimatorTables) -> str:
         ("RDIP_FROZEN_ANGLE", f32(S.FROZEN_ANGLE), "... or turned beyond [rad] ..."),
         ("RDIP_FROZEN_DRIFT", f32(S.FROZEN_DRIFT), "... + this [rad/s] x the time"),
         ("RDIP_DRIVE_WINDOW", S.DRIVE_WINDOW, "drive check: samples, ..."),
-        ("RDIP_DRIVE_GATE", f32(S.DRIVE_GATE), "... rate change off by more [rad/s]"),
+        ("RDIP_DRIVE_GATE", f32(S.DRIVE_GATE), "... rate change off by more [rad/s] ..."),
+        ("RDIP_DRIVE_LATENCY", S.DRIVE_LATENCY, "... at every drive latency 0 .. this [samples]"),
+        ("RDIP_NOISE_SAMPLES", S.NOISE_SAMPLES, "noisy gates: RMS time constant [samples], ..."),
+        ("RDIP_NOISE_MAX", f32(S.NOISE_MAX), "... its cap [counts], ..."),
+        ("RDIP_ENCODER_SIGMAS", f32(S.ENCODER_SIGMAS), "... the encoder gate's multiple, ..."),
+        ("RDIP_DRIVE_SIGMAS", f32(S.DRIVE_SIGMAS), "... the drive gate's of the rate noise ..."),
+        ("RDIP_RATE_NOISE_GAIN", f32(S.RATE_NOISE_GAIN), "... per rad of theta noise [1/s]"),
         ("RDIP_RETRUST_RATE", f32(S.RETRUST_RATE), "[rad/s] the encoder trusted again within"),
     ]
     width = max(len(f"#define {r[0]} {r[1]}") for r in rows if isinstance(r, tuple)) + 1

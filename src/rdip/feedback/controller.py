@@ -13,12 +13,15 @@ The same object drives the simulator and, later, a real rig over a serial link: 
   safety     the supervisor faults when (1) |theta| is beyond its limit + `theta_margin`, or
              the arm, braked from now, would stop beyond it; (2) a pendulum is more than
              `neighbourhood` rad (wrapped) from where it should be; (3) an encoder reads more
-             than `encoder_gate` counts from the filter's one-step prediction on GATE_SAMPLES
-             samples running (a glitch, a frozen encoder, a model far off); (4) the theta
-             reading stands still while the commands applied would have turned the arm (a
-             frozen encoder); (5) the arm's rate does not change as the commands applied say
-             (the drive does not deliver). `fault_reason` says why; (1) looks ahead with the supervisor's
-             own arm rate; (3) and (4) start once the filter has converged (GATE_WARMUP).
+             than its gate from the filter's one-step prediction on GATE_SAMPLES samples
+             running (a glitch, a frozen encoder, a model far off): `encoder_gate` counts,
+             widened with the noise the encoder's innovations show; (4) the theta reading
+             stands still while the commands applied would have turned the arm (a frozen
+             encoder); (5) the arm's rate does not change as the commands applied say, for any
+             drive latency up to DRIVE_LATENCY (the drive does not deliver), within a gate
+             widened with the theta encoder's noise. `fault_reason` says why; (1) looks ahead
+             with the supervisor's own arm rate; (3)-(5) start once the filter has converged
+             (GATE_WARMUP).
   safe stop  from the fault on the arm is braked to rest (docs/reliability.md#safe-stop):
              u = -clip(w / `brake_tau`, -u_max, u_max), w the arm rate predicted to the sample
              the command applies over and u_max the faulted phase's limit. Modes: 'fault' on
@@ -41,15 +44,19 @@ from rdip.feedback.schedule import NE, Schedule
 from rdip.feedback.supervisor import (
     BRAKE_TAU,
     DRIVE_GATE,
-    DRIVE_WINDOW,
+    DRIVE_SIGMAS,
     ENCODER_GATE,
     ENCODER_NAMES,
+    ENCODER_SIGMAS,
     FROZEN_ANGLE,
     FROZEN_DRIFT,
     FROZEN_RATE,
     FROZEN_SAMPLES,
     GATE_SAMPLES,
     GATE_WARMUP,
+    NOISE_MAX,
+    NOISE_SAMPLES,
+    RATE_NOISE_GAIN,
     RATE_WINDOW,
     REST_RATE,
     REST_SAMPLES,
@@ -57,6 +64,7 @@ from rdip.feedback.supervisor import (
     ArmMonitor,
     FaultRecord,
     brake_distance,
+    drive_sentence,
 )
 
 
@@ -86,11 +94,15 @@ class TransitionController:
         self.neighbourhood = neighbourhood
         # None: no encoder checks (a replay that injects glitches on purpose).
         self.encoder_gate = encoder_gate
+        # The gates' fixed parts [rad], and the innovations' mean square cap [rad^2] (squared:
+        # the gates are compared squared, as the C controller does without libm).
         self._gate = (
             None
             if encoder_gate is None
             else tuple(float(encoder_gate * q) for q in ENCODER_RESOLUTION)
         )
+        cap = [float(NOISE_MAX * q) for q in ENCODER_RESOLUTION]
+        self._ms_max = tuple(c * c for c in cap)
         self.brake_tau = brake_tau
         self.rest_rate = rest_rate
         self.reset()
@@ -111,6 +123,12 @@ class TransitionController:
         self.arm = ArmMonitor(self.delay_steps)
         self._over = [0, 0, 0]  # samples running over the encoder gate, per encoder
         self._first_over = [0, 0, 0]
+        # The innovations' running mean squares [rad^2] over `_n` samples each, and the squared
+        # gates from them (`_set_gates`): the encoders' [rad^2] and the drive's [(rad/s)^2].
+        self._ms = [0.0, 0.0, 0.0]
+        self._n = [0, 0, 0]
+        self._g2 = [0.0, 0.0, 0.0]
+        self._drive_g2 = 0.0
         # The brake's arm estimate: from the encoder, or reckoned (`_reckoning`).
         self._w = 0.0
         self._theta = 0.0
@@ -127,6 +145,8 @@ class TransitionController:
 
     def step(self, k: int, y: np.ndarray) -> float:
         """Measured angles y = (theta, alpha, beta) [rad] at step k -> u [rad/s^2]."""
+        if self._gate is not None:
+            self._set_gates()
         self.arm.observe(k, float(y[0]))
         if self.fault is not None:
             u = self._brake_step(k, y)
@@ -165,9 +185,12 @@ class TransitionController:
         full[NE] = self._dx7
         self.x_ref = x_ref
         self.x_est = x_ref + full
-        why = self._supervise(k, y, ph, d1, d2, (float(i0), float(i1), float(i2)))
+        innov3 = (float(i0), float(i1), float(i2))
+        why = self._supervise(k, y, ph, d1, d2, innov3)
         if why is not None:
             return self._fault(k, ph, *why)
+        if self._gate is not None:
+            self._learn_noise(innov3)
         if self.delay_steps == 0:
             u = _clip(u_ref - float(K @ full), ph.u_max)
             nxt = Ad @ full + Bd * (u - u_ref)
@@ -226,10 +249,12 @@ class TransitionController:
         bad = self._encoder_check(k, innov)
         if bad is not None:
             i, since = bad
+            q = ENCODER_RESOLUTION[i]
+            gate = float(np.sqrt(self._g2[i] / (q * q)))
             return (
                 f"{ph.label}: the {ENCODER_NAMES[i]} encoder reads "
-                f"{abs(innov[i]) / ENCODER_RESOLUTION[i]:.0f} counts from the estimator's "
-                f"prediction on {k - since + 1} samples running (gate {self.encoder_gate:g} "
+                f"{abs(innov[i]) / q:.0f} counts from the estimator's "
+                f"prediction on {k - since + 1} samples running (gate {gate:.0f} "
                 f"counts of {ENCODER_CPR[i]} CPR): an encoder fault or a model far off",
                 since if i == 0 else None,
                 False,
@@ -248,16 +273,10 @@ class TransitionController:
                     k - arm.run,
                     True,
                 )
-        if arm.steps > DRIVE_WINDOW + RATE_WINDOW and self._over[0] == 0:
-            got, asked = arm.rate_change()
-            if abs(got - asked) > DRIVE_GATE:
-                return (
-                    f"{ph.label}: over {DRIVE_WINDOW} ms the arm's rate changed by {got:+.2f} "
-                    f"rad/s where the commands asked for {asked:+.2f} rad/s: the drive does not "
-                    "deliver (saturated, weak or failing)",
-                    None,
-                    False,
-                )
+        if arm.drive_ready and self._over[0] == 0:
+            bad = arm.drive_mismatch(self._drive_g2)
+            if bad is not None:
+                return (drive_sentence(ph.label, *bad, self._drive_g2), None, False)
         return None
 
     def _implausible(self, innov) -> bool:
@@ -265,15 +284,15 @@ class TransitionController:
         return (
             self._gate is not None
             and self.arm.steps > GATE_WARMUP
-            and abs(innov[0]) > self._gate[0]
+            and innov[0] * innov[0] > self._g2[0]
         )
 
     def _encoder_check(self, k: int, innov: tuple) -> tuple[int, int] | None:
         """(encoder, first step over the gate) once an encoder has been over the gate on
         GATE_SAMPLES samples running, else None."""
-        gate, over = self._gate, self._over
+        g2, over = self._g2, self._over
         for i in range(3):
-            if abs(innov[i]) > gate[i]:
+            if innov[i] * innov[i] > g2[i]:
                 if over[i] == 0:
                     self._first_over[i] = k
                 over[i] += 1
@@ -282,6 +301,32 @@ class TransitionController:
             else:
                 over[i] = 0
         return None
+
+    def _set_gates(self) -> None:
+        """The squared gates of this step from the noise seen so far: the encoders'
+        gate^2 + (ENCODER_SIGMAS rms)^2, the drive's DRIVE_GATE^2 + (DRIVE_SIGMAS
+        RATE_NOISE_GAIN rms_theta)^2 (rdip.feedback.supervisor has why)."""
+        ms, g2 = self._ms, self._g2
+        for i in range(3):
+            g = self._gate[i]
+            g2[i] = g * g + ENCODER_SIGMAS * ENCODER_SIGMAS * ms[i]
+        c = DRIVE_SIGMAS * RATE_NOISE_GAIN
+        self._drive_g2 = DRIVE_GATE * DRIVE_GATE + c * c * ms[0]
+
+    def _learn_noise(self, innov: tuple) -> None:
+        """A tracked step's innovations into their running mean squares: a plain mean over each
+        encoder's first NOISE_SAMPLES, then exponentially weighted, capped at NOISE_MAX counts
+        squared. A sample beyond its gate is a suspect, not noise, and is left out: a fault's
+        first samples do not widen the gate that is to find it."""
+        ms, n, g2, cap = self._ms, self._n, self._g2, self._ms_max
+        for i in range(3):
+            e2 = innov[i] * innov[i]
+            if e2 > g2[i]:
+                continue
+            if n[i] < NOISE_SAMPLES:
+                n[i] += 1
+            m = ms[i] + (e2 - ms[i]) / n[i]
+            ms[i] = m if m < cap[i] else cap[i]
 
     # ---- the safe stop ------------------------------------------------------------------------
 
@@ -338,7 +383,7 @@ class TransitionController:
             ):
                 self._reckoning = False
                 self._sources.append("theta encoder again")
-        elif self._gate is not None and abs(y[0] - th_pred) > self._gate[0]:
+        elif self._gate is not None and (y[0] - th_pred) * (y[0] - th_pred) > self._g2[0]:
             # The reading left the arm's own kinematics: a glitch after the fault.
             self._w, self._theta = w_pred, th_pred
             self._distrust(k)

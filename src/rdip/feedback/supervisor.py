@@ -39,7 +39,7 @@ RATE_WINDOW = 20  # samples: the arm-rate finite difference (resolution 0.016 ra
 # the computation delay (1 ms) and the drive's lag (3 ms) before the brake acts, the growth of
 # the predicted stop until the next sample's check (2 ms) and 2 ms to spare.
 STOP_LATENCY = 0.008  # s
-HISTORY = 256  # samples of theta readings and commands kept for the arm-rate estimate
+HISTORY = 256  # samples of theta readings and commands kept (the drive check reads 70 back)
 # A frozen theta encoder: its reading unchanged for FROZEN_SAMPLES or more while the arm,
 # reckoned from the rate where the reading stopped changing and the commands applied since,
 # turns faster than FROZEN_RATE or has turned by more than FROZEN_ANGLE + FROZEN_DRIFT x the
@@ -59,6 +59,40 @@ FROZEN_DRIFT = 0.1  # rad/s
 # +-10 %.
 DRIVE_WINDOW = 50  # samples
 DRIVE_GATE = 0.6  # rad/s
+# ... for some latency L of 0 .. DRIVE_LATENCY samples: the latency a drive and its bus may add
+# beyond the modelled computation delay (1 ms) and lag (3 ms), unknown to the controller. Under
+# latency L the arm turns at the commands applied L samples late, so the check compares the
+# rate change the encoder shows under that hypothesis (the rate's in-window acceleration term
+# shifted by L too) with the sum of those commands; a drive that delivers with some latency
+# within the bound passes, one that delivers less than asked (weak, saturated) or more (a push,
+# a wrong gain) fails at every L. The braking look-ahead still counts on STOP_LATENCY.
+DRIVE_LATENCY = 20  # samples (20 ms)
+# Noise-aware gates, as a constant-false-alarm-rate detector sets them: each encoder's gate
+# grows with the noise its innovations show, gate^2 = ENCODER_GATE^2 + (ENCODER_SIGMAS rms)^2,
+# and the drive gate with the noise the theta encoder puts on the measured rate change,
+# DRIVE_GATE^2 + (DRIVE_SIGMAS RATE_NOISE_GAIN rms_theta)^2 (the fixed parts bound the model's
+# own errors, the noise adds to them: in quadrature, independent). rms: the running RMS of the
+# encoder's innovation (the filter's one-step prediction error), a plain mean over the first
+# NOISE_SAMPLES samples from the first step (the gates open at GATE_WARMUP on a 100-sample
+# estimate), then exponentially weighted with a time constant of NOISE_SAMPLES samples; a
+# sample beyond its gate is left out (a suspect, not noise: a fault's own innovations, or the
+# filter's start-up transient, do not widen the gate that is to find them), and the RMS is
+# capped at NOISE_MAX counts: a slow rise of the noise cannot widen the gates
+# beyond sqrt(20^2 + (5 x 15)^2) = 78 counts (a 200-count jump reads 149 counts on its second
+# sample, docs/reliability.md) and 2.9 rad/s; an encoder noisier than that faults on its noise.
+# Measured at 10 counts of Gaussian noise on theta (rdip robustness, noise axis): innovation
+# RMS 10-12 counts, the samples nearly uncorrelated (lag-1 correlation -0.1 .. 0.1).
+# ENCODER_SIGMAS: two samples running beyond 5 sigma, P(|z| > 5) = 5.7e-7 each, is 3e-13 for
+# independent samples, 6e-8 per 65 s tour of 65,000 samples x 3 encoders (the bound for a
+# single sample, 0.11 per tour, is what GATE_SAMPLES buys down). DRIVE_SIGMAS: the rate change
+# (theta_k - theta_k-M - theta_k-W + theta_k-W-M) / (M dt) + ... has the noise std
+# 2 sigma / (M dt) = RATE_NOISE_GAIN sigma, and every sample's test sees four new readings (one
+# test per sample, no two-running rule): P(|z| > 6) = 2.0e-9, 1.3e-4 per tour.
+NOISE_SAMPLES = 500  # samples (0.5 s)
+NOISE_MAX = 15  # counts RMS, on each encoder
+ENCODER_SIGMAS = 5.0
+DRIVE_SIGMAS = 6.0
+RATE_NOISE_GAIN = 2 / (RATE_WINDOW * SAMPLE_PERIOD)  # [1/s] rate-change std per rad of noise
 # After a theta jump the encoder counts again: trusted again once a window clear of the jump
 # shows the arm moving at a rate within RETRUST_RATE of the reckoning.
 RETRUST_RATE = 0.5  # rad/s
@@ -104,11 +138,14 @@ class ArmMonitor:
         self.reckoned: list[float] | None = None
         self.rate = 0.0
         self._win: deque[float] = deque()  # the accelerations applied in the rate window
-        self._rates: deque[float] = deque(maxlen=DRIVE_WINDOW + 1)  # `rate` of the last steps
-        self._drive: deque[float] = deque()  # the accelerations applied over DRIVE_WINDOW
-        self._drive_sum = 0.0
         self._s0 = 0.0  # their sum
         self._s1 = 0.0  # their sum weighted by (position in the window + 1/2)
+        self._drive: deque[float] = deque()  # the accelerations applied over DRIVE_WINDOW
+        self._drive_sum = 0.0
+        # `_s1` and `_drive_sum` of the last steps: the drive check's latency hypotheses read
+        # them L steps back (the windows of the commands L samples late).
+        self._s1s: deque[float] = deque(maxlen=DRIVE_WINDOW + DRIVE_LATENCY + 1)
+        self._sums: deque[float] = deque(maxlen=DRIVE_LATENCY + 1)
 
     def observe(self, k: int, theta: float) -> None:
         """Step k's theta reading: the history, the rate, the run, the reckoning."""
@@ -143,7 +180,8 @@ class ArmMonitor:
             self.rate = 0.0
         self.k = k
         self.steps += 1
-        self._rates.append(self.rate)
+        self._s1s.append(self._s1)
+        self._sums.append(self._drive_sum)
         if self.run >= FROZEN_SAMPLES:
             dt = SAMPLE_PERIOD
             if self.reckoned is None:
@@ -153,10 +191,40 @@ class ArmMonitor:
                 r[1] += r[0] * dt + 0.5 * a * dt * dt
                 r[0] += a * dt
 
-    def rate_change(self) -> tuple[float, float]:
+    @property
+    def drive_ready(self) -> bool:
+        """Has the history every window the drive check reads (full rate windows back to
+        DRIVE_WINDOW + DRIVE_LATENCY samples ago)?"""
+        return self.steps > DRIVE_WINDOW + RATE_WINDOW + DRIVE_LATENCY
+
+    def rate_change(self, latency: int = 0) -> tuple[float, float]:
         """(measured, commanded) change of the arm rate over the last DRIVE_WINDOW samples
-        [rad/s]: the encoder's rate now minus then, and the sum of the accelerations applied."""
-        return self._rates[-1] - self._rates[0], self._drive_sum * SAMPLE_PERIOD
+        [rad/s] if the drive applies every command `latency` samples late: the encoder's rate
+        now minus then, each with the in-window accelerations of that hypothesis (the rate
+        window's sums of `latency` steps earlier), and the sum of the accelerations it applied.
+        At latency 0 the first is `rate` now minus `rate` DRIVE_WINDOW steps ago. Needs
+        `drive_ready`."""
+        th, s1, m = self.theta, self._s1s, RATE_WINDOW
+        w, md = DRIVE_WINDOW, RATE_WINDOW * SAMPLE_PERIOD
+        now = (th[-1] - th[-1 - m] + _DT2 * s1[-1 - latency]) / md
+        then = (th[-1 - w] - th[-1 - w - m] + _DT2 * s1[-1 - w - latency]) / md
+        return now - then, self._sums[-1 - latency] * SAMPLE_PERIOD
+
+    def drive_mismatch(self, gate2: float) -> tuple[float, float, int] | None:
+        """None when, for some latency L in 0 .. DRIVE_LATENCY, the measured rate change is
+        within sqrt(gate2) [rad/s] of the commanded one (`rate_change(L)`; L = 0 first, so a
+        drive on time costs one evaluation); else (measured, commanded, L) of the closest L.
+        O(DRIVE_LATENCY) at most."""
+        best = None
+        for lat in range(DRIVE_LATENCY + 1):
+            got, asked = self.rate_change(lat)
+            d = got - asked
+            e = d * d
+            if e <= gate2:
+                return None
+            if best is None or e < best[0]:
+                best = (e, got, asked, lat)
+        return best[1], best[2], best[3]
 
     def command(self, k: int, u: float) -> None:
         self.u.append(u)
@@ -208,6 +276,17 @@ class ArmMonitor:
         while i > 0 and th[i - 1] == th[i]:
             i -= 1
         return self.k - (len(th) - 1 - i)
+
+
+def drive_sentence(label: str, got: float, asked: float, latency: int, gate2: float) -> str:
+    """The drive fault's reason: the measured and the asked rate change at the best-matching
+    latency, the latencies searched and the gate (squared: gate2 [(rad/s)^2])."""
+    return (
+        f"{label}: over {DRIVE_WINDOW} ms the arm's rate changed by {got:+.2f} rad/s where the "
+        f"commands asked for {asked:+.2f} rad/s (the closest of the drive latencies 0-"
+        f"{DRIVE_LATENCY} ms searched: {latency} ms; gate {float(np.sqrt(gate2)):.2f} rad/s): "
+        "the drive does not deliver (saturated, weak or failing)"
+    )
 
 
 def brake_distance(

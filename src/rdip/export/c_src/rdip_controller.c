@@ -114,10 +114,9 @@ static int32_t arm_last_moving(const rdip_arm_t *a, int32_t before)
 
 static void arm_observe(rdip_arm_t *a, int32_t delay, int32_t k, rdip_real theta)
 {
-    rdip_real acc = arm_applied(a, delay, k - 1);
+    rdip_real acc = arm_applied(a, delay, k - 1), s1 = 0.0f, sum = 0.0f;
     if (a->theta_len > 0) {
         int32_t m, j;
-        rdip_real s1 = 0.0f;
         if (theta == arm_theta(a, a->theta_len - 1)) {
             a->run += 1;
         } else {
@@ -143,6 +142,7 @@ static void arm_observe(rdip_arm_t *a, int32_t delay, int32_t k, rdip_real theta
         }
         a->drive_sum += acc;
         s1 = a->s1;
+        sum = a->drive_sum;
         (void)j;
 #else
         /* The windows gain the interval [k-1, k); their sums are recomputed (no drift). */
@@ -163,6 +163,9 @@ static void arm_observe(rdip_arm_t *a, int32_t delay, int32_t k, rdip_real theta
         for (j = 0; j < m; ++j) { /* oldest first, weights 1/2 .. m - 1/2 */
             s1 += arm_applied(a, delay, k - m + j) * ((rdip_real)j + 0.5f);
         }
+        for (j = k - a->drive; j < k; ++j) {
+            sum += arm_applied(a, delay, j);
+        }
 #endif
         a->rate = (theta - arm_theta(a, a->theta_len - 1 - m) + DT * DT * s1) / ((rdip_real)m * DT);
     } else {
@@ -173,11 +176,9 @@ static void arm_observe(rdip_arm_t *a, int32_t delay, int32_t k, rdip_real theta
     }
     a->k = k;
     a->steps += 1;
-    a->rates_head = (a->rates_head + 1) % (RDIP_DRIVE_WINDOW + 1);
-    a->rates[a->rates_head] = a->rate;
-    if (a->rates_len < RDIP_DRIVE_WINDOW + 1) {
-        a->rates_len += 1;
-    }
+    a->ring_head = (a->ring_head + 1) % RDIP_DRIVE_RING;
+    a->s1s[a->ring_head] = s1;
+    a->sums[a->ring_head] = sum;
     if (a->run >= RDIP_FROZEN_SAMPLES) {
         if (!a->reckoned) {
             arm_reckon(a, delay, k - a->run, k, &a->reck_w, &a->reck_theta);
@@ -199,24 +200,49 @@ static void arm_command(rdip_arm_t *a, int32_t k, rdip_real u)
     a->k_u = k;
 }
 
-/* (measured, commanded) change of the arm rate over the last DRIVE_WINDOW samples. */
-static void arm_rate_change(const rdip_arm_t *a, int32_t delay, rdip_real *got, rdip_real *asked)
+/* Ring entry `back` steps before the newest. */
+static rdip_real ring_at(const rdip_arm_t *a, const rdip_real *ring, int32_t back)
 {
-    int32_t oldest = (a->rates_head - (a->rates_len - 1) + RDIP_DRIVE_WINDOW + 1) %
-                     (RDIP_DRIVE_WINDOW + 1);
-    int32_t j;
-    rdip_real sum = 0.0f;
-#ifdef RDIP_SIM
-    sum = a->drive_sum; /* the Python's running sum */
-    (void)j;
-    (void)delay;
-#else
-    for (j = a->k - a->drive; j < a->k; ++j) {
-        sum += arm_applied(a, delay, j);
+    return ring[(a->ring_head - back + RDIP_DRIVE_RING) % RDIP_DRIVE_RING];
+}
+
+/* (measured, commanded) change of the arm rate over the last DRIVE_WINDOW samples if the drive
+ * applies every command `lat` samples late (ArmMonitor.rate_change). */
+static void arm_rate_change(const rdip_arm_t *a, int32_t lat, rdip_real *got, rdip_real *asked)
+{
+    const int32_t n = a->theta_len - 1, m = RDIP_RATE_WINDOW, w = RDIP_DRIVE_WINDOW;
+    const rdip_real md = (rdip_real)m * DT;
+    rdip_real now, then;
+    now = (arm_theta(a, n) - arm_theta(a, n - m) + DT * DT * ring_at(a, a->s1s, lat)) / md;
+    then = (arm_theta(a, n - w) - arm_theta(a, n - w - m) + DT * DT * ring_at(a, a->s1s, w + lat)) /
+           md;
+    *got = now - then;
+    *asked = ring_at(a, a->sums, lat) * DT;
+}
+
+/* 0 when for some latency 0 .. DRIVE_LATENCY the rate change is within the gate (gate2
+ * squared) of the commanded one, else 1 with the closest latency's figures
+ * (ArmMonitor.drive_mismatch). */
+static int arm_drive_mismatch(const rdip_arm_t *a, rdip_real gate2, rdip_real *got,
+                              rdip_real *asked, int32_t *lat)
+{
+    rdip_real best = 0.0f, g, q, d, e;
+    int32_t l;
+    for (l = 0; l <= RDIP_DRIVE_LATENCY; ++l) {
+        arm_rate_change(a, l, &g, &q);
+        d = g - q;
+        e = d * d;
+        if (e <= gate2) {
+            return 0;
+        }
+        if (l == 0 || e < best) {
+            best = e;
+            *got = g;
+            *asked = q;
+            *lat = l;
+        }
     }
-#endif
-    *got = a->rates[a->rates_head] - a->rates[oldest];
-    *asked = sum * DT;
+    return 1;
 }
 
 /* How far the arm turning at w and accelerating at accel goes before the brake has it at
@@ -260,19 +286,20 @@ void rdip_ctrl_init(rdip_ctrl_t *c)
     }
     c->dx7 = c->u_next = c->w = c->theta = 0.0f;
     for (i = 0; i < 3; ++i) {
-        c->gate[i] = 0.0f;
-        c->over[i] = c->first_over[i] = 0;
+        c->gate[i] = c->ms[i] = c->gate2[i] = 0.0f;
+        c->over[i] = c->first_over[i] = c->n_noise[i] = 0;
     }
+    c->drive_gate2 = 0.0f;
     c->cur = -1;
     c->reckoning = c->rest = 0;
     c->retrust_from = -1;
     for (i = 0; i < RDIP_HISTORY; ++i) {
         a->theta[i] = a->u[i] = 0.0f;
     }
-    for (i = 0; i < RDIP_DRIVE_WINDOW + 1; ++i) {
-        a->rates[i] = 0.0f;
+    for (i = 0; i < RDIP_DRIVE_RING; ++i) {
+        a->s1s[i] = a->sums[i] = 0.0f;
     }
-    a->theta_len = a->theta_head = a->u_len = a->u_head = a->rates_len = a->rates_head = 0;
+    a->theta_len = a->theta_head = a->u_len = a->u_head = a->ring_head = 0;
     a->k = a->k_u = -1;
     a->steps = a->run = a->win = a->drive = a->reckoned = 0;
     a->rate = a->reck_w = a->reck_theta = 0.0f;
@@ -284,7 +311,8 @@ void rdip_ctrl_init(rdip_ctrl_t *c)
 /* Is this theta reading itself a glitch (far from the filter's prediction)? */
 static int implausible(const rdip_ctrl_t *c, const rdip_real innov[3])
 {
-    return c->encoder_checks && c->arm.steps > RDIP_GATE_WARMUP && absf(innov[0]) > c->gate[0];
+    return c->encoder_checks && c->arm.steps > RDIP_GATE_WARMUP &&
+           innov[0] * innov[0] > c->gate2[0];
 }
 
 /* The encoder check: the encoder over the gate on GATE_SAMPLES samples running, else -1. */
@@ -292,7 +320,7 @@ static int encoder_check(rdip_ctrl_t *c, int32_t k, const rdip_real innov[3])
 {
     int i;
     for (i = 0; i < 3; ++i) {
-        if (absf(innov[i]) > c->gate[i]) {
+        if (innov[i] * innov[i] > c->gate2[i]) {
             if (c->over[i] == 0) {
                 c->first_over[i] = k;
             }
@@ -348,6 +376,7 @@ static int supervise(rdip_ctrl_t *c, int32_t k, const rdip_real y[3], const rdip
     if (i >= 0) {
         f->detail = i;
         f->value[0] = absf(innov[i]) / enc_res[i];
+        f->value[1] = c->gate2[i] / (enc_res[i] * enc_res[i]);
         f->samples = k - c->first_over[i] + 1;
         *bad_since = i == 0 ? c->first_over[i] : NONE_SINCE;
         return f->reason = RDIP_FAULT_ENCODER;
@@ -364,12 +393,14 @@ static int supervise(rdip_ctrl_t *c, int32_t k, const rdip_real y[3], const rdip
             return f->reason = RDIP_FAULT_FROZEN;
         }
     }
-    if (a->steps > RDIP_DRIVE_WINDOW + RDIP_RATE_WINDOW && c->over[0] == 0) {
-        rdip_real got, asked;
-        arm_rate_change(a, c->delay_steps, &got, &asked);
-        if (absf(got - asked) > RDIP_DRIVE_GATE) {
+    if (a->steps > RDIP_DRIVE_WINDOW + RDIP_RATE_WINDOW + RDIP_DRIVE_LATENCY && c->over[0] == 0) {
+        rdip_real got = 0.0f, asked = 0.0f;
+        int32_t lat = 0;
+        if (arm_drive_mismatch(a, c->drive_gate2, &got, &asked, &lat)) {
+            f->detail = lat;
             f->value[0] = got;
             f->value[1] = asked;
+            f->value[2] = c->drive_gate2;
             return f->reason = RDIP_FAULT_DRIVE;
         }
     }
@@ -454,7 +485,7 @@ static rdip_real brake_step(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
             c->reckoning = 0;
             c->fault.rate_switches += 1;
         }
-    } else if (c->encoder_checks && absf(y[0] - th_pred) > c->gate[0]) {
+    } else if (c->encoder_checks && (y[0] - th_pred) * (y[0] - th_pred) > c->gate2[0]) {
         /* The reading left the arm's own kinematics: a glitch after the fault. */
         c->w = w_pred;
         c->theta = th_pred;
@@ -468,12 +499,39 @@ static rdip_real brake_step(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
     return brake_command(c, k);
 }
 
-/* The encoder gates in radians (from the settings, which the caller may change). */
+/* The squared gates of this step: the encoders' fixed gates in radians (from the settings,
+ * which the caller may change) in quadrature with RDIP_ENCODER_SIGMAS x their innovations' RMS,
+ * the drive's RDIP_DRIVE_GATE in quadrature with RDIP_DRIVE_SIGMAS x the rate-change noise
+ * from theta's RMS (squared: no square root, no libm). */
 static void set_gates(rdip_ctrl_t *c)
 {
     int i;
+    const rdip_real cd = RDIP_DRIVE_SIGMAS * RDIP_RATE_NOISE_GAIN;
     for (i = 0; i < 3; ++i) {
         c->gate[i] = c->encoder_gate * enc_res[i];
+        c->gate2[i] = c->gate[i] * c->gate[i] + RDIP_ENCODER_SIGMAS * RDIP_ENCODER_SIGMAS * c->ms[i];
+    }
+    c->drive_gate2 = RDIP_DRIVE_GATE * RDIP_DRIVE_GATE + cd * cd * c->ms[0];
+}
+
+/* A tracked step's innovations into their running mean squares: a plain mean over each
+ * encoder's first RDIP_NOISE_SAMPLES, then exponentially weighted, capped at RDIP_NOISE_MAX
+ * counts squared; a sample beyond its gate (a suspect, not noise) is left out. */
+static void learn_noise(rdip_ctrl_t *c, const rdip_real innov[3])
+{
+    int i;
+    rdip_real e2, m, cap;
+    for (i = 0; i < 3; ++i) {
+        e2 = innov[i] * innov[i];
+        if (e2 > c->gate2[i]) {
+            continue;
+        }
+        if (c->n_noise[i] < RDIP_NOISE_SAMPLES) {
+            c->n_noise[i] += 1;
+        }
+        m = c->ms[i] + (e2 - c->ms[i]) / (rdip_real)c->n_noise[i];
+        cap = RDIP_NOISE_MAX * enc_res[i];
+        c->ms[i] = m < cap * cap ? m : cap * cap;
     }
 }
 
@@ -521,6 +579,9 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
     }
     if (supervise(c, k, y, ph, d[1], d[2], innov, &f, &bad_since, &frozen) != RDIP_FAULT_NONE) {
         return fault(c, k, p, &f, bad_since, frozen);
+    }
+    if (c->encoder_checks) {
+        learn_noise(c, innov);
     }
     if (c->delay_steps == 0) {
         rdip_real kx = 0.0f;

@@ -16,12 +16,16 @@
  *   safety    the supervisor faults when (1) |theta| > theta_max + RDIP_THETA_MARGIN, or the
  *             arm braked from now would stop beyond it (brake look-ahead); (2) a pendulum is
  *             more than RDIP_NEIGHBOURHOOD rad (wrapped) from its reference; (3) an encoder
- *             reads more than RDIP_ENCODER_GATE counts from the filter's prediction on
- *             RDIP_GATE_SAMPLES samples running; (4) the theta reading stands still while the
+ *             reads more than its gate from the filter's prediction on RDIP_GATE_SAMPLES
+ *             samples running: RDIP_ENCODER_GATE counts, widened with the noise its
+ *             innovations show (running RMS, RDIP_ENCODER_SIGMAS x it in quadrature, capped
+ *             at RDIP_NOISE_MAX counts RMS); (4) the theta reading stands still while the
  *             commands applied would have turned the arm (frozen encoder); (5) the arm's rate
- *             does not change as the commands applied say (the drive does not deliver).
- *             (3)-(5) start after RDIP_GATE_WARMUP samples; all five are the Python
- *             supervisor's, with its constants (rdip_tables.h).
+ *             does not change as the commands applied say for any drive latency of 0 ..
+ *             RDIP_DRIVE_LATENCY samples (the drive does not deliver), within RDIP_DRIVE_GATE
+ *             widened with the theta encoder's noise. (3)-(5) start after RDIP_GATE_WARMUP
+ *             samples; all five are the Python supervisor's, with its constants
+ *             (rdip_tables.h).
  *   safe stop from the fault on, the arm is braked to rest: u = -clip(w / RDIP_BRAKE_TAU,
  *             -u_max, u_max) (w: the arm rate predicted to the sample the command applies
  *             over; from the theta encoder, or dead-reckoned from the commands when the theta
@@ -29,7 +33,7 @@
  *             running: mode RDIP_MODE_STOPPED, u = 0, drive_enabled = 0 (disable the drive).
  *
  * No allocation, no libm, no globals besides the read-only tables: the state is the caller's
- * rdip_ctrl_t (2,564 bytes on x86-64; static storage on a microcontroller, not the stack).
+ * rdip_ctrl_t (2,964 bytes on x86-64; static storage on a microcontroller, not the stack).
  * Call rdip_ctrl_step once per step, k = 0, 1, 2, ... without gaps (the supervisor's arm rate
  * is built from consecutive samples).
  */
@@ -70,9 +74,11 @@ typedef float rdip_real;
 #define RDIP_FAULT_THETA 1      /* |theta| > limit + margin; value[0] = |theta| */
 #define RDIP_FAULT_THETA_STOP 2 /* would stop beyond it; value = theta, rate, |stop| */
 #define RDIP_FAULT_PENDULUM 3   /* detail 1 alpha, 2 beta; value[0] = |error| [rad] */
-#define RDIP_FAULT_ENCODER 4    /* detail = encoder 0..2; value[0] = counts; samples */
+#define RDIP_FAULT_ENCODER 4    /* detail = encoder 0..2; value[0] = counts, value[1] =
+                                   the gate^2 [counts^2]; samples */
 #define RDIP_FAULT_FROZEN 5     /* detail = samples unchanged; value = turned [rad], rate */
-#define RDIP_FAULT_DRIVE 6      /* value = rate change measured, commanded [rad/s] */
+#define RDIP_FAULT_DRIVE 6      /* value = rate change measured, commanded [rad/s] at the
+                                   closest latency (detail [samples]), the gate^2 */
 #define RDIP_FAULT_EXTERNAL 7   /* rdip_ctrl_stop: the caller's (a link, an operator) */
 
 typedef struct {
@@ -92,11 +98,16 @@ typedef struct {
     rdip_real value[3];
 } rdip_fault_t;
 
+/* The drive check reads the rate window's weighted sum and the drive window's sum of the last
+ * RDIP_DRIVE_RING steps (its latency hypotheses look up to RDIP_DRIVE_LATENCY steps back). */
+#define RDIP_DRIVE_RING (RDIP_DRIVE_WINDOW + RDIP_DRIVE_LATENCY + 1)
+
 typedef struct {
     rdip_real theta[RDIP_HISTORY]; /* ring of readings, newest at theta_head */
     rdip_real u[RDIP_HISTORY];     /* ring of the commands returned, newest at u_head */
-    rdip_real rates[RDIP_DRIVE_WINDOW + 1];
-    int32_t theta_len, theta_head, u_len, u_head, rates_len, rates_head;
+    rdip_real s1s[RDIP_DRIVE_RING];  /* ring of the rate window's weighted sums, ... */
+    rdip_real sums[RDIP_DRIVE_RING]; /* ... and of the drive window's sums, newest at ring_head */
+    int32_t theta_len, theta_head, u_len, u_head, ring_head;
     int32_t k, k_u, steps, run, win, drive, reckoned;
     rdip_real rate, reck_w, reck_theta;
 #ifdef RDIP_SIM
@@ -119,6 +130,10 @@ typedef struct {
     rdip_real theta_margin, neighbourhood, encoder_gate, brake_tau, rest_rate;
     /* Internal: */
     rdip_real dx_pred[RDIP_NE], dx7, u_next, w, theta, gate[3];
+    rdip_real ms[3];       /* the innovations' running mean square [rad^2] ... */
+    rdip_real gate2[3];    /* ... the encoder gates^2 from it [rad^2] ... */
+    rdip_real drive_gate2; /* ... and the drive gate^2 [(rad/s)^2] */
+    int32_t n_noise[3];    /* samples in ms (up to RDIP_NOISE_SAMPLES) */
     int32_t cur, over[3], first_over[3], reckoning, retrust_from, rest;
     rdip_arm_t arm;
 } rdip_ctrl_t;
