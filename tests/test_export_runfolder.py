@@ -13,6 +13,7 @@ import pytest
 from rdip.core.model import NX, linearize
 from rdip.core.outputs import MARKER, write_marker
 from rdip.core.params import Params
+from rdip.design import load_design
 from rdip.experiment.runfolder import KIND
 from rdip.export.tables import RunFolderError, load_run_folder
 from rdip.feedback.discretize import zoh
@@ -43,7 +44,11 @@ def two_transition_result(tmp_path_factory):
     # tests compare fault steps against the Python controller within +-3 samples, measured
     # on this plant (with them, the two part by 4 samples at rest).
     rig = dataclasses.replace(get_profile("rig"), coulomb=(0.0, 0.0), encoder_offset=0.0)
-    res = runner.run_tour(Params(), tour, rig, 1, settings, None, 1, False, progress=lambda m: None)
+    # The robust design: the exports and the compiled loop carry it (not the adaptive default).
+    res = runner.run_tour(
+        Params(), tour, rig, 1, settings, None, 1, False, progress=lambda m: None,
+        design=load_design("robust"),
+    )  # fmt: skip
     runner.write_run(root, res)
     _RESULT["res"] = res
     return res, root

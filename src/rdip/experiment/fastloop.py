@@ -255,6 +255,11 @@ def run_experiment_compiled(
     the settings (delay, margins, gates; default `TransitionController(schedule,
     delay_steps=profile.delay_steps)`) and is not stepped. `blas`: the matrix products
     through numpy's OpenBLAS (module doc)."""
+    if is_adaptive(schedule):
+        raise RdipError(
+            "the compiled loop does not carry adaptive tracking (parameter_directions > 0) "
+            "yet; fly this schedule in the Python loop (--loop python)"
+        )
     ctl = controller or TransitionController(schedule, delay_steps=profile.delay_steps)
     rng = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
     n = schedule.n_steps
