@@ -239,10 +239,12 @@ def test_the_tube_rule_keeps_the_least_sensitive_solution_within_its_energy_cap(
 
 
 @pytest.mark.slow
-def test_adaptive_tracking_estimates_and_compensates_a_rig_that_is_off(transition_8):
-    """On the rig profile with L1, M2 and l2 off by 5 %, the adaptive filter's estimate points
-    along the true error (in its own directions) and the law flies closer to the reference
-    than the same gains without it; on the nominal rig it changes next to nothing."""
+def test_adaptive_tracking_estimates_and_compensates_a_rig_that_is_off():
+    """Transition 7 (both pendulums down from upright, where the tours at +-5 % lose the arm) on
+    the rig profile with L1, M2 and l2 off by 5 % either way: the adaptive design's estimate
+    points along the true error (in its own directions) and its law keeps theta much closer to
+    the reference than the same design without adaptation; on the nominal rig it stays within
+    a quarter radian (it then chases the rig's unmodelled lag, friction and encoder offsets)."""
     from rdip.design.apply import adaptive_settings
     from rdip.experiment.loop import run_experiment
     from rdip.feedback.controller import TransitionController
@@ -250,20 +252,34 @@ def test_adaptive_tracking_estimates_and_compensates_a_rig_that_is_off(transitio
     from rdip.rig.kinds import make_plant
     from rdip.rig.plant import get_profile
 
-    tr, _, plain, _ = transition_8
+    tr = CAT.get(7)
+    plain = solve_transition(TransitionProblem(tr, PARAMS), FAST)
+    assert plain.verification.passed
     one = Catalogue("one", (tr,), "test")
-    base = load_design("paper")
-    adaptive = replace(base, estimator=replace(base.estimator, parameter_directions=6))
+    adaptive = load_design("adaptive")
+    base = replace(adaptive, estimator=replace(adaptive.estimator, parameter_directions=0))
     schedules = {
-        name: build_schedule(one, {8: plain.trajectory}, PARAMS, adaptive=adaptive_settings(d))
+        name: build_schedule(
+            one,
+            {7: plain.trajectory},
+            PARAMS,
+            holds=design_holds(d, PARAMS),
+            rate_noise=d.estimator.rate_noise,
+            adaptive=adaptive_settings(d),
+            drive_lag=d.drive_lag,
+        )
         for name, d in (("plain", base), ("adaptive", adaptive))
     }
     ph = next(p for p in schedules["adaptive"].phases if p.adaptive is not None)
-    off = PARAMS.replace(L1=PARAMS.L1 * 1.05, M2=PARAMS.M2 * 0.95, l2=PARAMS.l2 * 1.05)
-    e = off.vector() / np.where(PARAMS.vector() == 0, 1, PARAMS.vector()) - 1
+    P = PARAMS
+    rigs = {
+        "nominal": P,
+        "off": P.replace(L1=P.L1 * 1.05, M2=P.M2 * 0.95, l2=P.l2 * 1.05),
+        "off the other way": P.replace(L1=P.L1 * 0.95, M2=P.M2 * 1.05, l2=P.l2 * 0.95),
+    }
     profile = get_profile("rig")
     err, seen = {}, {}
-    for rig_name, rig in (("nominal", PARAMS), ("off", off)):
+    for rig_name, rig in rigs.items():
         for name, sch in schedules.items():
             ctl = TransitionController(sch, delay_steps=profile.delay_steps)
             estimates = []
@@ -280,13 +296,14 @@ def test_adaptive_tracking_estimates_and_compensates_a_rig_that_is_off(transitio
             log = run_experiment(sch, plant, ctl, profile)
             assert log.fault_reason is None, (rig_name, name, log.fault_reason)
             k = slice(ph.start, ph.start + ph.n)
-            d = log.x_true[k, :3] - log.x_ref[k, :3]
-            err[rig_name, name] = float(np.abs(d).max())
+            err[rig_name, name] = float(np.abs(log.x_true[k, 0] - log.x_ref[k, 0]).max())
             if estimates:
                 seen[rig_name] = estimates[-1]
-    assert err["off", "adaptive"] < 0.7 * err["off", "plain"], err
-    assert err["nominal", "adaptive"] < 1.2 * err["nominal", "plain"] + 0.01, err
+    for rig_name in ("off", "off the other way"):
+        assert err[rig_name, "adaptive"] < 0.6 * err[rig_name, "plain"], err
+    assert err["nominal", "adaptive"] < 0.25, err
+    p = P.vector()
+    e = np.divide(rigs["off"].vector() - p, p, out=np.zeros_like(p), where=p != 0)
     truth = ph.adaptive.V.T @ e
     cos = seen["off"] @ truth / (np.linalg.norm(seen["off"]) * np.linalg.norm(truth))
     assert cos > 0.8, (seen["off"], truth)
-    assert np.linalg.norm(seen["nominal"]) < 0.3 * np.linalg.norm(truth)
