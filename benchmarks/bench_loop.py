@@ -2,7 +2,9 @@
 tour (seed 1, as `rdip run` flies it; solving excluded):
 
   loop        real-time factor (tour length / wall time) of the Python loop
-              (rdip.experiment.loop.run_experiment: SimulatedRig + TransitionController) and
+              (rdip.experiment.loop.run_experiment: SimulatedRig + TransitionController), of
+              the Python loop with the default design's adaptive tracking (the compiled loop
+              does not carry it yet; its ratio to the plain Python loop) and
               of the compiled loop (rdip.experiment.fastloop.run_experiment_compiled, with the
               matrix products through numpy's OpenBLAS and in the built-in kernel order), and
               their ratio; the compiled log is checked equal to the Python one
@@ -26,6 +28,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core: tiny products, n
 import numpy as np
 
 from rdip.core.params import Params
+from rdip.design import load_design
+from rdip.design.apply import adaptive_settings, design_holds
 from rdip.experiment.fastloop import replay_compiled, run_experiment_compiled
 from rdip.experiment.loop import run_experiment
 from rdip.feedback.controller import TransitionController
@@ -79,11 +83,28 @@ def main() -> None:
 
         return run
 
+    design = load_design("adaptive")
+    sch_adaptive = build_schedule(
+        cat, trajs, params, holds=design_holds(design, params),
+        rate_noise=design.estimator.rate_noise, adaptive=adaptive_settings(design),
+        drive_lag=design.drive_lag,
+    )  # fmt: skip
+
+    def python_adaptive():
+        pp, rng = rig()
+        ctl = TransitionController(sch_adaptive, delay_steps=profile.delay_steps)
+        return run_experiment(sch_adaptive, SimulatedRig(pp, profile, x0, rng), ctl, profile)
+
     compiled(True)()  # build the library (cached on disk) outside the timing
     t_py, log_py = median_time(python_loop, args.repeats)
+    t_ad, _ = median_time(python_adaptive, args.repeats)
     dur = sch.duration
     print(f"tour: {dur:g} s, {sch.n_steps} steps; median of {args.repeats} runs")
     print(f"Python loop      {t_py:8.3f} s  {dur / t_py:8.1f} x real time")
+    print(
+        f"Python loop, adaptive design {t_ad:8.3f} s  {dur / t_ad:8.1f} x real time  "
+        f"({t_ad / t_py:.2f} x the plain Python loop's time)"
+    )
     for blas, name in ((True, "numpy OpenBLAS"), (False, "kernel order")):
         t_c, log_c = median_time(compiled(blas), args.repeats)
         diff = max(
