@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 
 from rdip.core.equilibria import equilibria
+from rdip.core.integrate import rk4
 from rdip.core.model import dynamics
 from rdip.core.params import Params
-from rdip.design import DesignError, load_design
+from rdip.design import load_design
 from rdip.feedback.adaptive import (
     adaptive_kalman,
     compensation_gains,
@@ -43,16 +44,12 @@ def swing():
     u = 40.0 * np.sin(2 * np.pi * t / T) * np.sin(np.pi * t / T)
     x = np.empty((t.size, 7))
     x[0] = ep0.state
-    h = DT / 4
     for k in range(t.size - 1):
-        xk, uk = x[k], u[k]  # u held over the sample: consistent with the knots' linear u to O(dt)
-        for _ in range(4):
-            k1 = dynamics(xk, uk, PARAMS)
-            k2 = dynamics(xk + h / 2 * k1, uk, PARAMS)
-            k3 = dynamics(xk + h / 2 * k2, uk, PARAMS)
-            k4 = dynamics(xk + h * k3, uk, PARAMS)
-            xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        x[k + 1] = xk
+        # u linear over the sample, as the trapezoidal knots interpolate it
+        ua, ub = u[k], u[k + 1]
+        x[k + 1] = rk4(
+            lambda z, f, ua=ua, ub=ub: dynamics(z, ua + f * (ub - ua), PARAMS), x[k], DT, 4
+        )
     traj = Trajectory.from_knots("trapezoidal", t, x, u, PARAMS)
     hd = design_hold(ep0, PARAMS)
     _, K, Ad, Bd, _ = discrete_tracking(traj, PARAMS, hd.P_d)
@@ -152,25 +149,6 @@ def test_the_design_file_carries_adaptive_tracking_and_old_hashes_stay(tmp_path)
         robust.to_toml_text().replace("[estimator]\n", "[estimator]\nparameter_directions = 0\n")
     )
     assert load_design(off).content_hash() == robust.content_hash()
-
-
-@pytest.mark.parametrize(
-    "edit, names",
-    [
-        ("parameter_directions = -1", "parameter_directions"),
-        ("parameter_directions = 2.5", "parameter_directions"),
-        ("parameter_directions = 40", "parameter_directions"),
-        ("parameter_level = 0", "parameter_level"),
-        ("parameter_rate_noise = [0.1, 0.1]", "parameter_rate_noise"),
-        ("parameter_carry = 1", "parameter_carry"),
-    ],
-)
-def test_bad_adaptive_settings_are_refused_by_name(edit, names, tmp_path):
-    path = tmp_path / "bad.toml"
-    path.write_text(f'format = "rdip-design"\nversion = 1\n[estimator]\n{edit}\n')
-    with pytest.raises(DesignError) as info:
-        load_design(path)
-    assert names in str(info.value) and str(path) in str(info.value)
 
 
 def test_the_feedforward_leads_the_drive_s_lag_by_its_derivative(swing):

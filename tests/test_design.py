@@ -72,6 +72,12 @@ def test_the_hash_follows_the_choices_not_the_name():
         ("[estimator]\nrate_noise = [0.1, 0.0, 0.1]", "rate_noise"),
         ("[controller]\ncommand_limit = 0.5", "command_limit"),
         ("[controller]\ndrive_lag = 1", "drive_lag"),
+        ("[estimator]\nparameter_directions = -1", "parameter_directions"),
+        ("[estimator]\nparameter_directions = 2.5", "parameter_directions"),
+        ("[estimator]\nparameter_directions = 40", "parameter_directions"),
+        ("[estimator]\nparameter_level = 0", "parameter_level"),
+        ("[estimator]\nparameter_rate_noise = [0.1, 0.1]", "parameter_rate_noise"),
+        ("[estimator]\nparameter_carry = 1", "parameter_carry"),
         ("colour = 1", "'colour'"),
     ],
 )
