@@ -8,7 +8,6 @@ the command's own design of the gains runs.
 
 from __future__ import annotations
 
-import ast
 import csv
 import json
 import shutil
@@ -24,6 +23,7 @@ from rdip.experiment import runfolder as rf
 from rdip.experiment.runfolder_checks import read_robustness
 from test_export_runfolder import two_transition_run
 from test_robustness import two_transition_design
+from test_runfolder import string_constants
 from test_scaling import TWO  # the tour EP0-EP3-EP0 (transitions 11, 12) as a catalogue
 
 
@@ -143,17 +143,6 @@ def test_only_the_run_folder_modules_spell_the_benchmarks_file_names():
     names = [*rf.ROBUSTNESS_FILES, rf.ROBUSTNESS_HEADER, "robustness.json", "figure_robustness"]
     src = Path(rdip.__file__).parent
     for rel in _MODULES:
-        tree = ast.parse((src / rel).read_text())
-        docstrings = {
-            id(node.body[0].value)
-            for node in ast.walk(tree)
-            if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef)
-            and node.body
-            and isinstance(node.body[0], ast.Expr)
-            and isinstance(node.body[0].value, ast.Constant)
-        }
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Constant) and isinstance(node.value, str):
-                if id(node) not in docstrings:
-                    hits = [n for n in names if n in node.value]
-                    assert not hits, f"{rel}:{node.lineno} spells {hits}: {node.value!r}"
+        for line, text in string_constants(src / rel):
+            hits = [n for n in names if n in text]
+            assert not hits, f"{rel}:{line} spells {hits}: {text!r}"

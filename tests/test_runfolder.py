@@ -298,24 +298,29 @@ _NAMES = (
 )
 
 
+def string_constants(path: Path):
+    """(line, text) of every string constant of the Python file `path` but its docstrings."""
+    tree = ast.parse(path.read_text())
+    docstrings = {
+        id(node.body[0].value)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef)
+        and node.body
+        and isinstance(node.body[0], ast.Expr)
+        and isinstance(node.body[0].value, ast.Constant)
+    }
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str):
+            if id(node) not in docstrings:
+                yield node.lineno, node.value
+
+
 def test_no_reader_or_writer_spells_a_run_folder_file_name():
     """Outside rdip.experiment.runfolder(_write), the code uses its names (docstrings aside)."""
     import rdip
 
     src = Path(rdip.__file__).parent
     for rel in _CONSUMERS:
-        tree = ast.parse((src / rel).read_text())
-        docstrings = {
-            id(node.body[0].value)
-            for node in ast.walk(tree)
-            if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef)
-            and node.body
-            and isinstance(node.body[0], ast.Expr)
-            and isinstance(node.body[0].value, ast.Constant)
-        }
-        for node in ast.walk(tree):
-            if isinstance(node, ast.Constant) and isinstance(node.value, str):
-                if id(node) in docstrings:
-                    continue
-                hits = [n for n in _NAMES if n in node.value]
-                assert not hits, f"{rel}:{node.lineno} spells {hits}: {node.value!r}"
+        for line, text in string_constants(src / rel):
+            hits = [n for n in _NAMES if n in text]
+            assert not hits, f"{rel}:{line} spells {hits}: {text!r}"

@@ -221,11 +221,18 @@ def build_schedule(
 
     trs: list[Transition] = list(catalogue)
 
+    gains: dict[int, tuple] = {}
+
     def gains_of(tr):
-        if designs is not None and tr.number in designs:
-            d = designs[tr.number]
-            return d.t, d.K_d, d.Ad, d.Bd
-        return discrete_tracking(trajectories[tr.number], params, hold_of(tr.end).P_d, dt)[:4]
+        """(t, K, Ad, Bd) of `tr`: the given design's, else the paper's recursion (once)."""
+        if tr.number not in gains:
+            if designs is not None and tr.number in designs:
+                d = designs[tr.number]
+                gains[tr.number] = (d.t, d.K_d, d.Ad, d.Bd)
+            else:
+                traj = trajectories[tr.number]
+                gains[tr.number] = discrete_tracking(traj, params, hold_of(tr.end).P_d, dt)[:4]
+        return gains[tr.number]
 
     adapt = adaptive is not None and adaptive.n_dir > 0
     V_tour = S_c = None
