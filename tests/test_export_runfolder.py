@@ -21,14 +21,16 @@ from rdip.feedback.discretize import zoh
 _RESULT: dict = {}
 
 
-def two_transition_result(tmp_path_factory):
+def two_transition_result(tmp_path_factory, design: str = "robust"):
     """(RunResult, folder): a real run folder written by `runner.write_run`, with the result the
     runner held in memory: transitions 11 and 12 of the paper's catalogue (a closed tour, so
-    `run_tour` accepts it), one quick solve each (~10 s in all). Built once per test session and
-    shared through pytest's base temp folder."""
-    root = tmp_path_factory.getbasetemp() / "rdip_two_transition_run"
-    if "res" in _RESULT:
-        return _RESULT["res"], root
+    `run_tour` accepts it), one quick solve each (~10 s in all), flown with `design`: a named
+    design, or 'adaptive-carried' (the adaptive design with parameter_carry = true). Built once
+    per design and test session and shared through pytest's base temp folder."""
+    suffix = "" if design == "robust" else f"_{design}"
+    root = tmp_path_factory.getbasetemp() / f"rdip_two_transition_run{suffix}"
+    if design in _RESULT:
+        return _RESULT[design], root
     from rdip.experiment import tour as runner
     from rdip.feedforward.catalogue import Catalogue, load_catalogue
     from rdip.feedforward.pipeline import SolverSettings
@@ -44,13 +46,18 @@ def two_transition_result(tmp_path_factory):
     # tests compare fault steps against the Python controller within +-3 samples, measured
     # on this plant (with them, the two part by 4 samples at rest).
     rig = dataclasses.replace(get_profile("rig"), coulomb=(0.0, 0.0), encoder_offset=0.0)
-    # The robust design: the exports and the compiled loop carry it (not the adaptive default).
+    if design == "adaptive-carried":
+        d = load_design("adaptive")
+        d = dataclasses.replace(d, estimator=dataclasses.replace(d.estimator, parameter_carry=True))
+    else:
+        d = load_design(design)
+    # Flown in the Python loop: the reference the compiled loop's tests compare against.
     res = runner.run_tour(
-        Params(), tour, rig, 1, settings, None, 1, False, progress=lambda m: None,
-        design=load_design("robust"),
+        Params(), tour, rig, 1, settings, None, 1, False, progress=lambda m: None, loop="python",
+        design=d,
     )  # fmt: skip
     runner.write_run(root, res)
-    _RESULT["res"] = res
+    _RESULT[design] = res
     return res, root
 
 

@@ -20,7 +20,7 @@ import pytest
 
 from rdip.core.cbuild import compiler
 from rdip.core.hardware import ENCODER_RESOLUTION
-from rdip.experiment.fastloop import run_experiment_compiled
+from rdip.experiment.fastloop import choose_loop, run_experiment_compiled
 from rdip.experiment.loop import run_experiment
 from rdip.feedback.controller import TransitionController
 from rdip.rig.kinds import make_plant
@@ -75,12 +75,77 @@ def small(tmp_path_factory):
     return two_transition_result(tmp_path_factory)[0]
 
 
+@pytest.fixture(scope="module", params=["adaptive", "adaptive-carried"])
+def adaptive(request, tmp_path_factory):
+    """The two-transition run flown with adaptive tracking: the default design (c restarts
+    at each transition) and the same with parameter_carry = true (c carried on)."""
+    return request.param, two_transition_result(tmp_path_factory, request.param)[0]
+
+
 @pytest.mark.parametrize("blas", [True, False], ids=["numpy-blas", "kernel-order"])
 def test_the_compiled_loop_gives_the_python_log(small, blas):
     py, c = fly_both(small, blas=blas)
     np.testing.assert_array_equal(py.y, small.log.y)  # the reference is `rdip run`'s flight
     print(f"\nmax |compiled - Python| = {assert_same_log(py, c):.3g}")
     assert py.fault is None
+
+
+@pytest.mark.parametrize("delay_steps", [1, 0], ids=["delay-1", "delay-0"])
+@pytest.mark.parametrize("blas", [True, False], ids=["numpy-blas", "kernel-order"])
+def test_adaptive_tracking_compiled_gives_the_python_log(adaptive, blas, delay_steps):
+    """The parameter estimate c (update, law, prediction; restarted or carried) in the C step:
+    the same log as the Python loop, for both computation delays."""
+    design, res = adaptive
+    ads = [ph.adaptive for ph in res.schedule.phases if ph.kind == "transition"]
+    assert all(a is not None and a.n_dir == 12 for a in ads)
+    assert [a.carried for a in ads] == [False, design == "adaptive-carried"]
+    assert choose_loop("auto", "builtin", res.schedule) == "compiled"
+    profile = dataclasses.replace(res.profile, delay_steps=delay_steps)
+    py, c = fly_both(res, profile, blas=blas)
+    if delay_steps == res.profile.delay_steps:
+        np.testing.assert_array_equal(py.y, res.log.y)  # `rdip run`'s flight
+    print(f"\nadaptive: max |compiled - Python| = {assert_same_log(py, c):.3g}")
+    assert py.fault is None
+
+
+def test_adaptive_tracking_with_noise_and_a_safe_stop(tmp_path_factory):
+    """Encoder noise (the filter's innovations through L_c) and a fault mid-transition (c stops
+    being updated there): the same log and fault record."""
+    res = two_transition_result(tmp_path_factory, "adaptive")[0]
+    assert_same_log(*fly_both(res, dataclasses.replace(res.profile, noise_std=2e-4)))
+    py, c = fly_both(res, theta_margin=-0.8)
+    assert py.fault is not None and "could not be braked" in py.fault["reason"]
+    assert_same_log(py, c)
+
+
+def test_the_compiled_loop_refuses_tables_it_cannot_hold():
+    """One line each: more parameter directions than the C estimate holds, a carried estimate
+    of another size, a table not in numpy's layout."""
+    from types import SimpleNamespace as NS
+
+    from rdip.core.errors import RdipError
+    from rdip.experiment.fastloop import MAX_DIR, _adaptive, max_directions
+
+    def sch(*ads):
+        return NS(phases=[NS(adaptive=a, label=f"transition {i}") for i, a in enumerate(ads)])
+
+    def ad(nd, carried=False):
+        return NS(n_dir=nd, carried=carried)
+
+    assert max_directions(sch(None, ad(12), None, ad(12, True))) == 12
+    with pytest.raises(RdipError, match=f"holds 1 to {MAX_DIR}"):
+        max_directions(sch(ad(MAX_DIR + 1)))
+    with pytest.raises(RdipError, match="carries an estimate of 12 parameter directions into 6"):
+        max_directions(sch(ad(12), None, ad(6, True)))
+    with pytest.raises(RdipError, match="--loop compiled needs a schedule it holds"):
+        choose_loop("compiled", "builtin", sch(ad(MAX_DIR + 1)))
+    assert choose_loop("auto", "builtin", sch(ad(MAX_DIR + 1))) == "python"
+    n, nd = 4, 3
+    bad = NS(n_dir=nd, carried=False, G=np.zeros((n, nd, 7)).transpose(0, 2, 1),
+             K_c=np.zeros((n, nd)), L_c=np.zeros((n, nd, 3)))  # fmt: skip
+    ph = NS(adaptive=bad, K=np.zeros((n, 7)), label="transition 3")
+    with pytest.raises(RdipError, match=r"transition 3: adaptive table G .* not C-contiguous"):
+        _adaptive(ph, [])
 
 
 @pytest.mark.parametrize(
@@ -180,7 +245,7 @@ def tour(tmp_path_factory, solve_cache):
     return run_tour(
         inp.params, inp.catalogue, get_profile("rig"), args.seed, inp.settings, inp.cache,
         inp.workers, continuous_gains=False, progress=lambda m: None,
-        design=load_design("paper"),  # the compiled code flies any design without adaptation
+        design=load_design("paper"),  # a quicker design than the default (adaptive: above)
     )  # fmt: skip
 
 

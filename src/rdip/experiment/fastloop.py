@@ -7,18 +7,20 @@ The library (built once per plant variant, cached by rdip.core.cbuild) holds:
   plant       CasADi's generated C of `rdip.rig.simulated._step_function` (the one model
               definition; the same code the Python path calls through rdip.core.compiled)
   controller  rdip/export/c_src/rdip_controller.c built with RDIP_SIM (double, the Python
-              controller's order of operations) on the Schedule's own float64 tables
+              controller's order of operations) on the Schedule's own float64 tables, the
+              adaptive transitions' G, K_c, L_c (rdip.feedback.adaptive) included
   loop        c_loop/rdip_loop.c: encoders, controller, the loop's delay and drive cut-off,
               plant, logging
 The header it builds against (`rdip_tables.h`) is written here from the Python supervisor's
 constants, as exact doubles.
 
 Bit-identity needs the C to do the Python's floating-point operations in its order. The only
-ones not spelled out in the Python are numpy's `L @ innov`, `Ad @ full` (cblas_dgemv) and
-`K @ full` (cblas_ddot) of OpenBLAS, whose kernels (FMA, lane sums) depend on the CPU: the C
-calls numpy's own OpenBLAS through the same cblas entry points (`blas=True`, default), or, with
-`blas=False` or without that library, the order measured for OpenBLAS 0.3's Haswell/SkylakeX
-kernels (rdip_loop.c). The encoders' zero offsets and noise (noise_std > 0) are drawn in
+ones not spelled out in the Python are numpy's `L @ innov`, `Ad @ full`, and with adaptive
+tracking `L_c[j] @ innov`, `G[j] @ c` (cblas_dgemv) and `K @ full`, `K_c[j] @ c` (cblas_ddot)
+of OpenBLAS, whose kernels (FMA, lane sums) depend on the CPU: the C calls numpy's own
+OpenBLAS through the same cblas entry points (`blas=True`, default), or, with `blas=False` or
+without that library, the order measured for OpenBLAS 0.3's Haswell/SkylakeX kernels
+(rdip_loop.c: dgemv of any size; ddot below 16 terms, so up to 15 parameter directions). The encoders' zero offsets and noise (noise_std > 0) are drawn in
 Python beforehand, from the same Generator in the same order as the plant and `read_encoders`
 (offsets at construction, then noise per sample). The profile's other imperfections (Coulomb
 friction in the parameter vector, actuator gain, the loop's delay ring buffer, pushes) are done
@@ -64,7 +66,14 @@ class _Phase(ctypes.Structure):  # rdip_sim.h's rdip_phase_t
         *((n, _I) for n in ("kind", "transition", "ep", "start", "n", "rows")),
         ("u_max", _D),
         ("theta_max", _D),
-        *((n, _P) for n in ("x_ref", "u_ref", "K", "Ad", "Bd", "L")),
+        *((n, _P) for n in ("x_ref", "u_ref", "K", "Ad", "Bd", "L", "adaptive")),
+    ]
+
+
+class _Adaptive(ctypes.Structure):  # rdip_sim.h's rdip_adaptive_t
+    _fields_ = [
+        *((n, _I) for n in ("n_dir", "carried", "g_rows")),
+        *((n, _P) for n in ("g_row", "G", "K_c", "L_c")),
     ]
 
 
@@ -109,38 +118,52 @@ class _Loop(ctypes.Structure):  # rdip_loop.c's rdip_loop_t
 
 
 LOOPS = ("auto", "compiled", "python")
+MAX_DIR = 32  # parameter directions the compiled controller's estimate holds (the rig has 21)
 
 
 def choose_loop(loop: str, plant_kind: str, schedule=None) -> str:
     """'compiled' or 'python' for `loop` in LOOPS: 'auto' is compiled for the built-in plant
-    when a C compiler is there (and RDIP_NO_COMPILE is unset) and `schedule` has no adaptive
-    transitions (rdip.feedback.adaptive: the compiled loop does not carry them yet), else
-    python."""
+    when a C compiler is there (and RDIP_NO_COMPILE is unset) and `schedule` (any design,
+    adaptive tracking included) fits the compiled controller (`max_directions`), else python."""
     choose(dict.fromkeys(LOOPS), loop, "loop")
-    adaptive = schedule is not None and is_adaptive(schedule)
-    can = (
-        plant_kind == "builtin"
-        and compiler() is not None
-        and not os.environ.get("RDIP_NO_COMPILE")
-        and not adaptive
-    )
-    if loop == "compiled" and not can:
-        why = (
-            "a design without adaptive tracking (parameter_directions = 0)"
-            if adaptive
-            else "the built-in plant"
-            if plant_kind != "builtin"
-            else "a C compiler"
-        )
+    if plant_kind != "builtin":
+        why = "the built-in plant"
+    elif compiler() is None or os.environ.get("RDIP_NO_COMPILE"):
+        why = "a C compiler"
+    else:
+        why = None
+    if why is None and schedule is not None and loop != "python":
+        try:
+            max_directions(schedule)
+        except RdipError as e:
+            why = f"a schedule it holds ({e})"
+    if loop == "compiled" and why is not None:
         raise RdipError(f"--loop compiled needs {why}; use --loop python")
     if loop == "auto":
-        return "compiled" if can else "python"
+        return "compiled" if why is None else "python"
     return loop
 
 
-def is_adaptive(schedule) -> bool:
-    """Does any phase of `schedule` estimate parameter errors (rdip.feedback.adaptive)?"""
-    return any(ph.adaptive is not None for ph in schedule.phases)
+def max_directions(schedule, limit: int = MAX_DIR) -> int:
+    """The largest n_dir of `schedule`'s adaptive transitions (0: none), checked: 1 to `limit`
+    directions, and a carried estimate of as many directions as the transition before left.
+    Raises RdipError in one line."""
+    nd_max, last = 0, None
+    for ph in schedule.phases:
+        ad = ph.adaptive
+        if ad is None:
+            continue
+        nd = int(ad.n_dir)
+        if not 0 < nd <= limit:
+            raise RdipError(
+                f"{ph.label}: {nd} parameter directions; the compiled controller holds 1 to {limit}"
+            )
+        if ad.carried and last is not None and nd != last:
+            raise RdipError(
+                f"{ph.label}: carries an estimate of {last} parameter directions into {nd}"
+            )
+        nd_max, last = max(nd_max, nd), nd
+    return nd_max
 
 
 def tables_header() -> str:
@@ -153,7 +176,7 @@ def tables_header() -> str:
         **{f"RDIP_ENC_RES_{n.upper()}": repr(float(q)) for n, q in zip(names, ENCODER_RESOLUTION, strict=True)},
         "RDIP_THETA_MARGIN": "0.5", "RDIP_NEIGHBOURHOOD": "1.0",
         "RDIP_ENCODER_GATE": repr(float(S.ENCODER_GATE)), "RDIP_BRAKE_TAU": repr(S.BRAKE_TAU),
-        "RDIP_REST_RATE": repr(S.REST_RATE),
+        "RDIP_REST_RATE": repr(S.REST_RATE), "RDIP_MAX_DIR": MAX_DIR,
         **{f"RDIP_{n}": getattr(S, n) for n in ("GATE_SAMPLES", "GATE_WARMUP", "REST_SAMPLES", "RATE_WINDOW", "HISTORY", "FROZEN_SAMPLES", "DRIVE_WINDOW", "DRIVE_LATENCY", "NOISE_SAMPLES")},
         **{f"RDIP_{n}": repr(float(getattr(S, n))) for n in ("STOP_LATENCY", "FROZEN_RATE", "FROZEN_ANGLE", "FROZEN_DRIFT", "DRIVE_GATE", "RETRUST_RATE", "NOISE_MAX", "ENCODER_SIGMAS", "DRIVE_SIGMAS", "RATE_NOISE_GAIN")},
     }  # fmt: skip
@@ -208,7 +231,8 @@ def numpy_blas() -> tuple[int, int] | None:
 
 
 def _phase_tables(schedule: Schedule):
-    """(ctypes array of rdip_phase_t, the float64 arrays it points into: keep them alive)."""
+    """(ctypes array of rdip_phase_t, what it points into: keep them alive)."""
+    max_directions(schedule)
     keep = []
 
     def ptr(a):
@@ -222,8 +246,31 @@ def _phase_tables(schedule: Schedule):
             1 if ph.kind == "transition" else 0, ph.transition or 0, ph.equilibrium.index,
             ph.start, ph.n, ph.K.shape[0], ph.u_max, ph.theta_max,
             *(ptr(a) for a in (ph.x_ref, ph.u_ref, ph.K, ph.Ad, ph.Bd, ph.L)),
+            _adaptive(ph, keep),
         )  # fmt: skip
     return arr, keep
+
+
+def _adaptive(ph, keep: list) -> int | None:
+    """The address of phase `ph`'s rdip_adaptive_t (None: not adaptive), its arrays in `keep`.
+    The C multiplies the Python's own arrays: numpy's products on a C-contiguous row (G[j],
+    K_c[j], L_c[j]) are the cblas calls the C makes; another layout would change their order."""
+    ad = ph.adaptive
+    if ad is None:
+        return None
+    n, nd = ph.K.shape[0], int(ad.n_dir)
+    for name, shape in (("G", (n, NX, nd)), ("K_c", (n, nd)), ("L_c", (n, nd, 3))):
+        a = getattr(ad, name)
+        if a.shape != shape or a.dtype != np.float64 or not a.flags.c_contiguous:
+            raise RdipError(
+                f"{ph.label}: adaptive table {name} is {a.dtype} {a.shape}, "
+                f"{'' if a.flags.c_contiguous else 'not '}C-contiguous; the compiled loop "
+                f"needs float64 {shape}, C-contiguous"
+            )
+        keep.append(a)
+    st = _Adaptive(nd, int(bool(ad.carried)), NX, None, ad.G.ctypes.data, ad.K_c.ctypes.data, ad.L_c.ctypes.data)  # fmt: skip
+    keep.append(st)
+    return ctypes.addressof(st)
 
 
 def _loop(schedule: Schedule, ctl: TransitionController, blas: bool):
@@ -255,11 +302,6 @@ def run_experiment_compiled(
     the settings (delay, margins, gates; default `TransitionController(schedule,
     delay_steps=profile.delay_steps)`) and is not stepped. `blas`: the matrix products
     through numpy's OpenBLAS (module doc)."""
-    if is_adaptive(schedule):
-        raise RdipError(
-            "the compiled loop does not carry adaptive tracking (parameter_directions > 0) "
-            "yet; fly this schedule in the Python loop (--loop python)"
-        )
     ctl = controller or TransitionController(schedule, delay_steps=profile.delay_steps)
     rng = np.random.default_rng(rng) if not isinstance(rng, np.random.Generator) else rng
     n = schedule.n_steps

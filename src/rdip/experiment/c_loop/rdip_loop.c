@@ -73,24 +73,55 @@ int rdip_phase_at(int32_t k, int32_t *j) /* Schedule.at: clamped, the last phase
 
 /* numpy calls cblas_dgemv(ColMajor, Trans, cols, rows, 1, A, cols, x, 1, 0, y, 1) for a
  * C-contiguous A @ x, and cblas_ddot for a @ b. Without the library: what OpenBLAS 0.3's
- * Haswell / SkylakeX kernels compute (measured): ddot's tail loop s = fma(a_i, b_i, s);
- * dgemv_t on 3 columns fma(a2, x2, fma(a0, x0, a1 x1)), on 7 a 4-lane block summed
- * (p0 + p2) + (p1 + p3) plus that 3-column tail. */
+ * Haswell / SkylakeX dgemv_t computes (measured against numpy for cols 1 .. 24): the columns
+ * in blocks of 4, then a tail of cols % 4; rows in groups of 4 (4 lanes, fma), then a pair
+ * (2 lanes, multiply and add), then a single row (4 lanes, multiply and add); the 4 lanes
+ * summed (p0 + p2) + (p1 + p3). The tail: fma(a0, x0, y) (1 column), y + fma(a0, x0, a1 x1)
+ * (2), y + fma(a2, x2, fma(a0, x0, a1 x1)) (3). ddot: s = fma(a_i, b_i, s) for n < 16. */
+static double gemv_row(const double *a, const double *x, int cols, int group)
+{
+    int b, l, m3 = cols % 4, m1 = cols - m3;
+    double y = 0.0, p[4] = {0.0, 0.0, 0.0, 0.0};
+    const double *at = a + m1, *xt = x + m1;
+    for (b = 0; b < m1; b += 4) {
+        if (group == 4) { /* dgemv_kernel_4x4: one ymm per row, vfmadd231pd */
+            for (l = 0; l < 4; ++l) {
+                p[l] = fma(a[b + l], x[b + l], p[l]);
+            }
+        } else if (group == 2) { /* dgemv_kernel_4x2: 2 lanes, mulpd + addpd */
+            p[0] = p[0] + a[b] * x[b];
+            p[1] = p[1] + a[b + 1] * x[b + 1];
+            p[0] = p[0] + a[b + 2] * x[b + 2];
+            p[1] = p[1] + a[b + 3] * x[b + 3];
+        } else { /* dgemv_kernel_4x1: 4 lanes, multiply and add */
+            for (l = 0; l < 4; ++l) {
+                p[l] = p[l] + a[b + l] * x[b + l];
+            }
+        }
+    }
+    if (m1) {
+        y = 0.0 + (group == 2 ? p[0] + p[1] : (p[0] + p[2]) + (p[1] + p[3]));
+    }
+    if (m3 == 1) {
+        y = fma(at[0], xt[0], y);
+    } else if (m3 == 2) {
+        y = y + fma(at[0], xt[0], at[1] * xt[1]);
+    } else if (m3 == 3) {
+        y = y + fma(at[2], xt[2], fma(at[0], xt[0], at[1] * xt[1]));
+    }
+    return y;
+}
+
 void rdip_sim_gemv(int rows, int cols, const double *A, const double *x, double *y)
 {
-    int i;
+    int i, n4 = rows - rows % 4;
     if (cur->dgemv) {
         cur->dgemv(102, 112, cols, rows, 1.0, A, cols, x, 1, 0.0, y, 1);
         return;
     }
     for (i = 0; i < rows; ++i) {
-        const double *a = A + (ptrdiff_t)i * cols;
-        if (cols == 3) {
-            y[i] = 0.0 + fma(a[2], x[2], fma(a[0], x[0], a[1] * x[1]));
-        } else { /* cols == 7 */
-            double b = (a[0] * x[0] + a[2] * x[2]) + (a[1] * x[1] + a[3] * x[3]);
-            y[i] = (0.0 + b) + fma(a[6], x[6], fma(a[4], x[4], a[5] * x[5]));
-        }
+        int group = i < n4 ? 4 : ((rows & 2) && i < n4 + 2 ? 2 : 1);
+        y[i] = gemv_row(A + (ptrdiff_t)i * cols, x, cols, group);
     }
 }
 

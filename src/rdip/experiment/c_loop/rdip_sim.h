@@ -7,6 +7,15 @@
 
 #include <stdint.h>
 
+/* A transition's adaptive tables (rdip.feedback.adaptive.AdaptiveTables), n = the phase's
+ * rows: G (n, g_rows, n_dir) row-major, here always all RDIP_NX rows (g_row unused), K_c
+ * (n, n_dir), L_c (n, n_dir, 3); carried: c comes from the transition before. */
+typedef struct {
+    int32_t n_dir, carried, g_rows;
+    const int32_t *g_row;
+    const double *G, *K_c, *L_c;
+} rdip_adaptive_t;
+
 typedef struct {
     int32_t kind;       /* RDIP_HOLD or RDIP_TRANSITION */
     int32_t transition; /* catalogue number; 0 for a hold */
@@ -20,6 +29,7 @@ typedef struct {
     const double (*Ad)[RDIP_NX][RDIP_NX];
     const double (*Bd)[RDIP_NX];
     const double (*L)[RDIP_NE][3];
+    const rdip_adaptive_t *adaptive; /* NULL: not adaptive (every hold) */
 } rdip_phase_t;
 
 const rdip_phase_t *rdip_phase_table(int i);

@@ -290,6 +290,10 @@ void rdip_ctrl_init(rdip_ctrl_t *c)
         c->over[i] = c->first_over[i] = c->n_noise[i] = 0;
     }
     c->drive_gate2 = 0.0f;
+    for (i = 0; i < RDIP_MAX_DIR; ++i) {
+        c->c_dir[i] = 0.0f;
+    }
+    c->c_set = 0;
     c->cur = -1;
     c->reckoning = c->rest = 0;
     c->retrust_from = -1;
@@ -535,6 +539,71 @@ static void learn_noise(rdip_ctrl_t *c, const rdip_real innov[3])
     }
 }
 
+/* ---- adaptive tracking (rdip.feedback.adaptive; the Python's _track) --------------------
+ * Per transition step r: c += L_c[r] innov (the filter's rows on c), the law adds
+ * -K_c[r] . c and the prediction G[r] c; tables of rdip_adaptive_t (rdip_tables.h). */
+
+static void adaptive_update(rdip_ctrl_t *c, const rdip_adaptive_t *ad, int32_t r,
+                            const rdip_real innov[3])
+{
+    int32_t i, nd = ad->n_dir;
+    const rdip_real *Lc = ad->L_c + (ptrdiff_t)r * nd * 3;
+#ifdef RDIP_SIM
+    rdip_real t[RDIP_MAX_DIR];
+    rdip_sim_gemv(nd, 3, Lc, innov, t); /* numpy's L_c[j] @ innov, then c + that */
+    for (i = 0; i < nd; ++i) {
+        c->c_dir[i] = c->c_dir[i] + t[i];
+    }
+#else
+    for (i = 0; i < nd; ++i) {
+        const rdip_real *l = Lc + 3 * i;
+        c->c_dir[i] += l[0] * innov[0] + l[1] * innov[1] + l[2] * innov[2];
+    }
+#endif
+}
+
+/* K_c[r] . c [rad/s^2]: what the law subtracts for the parameter errors. */
+static rdip_real adaptive_law(const rdip_ctrl_t *c, const rdip_adaptive_t *ad, int32_t r)
+{
+    const rdip_real *Kc = ad->K_c + (ptrdiff_t)r * ad->n_dir;
+#ifdef RDIP_SIM
+    return rdip_sim_dot(ad->n_dir, Kc, c->c_dir); /* numpy's K_c[j] @ c */
+#else
+    int32_t i;
+    rdip_real s = 0.0f;
+    for (i = 0; i < ad->n_dir; ++i) {
+        s += Kc[i] * c->c_dir[i];
+    }
+    return s;
+#endif
+}
+
+/* nxt += G[r] c: the parameter errors' share of the next step's error. G stores g_rows rows
+ * per step (the state rows g_row[]; the others are zero at every step). */
+static void adaptive_predict(const rdip_ctrl_t *c, const rdip_adaptive_t *ad, int32_t r,
+                             rdip_real nxt[RDIP_NX])
+{
+    int32_t i, nd = ad->n_dir;
+    const rdip_real *G = ad->G + (ptrdiff_t)r * ad->g_rows * nd;
+#ifdef RDIP_SIM
+    rdip_real g[RDIP_NX];
+    rdip_sim_gemv(RDIP_NX, nd, G, c->c_dir, g); /* numpy's G[j] @ c (all 7 rows) */
+    for (i = 0; i < RDIP_NX; ++i) {
+        nxt[i] = nxt[i] + g[i];
+    }
+#else
+    int32_t m;
+    for (i = 0; i < ad->g_rows; ++i) {
+        const rdip_real *Gi = G + (ptrdiff_t)i * nd;
+        rdip_real s = 0.0f;
+        for (m = 0; m < nd; ++m) {
+            s += Gi[m] * c->c_dir[m];
+        }
+        nxt[ad->g_row[i]] += s;
+    }
+#endif
+}
+
 static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
 {
     int32_t j, jn, p = rdip_phase_at(k, &j), pn, r, rn, i, m;
@@ -544,6 +613,7 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
     int32_t bad_since;
     int frozen;
     rdip_fault_t f = c->fault;
+    const rdip_adaptive_t *ad = ph->adaptive; /* NULL: no parameter estimate in this phase */
     r = row_of(ph, j);
     x_ref = ph->x_ref[r];
     u_ref = ph->u_ref[r];
@@ -552,6 +622,14 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
         c->phase = p;
         c->dx7 = 0.0f;
         c->mode = ph->kind == RDIP_HOLD ? RDIP_MODE_HOLD : RDIP_MODE_TRANSITION;
+        /* The estimate c starts from its prior (zero) in each adaptive transition, or from
+         * where the one before left it (carried); holds leave it alone. */
+        if (ad && (!ad->carried || !c->c_set)) {
+            for (i = 0; i < ad->n_dir; ++i) {
+                c->c_dir[i] = 0.0f;
+            }
+            c->c_set = 1;
+        }
     }
     K = ph->K[r];
     Bd = ph->Bd[r];
@@ -583,8 +661,11 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
     if (c->encoder_checks) {
         learn_noise(c, innov);
     }
+    if (ad) {
+        adaptive_update(c, ad, r, innov);
+    }
     if (c->delay_steps == 0) {
-        rdip_real kx = 0.0f;
+        rdip_real kx = 0.0f, u_fb;
 #ifdef RDIP_SIM
         kx = rdip_sim_dot(RDIP_NX, K, full);
 #else
@@ -592,7 +673,11 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
             kx += K[i] * full[i];
         }
 #endif
-        u = clipf(u_ref - kx, ph->u_max);
+        u_fb = u_ref - kx;
+        if (ad) {
+            u_fb = u_fb - adaptive_law(c, ad, r);
+        }
+        u = clipf(u_fb, ph->u_max);
         du = u - u_ref;
     } else {
         du = c->u_next - u_ref; /* what is applied over [k, k+1) */
@@ -613,8 +698,11 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
         nxt[i] = s + Bd[i] * du;
     }
 #endif
+    if (ad) {
+        adaptive_predict(c, ad, r, nxt); /* the parameter errors' share of the next error */
+    }
     if (c->delay_steps != 0) {
-        rdip_real kx = 0.0f;
+        rdip_real kx = 0.0f, u_fb;
         pn = rdip_phase_at(k + 1, &jn);
         phn = rdip_phase_table(pn);
         if (pn != p) {
@@ -630,7 +718,11 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
             kx += Kn[i] * nxt[i];
         }
 #endif
-        u = clipf(un_ref - kx, phn->u_max);
+        u_fb = un_ref - kx;
+        if (ad && pn == p) { /* the next step's gain on c; a new phase has none (or restarts) */
+            u_fb = u_fb - adaptive_law(c, ad, rn);
+        }
+        u = clipf(u_fb, phn->u_max);
         c->u_next = u;
     }
     for (i = 0; i < RDIP_NE; ++i) {

@@ -13,6 +13,11 @@
  *             phase (its u_ref, K, u_max; a phase change there restarts the integral)
  *   law       u = u_ref - K (x_hat - x_ref), alpha/beta errors wrapped into [-pi, pi),
  *             saturated at the phase's u_max
+ *   adaptive  in a transition with adaptive tables (rdip_phase_t.adaptive, not NULL) the
+ *             filter also estimates c, the rig's parameter errors along n_dir directions:
+ *             after the update c += L_c innov, the law subtracts K_c . c and the prediction
+ *             adds G c (rdip_tables.h has the tables; c restarts at zero in each transition
+ *             unless `carried`, holds leave it alone)
  *   safety    the supervisor faults when (1) |theta| > theta_max + RDIP_THETA_MARGIN, or the
  *             arm braked from now would stop beyond it (brake look-ahead); (2) a pendulum is
  *             more than RDIP_NEIGHBOURHOOD rad (wrapped) from its reference; (3) an encoder
@@ -33,7 +38,8 @@
  *             running: mode RDIP_MODE_STOPPED, u = 0, drive_enabled = 0 (disable the drive).
  *
  * No allocation, no libm, no globals besides the read-only tables: the state is the caller's
- * rdip_ctrl_t (2,964 bytes on x86-64; static storage on a microcontroller, not the stack).
+ * rdip_ctrl_t (2,964 bytes on x86-64 plus 4 x RDIP_MAX_DIR for the parameter estimate; static
+ * storage on a microcontroller, not the stack).
  * Call rdip_ctrl_step once per step, k = 0, 1, 2, ... without gaps (the supervisor's arm rate
  * is built from consecutive samples).
  */
@@ -135,6 +141,8 @@ typedef struct {
     rdip_real drive_gate2; /* ... and the drive gate^2 [(rad/s)^2] */
     int32_t n_noise[3];    /* samples in ms (up to RDIP_NOISE_SAMPLES) */
     int32_t cur, over[3], first_over[3], reckoning, retrust_from, rest;
+    rdip_real c_dir[RDIP_MAX_DIR]; /* the parameter errors' estimate c (adaptive tracking) */
+    int32_t c_set;                 /* 0 until the first adaptive transition set c */
     rdip_arm_t arm;
 } rdip_ctrl_t;
 
