@@ -20,7 +20,9 @@ solve takes about a minute on 2 cores (shared with tests/test_headline_run.py th
 from __future__ import annotations
 
 import collections
+import ctypes
 import dataclasses
+import re
 import shutil
 import subprocess
 
@@ -31,7 +33,7 @@ from rdip.core.cbuild import STRICT_C99, compiler
 from rdip.core.hardware import ENCODER_RESOLUTION
 from rdip.experiment.loop import MODES, run_experiment, transition_metrics
 from rdip.export import export_run
-from rdip.export.c_controller import CController
+from rdip.export.c_controller import CController, header_define
 from rdip.feedback.controller import TransitionController
 from rdip.rig import faults as F
 from rdip.rig.kinds import make_plant
@@ -39,6 +41,15 @@ from rdip.rig.plant import perturbed_params
 from test_export_runfolder import two_transition_result
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc or $CC)")
+
+
+class _Adaptive(ctypes.Structure):  # rdip_tables.h's rdip_adaptive_t
+    _fields_ = [
+        *((n, ctypes.c_int32) for n in ("n_dir", "carried", "g_rows")),
+        ("g_row", ctypes.POINTER(ctypes.c_int32)),
+        *((n, ctypes.c_void_p) for n in ("G", "K_c", "L_c")),
+    ]
+
 
 # Replay bounds: float32 tables and arithmetic against float64. The angles are carried to
 # float's 2^-24 relative resolution (up to 4.8e-7 rad near 2 pi); the filter turns that into
@@ -73,6 +84,16 @@ def small(tmp_path_factory) -> Flight:
     return Flight(res, out)
 
 
+@pytest.fixture(scope="module", params=["adaptive", "adaptive-carried"])
+def adaptive(request, tmp_path_factory) -> Flight:
+    """The two-transition run flown with adaptive tracking (the default design; the same with
+    parameter_carry = true), exported."""
+    res, run_dir = two_transition_result(tmp_path_factory, request.param)
+    out = tmp_path_factory.mktemp(f"c-{request.param}") / "c"
+    export_run(run_dir, "c", out)
+    return Flight(res, out)
+
+
 @pytest.fixture(scope="module")
 def tour(tmp_path_factory, solve_cache) -> Flight:
     """The headline flight (`rdip run`: rig profile, seed 1, default solver settings)."""
@@ -90,7 +111,7 @@ def tour(tmp_path_factory, solve_cache) -> Flight:
     res = run_tour(
         inp.params, inp.catalogue, get_profile("rig"), args.seed, inp.settings, inp.cache,
         inp.workers, continuous_gains=False, progress=lambda m: None,
-        design=load_design("paper"),  # the compiled code flies any design without adaptation
+        design=load_design("paper"),  # a quicker design than the default (adaptive: above)
     )  # fmt: skip
     write_run(root / "run", res)
     export_run(root / "run", "c", root / "c")
@@ -143,14 +164,26 @@ def check_replay(flight: Flight) -> None:
 
 
 class RoundedCommand(TransitionController):
-    """The Python controller with its command rounded to float32: the yardstick of how far a
-    float-level difference moves a closed-loop flight."""
+    """The Python controller with its command rounded to float32 (`ulps` float32 steps up from
+    there): the yardstick of how far a float-level difference moves a closed-loop flight."""
+
+    ulps = 0
 
     def step(self, k, y):
-        return float(np.float32(super().step(k, y)))
+        u = np.float32(super().step(k, y))
+        for _ in range(self.ulps):
+            u = np.nextafter(u, np.float32(np.inf))
+        return float(u)
 
 
-def check_closed_loop(flight: Flight) -> None:
+class RoundedUp(RoundedCommand):
+    ulps = 1
+
+
+def check_closed_loop(flight: Flight, yardsticks=(RoundedCommand,)) -> None:
+    """`yardsticks`: the float-level perturbations of the Python controller whose largest
+    deviation per state is the yardstick (one sample of it is a noisy measure: after the
+    first encoder count apart the flights differ by the quantisation's noise)."""
     res = flight.res
     log = fly(res, CController(flight.folder))
     metrics = transition_metrics(log, res.schedule)
@@ -159,8 +192,10 @@ def check_closed_loop(flight: Flight) -> None:
     # The six physical states: the plant's seventh, the integral of theta over the whole
     # tour, sums every small difference and is no measure of how alike the flights are.
     dev = np.abs(log.x_true - res.log.x_true)[:, :6].max(axis=0)
-    ref = fly(res, RoundedCommand(res.schedule, delay_steps=res.profile.delay_steps))
-    yardstick = np.abs(ref.x_true - res.log.x_true)[:, :6].max(axis=0)
+    yardstick = np.zeros(6)
+    for kind in yardsticks:
+        ref = fly(res, kind(res.schedule, delay_steps=res.profile.delay_steps))
+        yardstick = np.maximum(yardstick, np.abs(ref.x_true - res.log.x_true)[:, :6].max(axis=0))
     differ = np.flatnonzero(np.any(log.y != res.log.y, axis=1))
     print(
         f"\nclosed loop: {sum(m['success'] for m in metrics)}/{len(metrics)} succeeded; first "
@@ -177,6 +212,73 @@ def test_replay_of_the_python_flight_agrees_to_float_precision(small):
 
 def test_the_c_controller_flies_the_tour_like_the_python_one(small):
     check_closed_loop(small)
+
+
+def test_the_export_carries_the_adaptive_tables(adaptive):
+    """Every transition's G (the non-zero rows), K_c, L_c and carried flag, in float; the
+    holds none; the lead of the drive's lag in the controller's u_ref."""
+    sch, folder = adaptive.res.schedule, adaptive.folder
+    assert header_define(folder, "RDIP_ADAPTIVE") == "1"
+    assert header_define(folder, "RDIP_MAX_DIR") == "12"
+    ctl = CController(folder)
+    f32 = ctypes.POINTER(ctypes.c_float)
+    for i, ph in enumerate(sch.phases):
+        p = ctl._phases[i]
+        if ph.adaptive is None:
+            assert ph.kind == "hold" and not p.adaptive
+            continue
+        ad, n, nd = ph.adaptive, ph.n, ph.adaptive.n_dir
+        c = ctypes.cast(p.adaptive, ctypes.POINTER(_Adaptive)).contents
+        assert (c.n_dir, c.carried) == (nd, int(ad.carried))
+        rows = [c.g_row[r] for r in range(c.g_rows)]
+        assert rows == [4, 5]  # the pendulums' accelerations: the others are zero
+        np.testing.assert_array_equal(np.delete(ad.G, rows, axis=1), 0.0)
+        for got, want in ((c.G, ad.G[:, rows]), (c.K_c, ad.K_c), (c.L_c, ad.L_c)):
+            a = np.ctypeslib.as_array(ctypes.cast(got, f32), shape=want.shape)
+            np.testing.assert_array_equal(a, want.astype(np.float32))
+        u = np.ctypeslib.as_array(ctypes.cast(p.u_ref, f32), shape=(n,))
+        np.testing.assert_array_equal(u, ph.u_ref[:n].astype(np.float32))  # with the lead
+
+
+def test_replay_of_an_adaptive_flight_agrees_to_float_precision(adaptive):
+    check_replay(adaptive)
+
+
+def test_the_c_controller_flies_an_adaptive_tour_like_the_python_one(adaptive):
+    # Two samples of the yardstick: the adaptive filter's flights part by a quantisation step
+    # earlier, and one sample of how far they then drift is a noisy measure.
+    check_closed_loop(adaptive, (RoundedCommand, RoundedUp))
+
+
+def test_the_adaptive_export_is_strict_c99(adaptive, tmp_path):
+    cc = compiler()
+    flags = [f for f in STRICT_C99 if f != "-O2"]
+    for src in ("rdip_tables.c", "rdip_controller.c"):
+        subprocess.run([cc, *flags, "-c", str(adaptive.folder / src), "-o", str(tmp_path / "x.o")], check=True, capture_output=True)  # fmt: skip
+    subprocess.run([cc, *flags, "-DRDIP_NO_ESTIMATOR", "-c", str(adaptive.folder / "rdip_tables.c"), "-o", str(tmp_path / "y.o")], check=True, capture_output=True)  # fmt: skip
+
+
+def test_the_rebuilt_adaptive_tables_are_checked_against_the_design(tmp_path_factory):
+    """A design whose adaptive tracking is not the rebuilt schedule's is refused in one line."""
+    from rdip.design.design import design_of_summary
+    from rdip.experiment.runfolder import RunFolderError
+    from rdip.experiment.runfolder_record import open_run
+    from rdip.export.estimator import _check_adaptive, load_estimator
+    from rdip.export.tables import load_run_folder
+
+    _, run_dir = two_transition_result(tmp_path_factory, "adaptive")
+    est = load_estimator(load_run_folder(run_dir))
+    assert est.n_dir == 12 and est.g_rows == (4, 5)
+    design = design_of_summary(open_run(run_dir).summary, "summary.json")
+    e = design.estimator
+    for change, words in (
+        ({"parameter_directions": 6}, "transition 11: adaptive tables rebuilt with 12 directions, design 'adaptive' estimates 6"),
+        ({"parameter_carry": True}, "transition 12: the estimate is not carried, design 'adaptive' has parameter_carry = true"),
+        ({"parameter_directions": 0}, "transition 11 has adaptive tables design 'adaptive' has not"),
+    ):  # fmt: skip
+        bad = dataclasses.replace(design, estimator=dataclasses.replace(e, **change))
+        with pytest.raises(RunFolderError, match=re.escape(words)):
+            _check_adaptive(est.schedule, bad, "summary.json")
 
 
 @pytest.mark.slow

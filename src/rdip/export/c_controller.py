@@ -56,7 +56,7 @@ class _Phase(ctypes.Structure):
         *((n, _I) for n in ("kind", "transition", "ep", "start", "n", "rows")),
         ("u_max", _F),
         ("theta_max", _F),
-        *((n, ctypes.c_void_p) for n in ("x_ref", "u_ref", "K", "Ad", "Bd", "L")),
+        *((n, ctypes.c_void_p) for n in ("x_ref", "u_ref", "K", "Ad", "Bd", "L", "adaptive")),
     ]
 
 

@@ -1,6 +1,7 @@
 """The controller's part of the C export: in `rdip_tables.h` the phase table type, the
 controller's settings and the supervisor's constants; in `rdip_tables.c` the estimator tables
-(Ad, Bd, L per transition step and per hold), the phase table and its lookups. Tables from
+(Ad, Bd, L per transition step and per hold; an adaptive transition's G rows, K_c, L_c), the
+phase table and its lookups. Tables from
 `rdip.export.estimator` (the Python controller's schedule, rebuilt from the run folder).
 """
 
@@ -23,18 +24,26 @@ EST_FLOATS = 49 + 7 + 6 * 3  # Ad, Bd, L per step
 VARYING_AD_BD = 4 * 6 + 4
 
 
+def adaptive_floats(nd: int, g_rows: int) -> int:
+    """Floats per transition step of the adaptive tables: G's stored rows, K_c, L_c."""
+    return g_rows * nd + nd + nd * 3
+
+
 def sizes(tables: RunTables, est: EstimatorTables) -> dict[str, int]:
     """Read-only data [bytes] by part (what the header states)."""
     n = est.transition_steps
     n_eq = len(tables.holds)
-    phase_struct = 8 * 4 + 6 * 8  # 8 ints/floats + 6 pointers (64-bit host; 24 on a 32-bit MCU)
+    phase_struct = 8 * 4 + 7 * 8  # 8 ints/floats + 7 pointers (64-bit host; 28 on a 32-bit MCU)
+    g = len(est.g_rows)
+    ad = [p for p in est.schedule.phases if p.adaptive is not None]
     return {
         "steps": n,
         "law": n * LAW_FLOATS * FLOAT,
         "estimator": n * EST_FLOATS * FLOAT,
         "estimator_varying": n * (VARYING_AD_BD + NE * 3) * FLOAT,
+        "adaptive": sum(p.n * adaptive_floats(p.adaptive.n_dir, g) for p in ad) * FLOAT,
         "holds": n_eq * (2 * 7 + EST_FLOATS) * FLOAT,
-        "phases": len(est.schedule.phases) * (phase_struct + 7 * FLOAT),
+        "phases": len(est.schedule.phases) * (phase_struct + 7 * FLOAT) + len(ad) * (3 * 4 + 4 * 8),
     }
 
 
@@ -78,6 +87,13 @@ def _rows(a: np.ndarray) -> str:
 def header_part(tables: RunTables, est: EstimatorTables) -> str:
     sz = sizes(tables, est)
     mb = 1e6
+    nd, g = est.n_dir, len(est.g_rows)
+    ad_line = (
+        f"\n *   adaptive G, K_c, L_c     {adaptive_floats(nd, g)} floats/step: "
+        f"{sz['adaptive']} bytes ({sz['adaptive'] / mb:.2f} MB)"
+        if nd
+        else ""
+    )
     return f"""
 /* ---- The controller's tables (rdip_controller.h runs them; docs/deployment.md) -----------
  * Every phase of the tour as rdip.feedback.schedule builds it for the Python controller
@@ -85,18 +101,24 @@ def header_part(tables: RunTables, est: EstimatorTables) -> str:
  * against the run's): hold, transition, hold, ... Phase i covers tour steps [start, start + n);
  * its tables have `rows` rows (n for a transition, 1 for a hold: the same every step), and
  * local step j uses row min(j, rows - 1):
- *   x_ref, u_ref, K     the law (a transition's rows are rdip_lookup's)
+ *   x_ref, u_ref, K     the law (a transition's rows are rdip_lookup's; with the design's
+ *                       drive_lag its u_ref is the controller's u* + drive_lag d(u*)/dt, the
+ *                       tables rdip_tKK_uc, and rdip_lookup keeps the run's u*)
  *   Ad (7 x 7), Bd (7)  the ZOH model of the step on the error dx = x - x_ref:
  *                       dx+ = Ad dx + Bd (u - u_ref)
  *   L (6 x 3)           the Kalman update of the 6 estimated states (angles, rates) by the
  *                       innovation of the three angles: dx += L (y - x_ref - dx)[0..2]
+ *   adaptive            a transition's parameter-error tables (rdip_adaptive_t; NULL: none,
+ *                       every hold; docs/deployment.md): the filter also estimates c (n_dir),
+ *                       the rig's parameter errors along n_dir directions [relative, 1 = 100 %]
+{_ADAPTIVE_DOC}
  * Read-only data (4-byte floats) for {sz["steps"]} transition steps:
  *   law x_ref, u_ref, K      {LAW_FLOATS} floats/step: {sz["law"]} bytes ({sz["law"] / mb:.2f} MB)
- *   estimator Ad, Bd, L      {EST_FLOATS} floats/step: {sz["estimator"]} bytes ({sz["estimator"] / mb:.2f} MB)
+ *   estimator Ad, Bd, L      {EST_FLOATS} floats/step: {sz["estimator"]} bytes ({sz["estimator"] / mb:.2f} MB){ad_line}
  *   holds, phases            {sz["holds"] + sz["phases"]} bytes
- * Little flash: -DRDIP_NO_ESTIMATOR drops the estimator tables (holds' and transitions'; the
- * phase table's Ad, Bd, L are then NULL and rdip_controller.c refuses to compile: bring an
- * estimator of your own to rdip_control). Of Ad and Bd only rows 1, 2, 4, 5 (columns 0-5 of Ad)
+ * Little flash: -DRDIP_NO_ESTIMATOR drops the estimator tables (holds' and transitions', the
+ * adaptive ones too; the phase table's Ad, Bd, L, adaptive are then NULL and
+ * rdip_controller.c refuses to compile: bring an estimator of your own to rdip_control). Of Ad and Bd only rows 1, 2, 4, 5 (columns 0-5 of Ad)
  * vary: rows 0, 3, 6 (theta, theta_dot, the integral: theta_ddot = u) and column 6 of Ad are
  * the same at every step; a port that rebuilds them would store {VARYING_AD_BD + NE * 3} floats per step
  * ({sz["estimator_varying"]} bytes) instead of {EST_FLOATS}. The controller here reads the full tables.
@@ -104,6 +126,17 @@ def header_part(tables: RunTables, est: EstimatorTables) -> str:
 #include <stdint.h>
 
 {_defines(tables, est)}
+
+/* A transition's adaptive tables, rows n = the phase's n (row-major, flat): */
+typedef struct {{
+    int32_t n_dir;        /* parameter directions estimated (<= RDIP_MAX_DIR) */
+    int32_t carried;      /* 1: c starts where the transition before left it; 0: at zero */
+    int32_t g_rows;       /* rows of G stored per step ... */
+    const int32_t *g_row; /* ... the states they are (the other rows of G are zero) */
+    const float *G;       /* (n, g_rows, n_dir) [state units per unit c] */
+    const float *K_c;     /* (n, n_dir) [rad/s^2 per unit c] */
+    const float *L_c;     /* (n, n_dir, 3) [per rad of innovation] */
+}} rdip_adaptive_t;
 
 typedef struct {{
     int32_t kind;       /* RDIP_HOLD or RDIP_TRANSITION */
@@ -118,6 +151,7 @@ typedef struct {{
     const float (*Ad)[RDIP_NX][RDIP_NX];
     const float (*Bd)[RDIP_NX];
     const float (*L)[RDIP_NE][3];
+    const rdip_adaptive_t *adaptive; /* NULL: no parameter estimate (every hold) */
 }} rdip_phase_t;
 
 /* Phase i (0 .. RDIP_N_PHASES-1) of the tour, or NULL. */
@@ -140,6 +174,8 @@ def _defines(tables: RunTables, est: EstimatorTables) -> str:
         ("RDIP_N_TOUR_STEPS", est.schedule.n_steps, "the tour: steps 0 .. RDIP_N_TOUR_STEPS-1"),
         ("RDIP_HOLD", 0, "rdip_phase_t.kind"),
         ("RDIP_TRANSITION", 1, ""),
+        ("RDIP_ADAPTIVE", int(est.n_dir > 0), "adaptive tracking: transitions estimate c"),
+        ("RDIP_MAX_DIR", max(est.n_dir, 1), "the most directions a transition estimates"),
         "The controller's settings as `rdip run` flew it (TransitionController, profile delay).",
         ("RDIP_DELAY_STEPS", s.delay_steps, "the computation delay [samples]"),
         ("RDIP_QUANTISED", int(est.quantised), "the Kalman gains assume quantised encoders ..."),
@@ -192,16 +228,30 @@ def _defines(tables: RunTables, est: EstimatorTables) -> str:
 
 def source_part(tables: RunTables, est: EstimatorTables) -> str:
     parts = ["#ifndef RDIP_NO_ESTIMATOR"]
+    led = []  # the controller's u_ref where it is not the run's u*: the law's, kept always
+    rows_g = list(est.g_rows)
+    if est.n_dir and rows_g:
+        parts.append(
+            f"static const int32_t rdip_g_row[{len(rows_g)}] = {{{', '.join(map(str, rows_g))}}};"
+            " /* the states of G's stored rows */"
+        )
     for ph in est.schedule.phases:
         if ph.kind != "transition":
             continue
         p, n = f"rdip_t{ph.transition:02d}", ph.n
+        if _led(ph, tables):
+            led.append(
+                f"static const float {p}_uc[{n}] = {{\n    {', '.join(_literals(ph.u_ref[:n]))}\n}};"
+                " /* the controller's u_ref: u* + drive_lag d(u*)/dt */"
+            )
         parts += [
             f"/* transition {ph.transition}: the estimator, {n} steps */",
             f"static const float {p}_Ad[{n}][RDIP_NX][RDIP_NX] = {{\n{_rows(ph.Ad)}\n}};",
             f"static const float {p}_Bd[{n}][RDIP_NX] = {{\n{_rows(ph.Bd)}\n}};",
             f"static const float {p}_L[{n}][RDIP_NE][3] = {{\n{_rows(ph.L)}\n}};",
         ]
+        if ph.adaptive is not None:
+            parts += _adaptive_tables(p, ph, rows_g)
     n_eq = len(tables.holds)
     zero = (np.zeros((7, 7)), np.zeros(7), np.zeros((NE, 3)))
     hold = [est.holds.get(i, zero) for i in range(n_eq)]
@@ -225,6 +275,7 @@ def source_part(tables: RunTables, est: EstimatorTables) -> str:
         "#endif /* RDIP_NO_ESTIMATOR */",
         "",
         "static const float rdip_u_zero[1] = {0.0f};",
+        *led,
     ]
     rows = []
     for i, ph in enumerate(est.schedule.phases):
@@ -235,8 +286,11 @@ def source_part(tables: RunTables, est: EstimatorTables) -> str:
         )
         if ph.kind == "transition":
             p = f"rdip_t{ph.transition:02d}"
+            ad = f"RDIP_EST(&{p}_ad)" if ph.adaptive is not None else "0"
+            u = f"{p}_uc" if _led(ph, tables) else f"{p}_u"
             rows.append(
-                head + f"{p}_x, {p}_u, {p}_K, RDIP_EST({p}_Ad), RDIP_EST({p}_Bd), RDIP_EST({p}_L)}}"
+                head + f"{p}_x, {u}, {p}_K, RDIP_EST({p}_Ad), RDIP_EST({p}_Bd), "
+                f"RDIP_EST({p}_L), {ad}}}"
             )
         else:
             parts.append(
@@ -246,7 +300,7 @@ def source_part(tables: RunTables, est: EstimatorTables) -> str:
             rows.append(
                 head + f"rdip_p{i:02d}_x, rdip_u_zero, &rdip_hold_K[{ep}], "
                 f"RDIP_EST(&rdip_hold_Ad[{ep}]), RDIP_EST(&rdip_hold_Bd[{ep}]), "
-                f"RDIP_EST(&rdip_hold_L[{ep}])}}"
+                f"RDIP_EST(&rdip_hold_L[{ep}]), 0}}"
             )
     parts += [
         "",
@@ -254,6 +308,43 @@ def source_part(tables: RunTables, est: EstimatorTables) -> str:
         _PHASE_FUNCTIONS,
     ]
     return "\n".join(parts)
+
+
+def _led(ph, tables: RunTables) -> bool:
+    """Does transition `ph`'s controller u_ref differ (in float) from the run's u* (a design
+    with drive_lag: the feedforward leads the drive's lag)?"""
+    u_star = tables.transition(ph.transition).u_ref
+    return not np.array_equal(np.float32(ph.u_ref[: ph.n]), np.float32(u_star))
+
+
+def _adaptive_tables(p: str, ph, rows_g: list[int]) -> list[str]:
+    """Transition `ph`'s adaptive tables (prefix `p`): G's rows `rows_g` (the others are zero,
+    rdip.export.estimator checked), K_c, L_c and their rdip_adaptive_t."""
+    ad, n = ph.adaptive, ph.n
+    nd, g = ad.n_dir, len(rows_g)
+    out = [f"/* transition {ph.transition}: adaptive tracking, {nd} directions */"]
+    if g:
+        out.append(
+            f"static const float {p}_G[{n}][{g}][{nd}] = {{\n{_rows(ad.G[:, rows_g, :])}\n}};"
+        )
+    out += [
+        f"static const float {p}_Kc[{n}][{nd}] = {{\n{_rows(ad.K_c)}\n}};",
+        f"static const float {p}_Lc[{n}][{nd}][3] = {{\n{_rows(ad.L_c)}\n}};",
+        f"static const rdip_adaptive_t {p}_ad = {{{nd}, {int(bool(ad.carried))}, {g}, "
+        + (f"rdip_g_row, &{p}_G[0][0][0], " if g else "0, 0, ")
+        + f"&{p}_Kc[0][0], &{p}_Lc[0][0][0]}};",
+    ]
+    return out
+
+
+_ADAPTIVE_DOC = """\
+ *                         update   c += L_c innov (after dx's update; before the law)
+ *                         law      u = u_ref - K (x_hat - x_ref) - K_c . c
+ *                         predict  dx+ = Ad dx + Bd (u - u_ref) + G c
+ *                       c restarts at zero in each transition (carried: from the one before);
+ *                       holds leave it alone. With RDIP_DELAY_STEPS = 1 the law is the next
+ *                       step's (K_c of step j + 1 while in the same transition, none in the
+ *                       next phase)."""
 
 
 _PHASE_FUNCTIONS = r"""

@@ -5,10 +5,15 @@ Nothing here is re-derived. The tables come from `rdip.feedback.schedule.build_s
 code that builds the Python controller's schedule, run on what the run folder stored: the
 trajectories' collocation knots, the controller's parameters and the profile's measurement
 model (summary.json: quantised encoders, noise) and the design it flew (summary.json's
-design: weights, estimator noise; the phases' limits as flown). The rebuilt schedule is checked against the
-folder's own tables (RunTables) before use: the same phases, the stored TVLQR gains and hold
-gains to 1e-9 relative (the same recursion on the same knots gives them bit for bit; a folder
-whose gains were edited or designed otherwise is refused) and the stored references to 1e-9.
+design: weights, estimator noise, adaptive tracking; the phases' limits as flown). The rebuilt
+schedule is checked against the folder's own tables (RunTables) before use: the same phases,
+the stored TVLQR gains and hold gains to 1e-9 relative (the same recursion on the same knots
+gives them bit for bit; a folder whose gains were edited or designed otherwise is refused) and
+the stored references to 1e-9. A design with adaptive tracking (rdip.feedback.adaptive) gets
+its tables rebuilt the same way (the run folder stores none) and checked against the design:
+every transition and no hold has them, with the design's n_dir directions, carried as its
+`parameter_carry` says, G (n, 7, n_dir), K_c (n, n_dir), L_c (n, n_dir, 3) finite; `g_rows`
+records the state rows of G that are not zero at some step (the export stores only those).
 The controller's settings (delay, margins, brake) are those `rdip run` flies with: the
 profile's delay and `TransitionController`'s defaults, read from a controller built on the
 rebuilt schedule.
@@ -20,7 +25,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rdip.design.apply import design_holds, tracking_designs
+from rdip.design.apply import adaptive_settings, design_holds, tracking_designs
 from rdip.design.design import design_of_summary
 from rdip.experiment.runfolder import SUMMARY, RunFolderError
 from rdip.experiment.runfolder_record import open_run
@@ -51,15 +56,23 @@ class ControllerSettings:
 class EstimatorTables:
     """`schedule`: the Python controller's schedule, rebuilt (every Phase with its x_ref, u_ref,
     K, Ad (rows, 7, 7), Bd (rows, 7), L (rows, 6, 3); rows = n for a transition, 1 for a
-    hold); `holds[ep index]`: (Ad (7, 7), Bd (7,), L (6, 3)) of the hold at that equilibrium
-    (every hold phase at it runs these); `quantised`, `noise_std` [rad]: the measurement model
-    the Kalman gains assume."""
+    hold; a transition's `adaptive`: its AdaptiveTables or None); `holds[ep index]`: (Ad (7, 7),
+    Bd (7,), L (6, 3)) of the hold at that equilibrium (every hold phase at it runs these);
+    `quantised`, `noise_std` [rad]: the measurement model the Kalman gains assume; `g_rows`:
+    the state rows where some adaptive transition's G is not zero (ascending; () without
+    adaptive tracking: G is zero in every other row at every step)."""
 
     schedule: Schedule
     settings: ControllerSettings
     holds: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]
     quantised: bool
     noise_std: float
+    g_rows: tuple[int, ...] = ()
+
+    @property
+    def n_dir(self) -> int:
+        """The most parameter directions a transition estimates (0: no adaptive tracking)."""
+        return max((p.adaptive.n_dir for p in self.schedule.phases if p.adaptive), default=0)
 
     @property
     def transition_steps(self) -> int:
@@ -86,13 +99,6 @@ def load_estimator(tables: RunTables) -> EstimatorTables:
     cycle = starts[1] - starts[0] if len(starts) > 1 else run.tour_duration_s - starts[0]
     quantised, noise = bool(profile["quantise"]), float(profile.get("noise_std", 0.0))
     design = design_of_summary(run.summary, str(run.path / SUMMARY))
-    if design.estimator.adaptive:
-        raise RunFolderError(
-            f"{run.path / SUMMARY}: flown with design '{design.name}', whose adaptive tracking "
-            f"(parameter_directions = {design.estimator.parameter_directions}) the exported "
-            "controller does not carry yet; export a run of a design without it "
-            "(parameter_directions = 0)"
-        )
     # The limits the controller flew (the phase tables), not the ones the feedforward was
     # solved within (the sidecars; tighter by the design's margins).
     flown = {e.transition: (e.theta_max, e.u_max) for e in tables.phases if e.transition}
@@ -119,9 +125,11 @@ def load_estimator(tables: RunTables) -> EstimatorTables:
         designs=tracking_designs(catalogue, trajectories, run.params, design, holds, dt=tables.dt),
         holds=holds,
         rate_noise=design.estimator.rate_noise,
+        adaptive=adaptive_settings(design),
         drive_lag=design.drive_lag,
     )
-    _check(schedule, tables)
+    _check(schedule, tables, trajectories, design.drive_lag)
+    g_rows = _check_adaptive(schedule, design, run.path / SUMMARY)
     delay = int(profile["delay_steps"])
     c = TransitionController(schedule, delay_steps=delay)  # rdip run's settings
     settings = ControllerSettings(
@@ -137,10 +145,53 @@ def load_estimator(tables: RunTables) -> EstimatorTables:
             ):
                 raise RunFolderError(f"{run.path}: two holds at {p.equilibrium.name} differ")
             holds[ep] = tabs
-    return EstimatorTables(schedule, settings, holds, quantised, noise)
+    return EstimatorTables(schedule, settings, holds, quantised, noise, g_rows)
 
 
-def _check(schedule: Schedule, tables: RunTables) -> None:
+def _check_adaptive(schedule: Schedule, design, where) -> tuple[int, ...]:
+    """The rebuilt adaptive tables against `design` (module docstring); the rows of G that are
+    not zero at some step."""
+    est = design.estimator
+    nd = est.parameter_directions if est.adaptive else 0
+    first = True
+    nonzero = np.zeros(7, dtype=bool)
+    for ph in schedule.phases:
+        ad = ph.adaptive
+        if ph.kind == "hold" or nd == 0:
+            if ad is not None:
+                raise RunFolderError(
+                    f"{where}: {ph.label} has adaptive tables design '{design.name}' has not"
+                )
+            continue
+        if ad is None or ad.n_dir != nd:
+            got = "none" if ad is None else f"{ad.n_dir} directions"
+            raise RunFolderError(
+                f"{where}: {ph.label}: adaptive tables rebuilt with {got}, design "
+                f"'{design.name}' estimates {nd}"
+            )
+        carried = bool(est.parameter_carry) and not first
+        if bool(ad.carried) != carried:
+            raise RunFolderError(
+                f"{where}: {ph.label}: the estimate is {'' if ad.carried else 'not '}carried, "
+                f"design '{design.name}' has parameter_carry = {str(est.parameter_carry).lower()}"
+            )
+        n = ph.K.shape[0]
+        for name, shape in (("G", (n, 7, nd)), ("K_c", (n, nd)), ("L_c", (n, nd, 3))):
+            a = getattr(ad, name)
+            if a.shape != shape or not np.isfinite(a).all():
+                raise RunFolderError(
+                    f"{where}: {ph.label}: adaptive table {name} rebuilt as {a.shape}, not a "
+                    f"finite {shape}"
+                )
+        nonzero |= np.any(ad.G != 0, axis=(0, 2))
+        first = False
+    return tuple(int(i) for i in np.flatnonzero(nonzero))
+
+
+def _check(schedule: Schedule, tables: RunTables, trajectories: dict, drive_lag: float) -> None:
+    """The rebuilt phases against the run's tables. With the design's `drive_lag` [s] the
+    controller's u_ref is the feedforward's lead u* + drive_lag du*/dt (rdip.feedback.schedule):
+    then the run's u* is checked against the stored trajectory's, which the lead is made of."""
     where = tables.run_dir
     if len(schedule.phases) != len(tables.phases):
         raise RunFolderError(
@@ -168,7 +219,11 @@ def _check(schedule: Schedule, tables: RunTables) -> None:
         _close(ph, "K", ph.K, K, GAIN_RTOL * np.abs(K).max(), where)
         rows = x_ref.shape[0]
         _close(ph, "x_ref", ph.x_ref[:rows], x_ref, REF_ATOL, where)
-        _close(ph, "u_ref", ph.u_ref[:rows], u_ref, REF_ATOL, where)
+        if ph.kind == "transition" and drive_lag:
+            u_star = trajectories[ph.transition].input(tables.transition(ph.transition).t)
+            _close(ph, "u_ref", u_star, u_ref, REF_ATOL, where)
+        else:
+            _close(ph, "u_ref", ph.u_ref[:rows], u_ref, REF_ATOL, where)
 
 
 def _close(ph: Phase, what: str, got: np.ndarray, want: np.ndarray, tol: float, where) -> None:
