@@ -3,13 +3,15 @@ tour (seed 1, as `rdip run` flies it; solving excluded):
 
   loop        real-time factor (tour length / wall time) of the Python loop
               (rdip.experiment.loop.run_experiment: SimulatedRig + TransitionController), of
-              the Python loop with the default design's adaptive tracking (the compiled loop
-              does not carry it yet; its ratio to the plain Python loop) and
-              of the compiled loop (rdip.experiment.fastloop.run_experiment_compiled, with the
-              matrix products through numpy's OpenBLAS and in the built-in kernel order), and
-              their ratio; the compiled log is checked equal to the Python one
+              the Python loop with the default design's adaptive tracking (its ratio to the
+              plain Python loop), of the compiled loop (rdip.experiment.fastloop.
+              run_experiment_compiled, with the matrix products through numpy's OpenBLAS and
+              in the built-in kernel order) and their ratio, and of the compiled loop with
+              adaptive tracking (its ratio to the plain compiled loop); each compiled log is
+              checked equal to its Python one
   controller  median time of one controller step [us]: TransitionController.step and the
-              compiled rdip_ctrl_step (RDIP_SIM build), on the Python flight's readings
+              compiled rdip_ctrl_step (RDIP_SIM build), on the Python flight's readings, the
+              adaptive design's too
 
 Needs the 12 trajectories: it solves them first (or takes them from the cache).
 
@@ -95,9 +97,13 @@ def main() -> None:
         ctl = TransitionController(sch_adaptive, delay_steps=profile.delay_steps)
         return run_experiment(sch_adaptive, SimulatedRig(pp, profile, x0, rng), ctl, profile)
 
+    def compiled_adaptive():
+        pp, rng = rig()
+        return run_experiment_compiled(sch_adaptive, pp, profile, x0, rng)
+
     compiled(True)()  # build the library (cached on disk) outside the timing
     t_py, log_py = median_time(python_loop, args.repeats)
-    t_ad, _ = median_time(python_adaptive, args.repeats)
+    t_ad, log_ad = median_time(python_adaptive, args.repeats)
     dur = sch.duration
     print(f"tour: {dur:g} s, {sch.n_steps} steps; median of {args.repeats} runs")
     print(f"Python loop      {t_py:8.3f} s  {dur / t_py:8.1f} x real time")
@@ -115,6 +121,18 @@ def main() -> None:
             f"compiled ({name:14s}) {t_c:8.3f} s  {dur / t_c:8.1f} x real time  "
             f"({t_py / t_c:.0f} x the Python loop; max |log difference| {diff:.3g})"
         )
+        if blas:
+            t_plain = t_c
+    t_ca, log_ca = median_time(compiled_adaptive, args.repeats)
+    diff = max(
+        float(np.abs(getattr(log_ca, f) - getattr(log_ad, f)).max())
+        for f in ("y", "x_true", "x_est", "x_ref", "u", "u_actual")
+    )
+    print(
+        f"compiled, adaptive design   {t_ca:8.3f} s  {dur / t_ca:8.1f} x real time  "
+        f"({t_ca / t_plain:.2f} x the plain compiled loop's time, {t_ad / t_ca:.0f} x faster "
+        f"than its Python loop; max |log difference| {diff:.3g})"
+    )
 
     ctl = TransitionController(sch, delay_steps=profile.delay_steps)
     ns = np.empty(sch.n_steps, dtype=np.int64)
@@ -133,6 +151,13 @@ def main() -> None:
             f"controller step: compiled ({name}) {np.median(ns_c) / 1e3:.3f} us "
             f"(p99 {np.percentile(ns_c, 99) / 1e3:.2f}; incl. ~0.02 us of clock reads)"
         )
+    u, ns_c = replay_compiled(sch_adaptive, log_ad.y)
+    assert np.array_equal(u, log_ad.u)
+    print(
+        f"controller step: compiled, adaptive design (numpy OpenBLAS) "
+        f"{np.median(ns_c) / 1e3:.3f} us (p99 {np.percentile(ns_c, 99) / 1e3:.2f}; max "
+        f"{ns_c.max() / 1e3:.1f})"
+    )
 
 
 if __name__ == "__main__":

@@ -37,8 +37,7 @@ def fly_short_tour(run_dir: Path) -> None:
         workers=1,
         continuous_gains=False,
         progress=lambda m: None,
-        # The exports carry every design but the default's adaptive tracking (not yet).
-        design=load_design("robust"),
+        design=load_design(),  # the default (adaptive): the C export carries its tables
     )
     runner.write_run(run_dir, res)
     ok = sum(m["success"] for m in res.metrics)

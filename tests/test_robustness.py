@@ -47,7 +47,7 @@ def two_transition_design(solve_cache):
         settings = SolverSettings(explore=("hermite-simpson",), starts=0, tol=loose)
         from rdip.design import load_design
 
-        # The compiled loop's design (the adaptive default flies in Python: test_adaptive).
+        # A quicker design than the adaptive default (its loops: tests/test_fastloop.py).
         _DESIGN["d"] = design_tour(
             Params(), tour, settings, solve_cache, 1, quantised=True, continuous_gains=False,
             progress=quiet, design=load_design("robust"),
