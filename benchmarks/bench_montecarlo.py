@@ -1,7 +1,7 @@
 """Benchmark of the Monte Carlo executors (rdip.experiment.executors; docs/scaling.md).
 
-  throughput  tours per minute of `run_montecarlo` (+-5 %, the paper's 65 s tour on the rig
-              profile) on serial, the local process pool and a local Dask cluster, median of
+  throughput  tours per minute of `run_montecarlo` (+-5 %, the 65 s tour of --design, by default
+              the default design, on the rig profile) on serial, the local process pool and a local Dask cluster, median of
               --repeats runs of --trials tours each, wall time from the call to the sorted
               results (a local Dask cluster's start and close included); ratios against the
               local pool of the same run
@@ -25,10 +25,10 @@ import time
 from pathlib import Path
 
 from rdip.core.params import Params
+from rdip.design import DEFAULT_DESIGN, load_design
 from rdip.experiment import executors as ex
 from rdip.experiment import montecarlo as mc
-from rdip.feedback.schedule import build_schedule
-from rdip.feedforward.batch import solve_transitions
+from rdip.experiment.tour import design_tour
 from rdip.feedforward.cache import default_cache_dir
 from rdip.feedforward.catalogue import load_catalogue
 from rdip.feedforward.pipeline import SolverSettings
@@ -38,12 +38,14 @@ LEVEL = 5.0
 EXECUTORS = ("serial", "local", "local-dask")
 
 
-def inputs(cache: Path) -> mc.TrialInputs:
+def inputs(cache: Path, design: str) -> mc.TrialInputs:
+    """The trials' inputs: the tour of `design` (a name or a file) on the paper's rig."""
     params, cat = Params(), load_catalogue()
-    items = solve_transitions(list(cat), params, SolverSettings(), cache, 2, progress=lambda m: 0)
-    trajs = {it.stored.number: it.stored.knots for it in items}
-    schedule = build_schedule(cat, trajs, params, quantised=True)
-    return mc.TrialInputs(schedule, params, get_profile("rig"), cat.transitions[0].x0, 0)
+    d = design_tour(
+        params, cat, SolverSettings(), cache, 2, quantised=True, continuous_gains=False,
+        progress=lambda m: None, design=load_design(design),
+    )  # fmt: skip
+    return mc.TrialInputs(d.schedule, params, get_profile("rig"), cat.transitions[0].x0, 0)
 
 
 def study_seconds(s: mc.TrialInputs, scheduler: str, trials: int, workers: int) -> float:
@@ -116,6 +118,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2, help="local pool / local Dask workers")
     ap.add_argument("--noop-tasks", type=int, default=400)
     ap.add_argument("--cache", type=Path, default=None, help="solve cache (default: the user's)")
+    ap.add_argument("--design", default=DEFAULT_DESIGN, help=f"default {DEFAULT_DESIGN}")
     ap.add_argument(
         "--executors",
         default=",".join(EXECUTORS),
@@ -123,7 +126,7 @@ def main() -> None:
     )
     args = ap.parse_args()
     names = [n for n in EXECUTORS if n in args.executors.split(",") or n == "local"]
-    s = inputs(args.cache or default_cache_dir())
+    s = inputs(args.cache or default_cache_dir(), args.design)
 
     med = {}
     for name in names:
@@ -138,7 +141,10 @@ def main() -> None:
     result = len(pickle.dumps(ex.run_batch(mc._trial, s, batch[:1])))
 
     n, w = args.trials, args.workers
-    print(f"Throughput: {n} tours per run, median of {args.repeats} runs, {w} workers\n")
+    print(
+        f"Throughput: design {args.design!r}, {n} tours per run, median of {args.repeats} "
+        f"runs, {w} workers\n"
+    )
     print("| executor | s per run | tours/min | vs local pool |")
     print("|---|---|---|---|")
     for name in names:

@@ -77,8 +77,8 @@ TOP_KEYS = (
 # Parameter directions the adaptive filter may estimate: the rig's 21 parameters less g (a
 # constant of nature) and the two Coulomb frictions (zero on the paper's rig, so no direction).
 MAX_DIRECTIONS = 18
-MAX_MARGIN = 0.5
-MAX_DRIVE_LAG = 0.05  # s: beyond it a first-order lead no longer describes the drive  # a margin takes at most half of a limit: the rest must still solve
+MAX_MARGIN = 0.5  # a margin takes at most half of a limit: the rest must still solve
+MAX_DRIVE_LAG = 0.05  # s: beyond it a first-order lead no longer describes the drive
 
 
 class DesignError(RdipError, ValueError):
