@@ -247,10 +247,68 @@ def test_minimum_time_reaches_the_best_known_time_of_transition_2(catalogue):
     verification as every solution, the 1 kHz window check included. Its T/catalogue-T and
     bang-bang u: |u| touches its limit, nowhere beyond it between the points."""
     problem = TransitionProblem(catalogue.get(2)).minimum_time()
-    r = solve_transition(problem, SolverSettings(min_time_starts=0))
+    r = solve_transition(problem, SolverSettings(min_time_starts=0, min_time_shooting=0))
     assert r.verification.passed, r.verification.reasons
     assert r.verification.window_error <= 1e-4
     assert r.solution.T <= 1.175
     assert r.solution.T < 0.5 * catalogue.get(2).T
     assert r.cost == pytest.approx(r.solution.T + problem.energy_weight * r.energy, rel=1e-12)
     assert 99.9 <= r.verification.limit_use["u"] <= 100.0 * (1 + 1e-6)
+
+
+def test_shooting_starts_are_the_model_simulated_under_limit_respecting_arm_profiles(catalogue):
+    """Each shooting start (transition 4, minimum time) begins at the start state, its arm
+    ends exactly at the end state's theta and theta_dot, u stays within the drawing's 15 % and
+    theta within its limit, and its pendulums are the model integrated under its u: one RK4
+    step from every grid point lands on the next (the dynamically consistent guess the
+    kinematic seeds are not). The same seed gives the same starts, ranked nearest first."""
+    from rdip.core.integrate import rk4
+    from rdip.feedforward.guesses import shooting
+
+    problem = TransitionProblem(catalogue.get(4)).minimum_time()
+    lim = problem.limits
+    starts = shooting(problem, np.random.default_rng(7), 60, (0.6, 1.4), 5, n_steps=100)
+    again = shooting(problem, np.random.default_rng(7), 60, (0.6, 1.4), 5, n_steps=100)
+    assert len(starts) == 5
+    p = problem.params.vector()
+    misses = []
+    for tr, tr2 in zip(starts, again, strict=True):
+        np.testing.assert_array_equal(tr.x, tr2.x)
+        np.testing.assert_allclose(tr.x[0], problem.x0, atol=0)
+        assert abs(tr.x[-1, 0] - problem.xT[0]) < 1e-9
+        assert abs(tr.x[-1, 3] - problem.xT[3]) < 1e-9
+        assert np.max(np.abs(tr.u)) <= 1.15 * lim.u_max
+        assert np.max(np.abs(tr.x[:, 0])) <= lim.theta_max
+        h = tr.t[1] - tr.t[0]
+        for k in (0, 37, 99):
+            u0, u1 = tr.u[k], tr.u[k + 1]
+
+            def rhs(x, s, u0=u0, u1=u1):  # u linear over the step, as simulated
+                return np.asarray(problem.f(x, u0 + (u1 - u0) * s, p)).ravel()
+
+            np.testing.assert_allclose(rk4(rhs, tr.x[k], h), tr.x[k + 1], rtol=0, atol=1e-9)
+        err = tr.x[-1] - problem.xT
+        misses.append(abs(err[1]) + abs(err[2]) + 0.1 * (abs(err[4]) + abs(err[5])))
+    assert misses == sorted(misses)
+
+
+@pytest.mark.slow  # ~1-2 min
+def test_minimum_time_of_transition_4_from_shooting_starts_reaches_the_best_known_time(catalogue):
+    """Transition 4 (EP3 -> EP2): from the shooting starts (no kinematic seeds) the pipeline
+    reaches the best known 1.078 s, which 120 seeded starts did not (1.249 s): verified like
+    every solution, the 1 kHz window check included. And it is a minimum: the fixed-T
+    minimum-energy problem at 0.99 T, started from this very motion, has no solution."""
+    problem = TransitionProblem(catalogue.get(4)).minimum_time()
+    r = solve_transition(problem, SolverSettings(min_time_starts=0))
+    assert r.verification.passed, r.verification.reasons
+    assert r.verification.window_error <= 1e-4
+    assert r.solution.T <= 1.078
+    assert "shooting start" in r.kept
+    from rdip.feedforward.guesses import resampled
+    from rdip.feedforward.transcription import get_transcription
+
+    hs = get_transcription("hermite-simpson")
+    shorter = TransitionProblem(catalogue.get(4)).with_duration(0.99 * r.solution.T)
+    guess = resampled(r.trajectory, hs, 100, shorter.T)
+    sol = hs.solve(shorter, 100, guess, max_iter=500, backoff=0.0)
+    assert not sol.success, sol.status

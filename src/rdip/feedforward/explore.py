@@ -3,14 +3,15 @@
 Every transcription in `settings.explore` is solved on the coarse mesh from the straight-line
 guess and (for the first transcription) `settings.starts` seeded smooth guesses; extra starting
 points (a neighbouring or time-reversed solution) go first. A failed straight line is rescued
-by continuation: widened limits, then a longer T, each warm-starting the true problem.
+by continuation: widened limits, then a longer T, each warm-starting the true problem. Minimum
+time adds shooting starts (`rdip.feedforward.guesses.shooting`): simulated, not kinematic.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from rdip.feedforward.guesses import resampled, seeded, straight_line
+from rdip.feedforward.guesses import resampled, seeded, shooting, straight_line
 from rdip.feedforward.problem import TransitionProblem
 from rdip.feedforward.records import Attempt, Candidate
 from rdip.feedforward.trajectory import Trajectory
@@ -70,6 +71,37 @@ def explore(problem, settings, attempts, progress, guesses=()) -> list[Candidate
             f"{problem.label}: {name} N={N}: {n_seeded} seeded starts, "
             f"{sum(1 for c in found if c.origin.startswith(name))} converged so far"
         )
+        if problem.free_time and name == settings.explore[0]:
+            found += _shooting_starts(problem, tr, N, settings, attempts, progress)
+    return found
+
+
+# Minimum time, shooting starts: durations drawn over this fraction of the catalogue's T. The
+# shortest motions of transitions 3, 4 and 7 came from simulations of 0.31-0.57 x T.
+SHOOTING_T_RANGE = (0.3, 0.75)
+
+
+def _shooting_starts(problem, tr, N, settings, attempts, progress) -> list[Candidate]:
+    """Coarse minimum-time solves from the `min_time_shooting_keep` best of
+    `min_time_shooting` simulated random arm profiles (their own stream of the seed, so the
+    seeded starts stay as they were)."""
+    rng = np.random.default_rng([settings.seed, problem.transition.number, 1])
+    T_range = (SHOOTING_T_RANGE[0] * problem.T, SHOOTING_T_RANGE[1] * problem.T)
+    starts = shooting(
+        problem, rng, settings.min_time_shooting, T_range, settings.min_time_shooting_keep
+    )
+    found = []
+    for i, traj in enumerate(starts):
+        guess, T_guess = start_from(problem, traj, tr, N)
+        sol = tr.solve(problem, N, guess, T_guess, settings.max_iter, settings.backoff)
+        attempts.append(Attempt.of("explore", f"shooting {i}", sol))
+        if sol.success:
+            found.append(Candidate(sol, f"{tr.name} shooting start {i}"))
+    progress(
+        f"{problem.label}: {tr.name} N={N}: {len(starts)} shooting starts (best of "
+        f"{settings.min_time_shooting} simulated), {len(found)} converged"
+        + (f", shortest T = {min(c.solution.T for c in found):.4f} s" if found else "")
+    )
     return found
 
 

@@ -6,6 +6,9 @@ seeded:        a smooth, kinematically consistent random tour: each angle is the
                derivatives and u = theta_ddot; drawn from a seeded numpy Generator.
 resampled:     an earlier trajectory (any interpolant) evaluated on new points, with time
                stretched to the new duration (for refinement and continuation).
+shooting:      minimum time: random saturated arm accelerations u(t), the pendulums simulated
+               under them by the model (so the guess is dynamically consistent), the draws
+               landing nearest the end state kept.
 """
 
 from __future__ import annotations
@@ -80,3 +83,97 @@ def resampled(traj: Trajectory, tr: Transcription, n_segments: int, T: float) ->
     x[:, 6] /= scale
     u = traj.input(tq) * scale**2
     return np.column_stack([x, u])
+
+
+def shooting(
+    problem: TransitionProblem,
+    rng: np.random.Generator,
+    draws: int,
+    T_range: tuple[float, float],
+    keep: int,
+    n_steps: int = 200,
+) -> list[Trajectory]:
+    """Minimum-time starts by shooting: `draws` random arm-acceleration profiles over random
+    durations in `T_range` [s], the whole model integrated under each (RK4, n_steps steps), and
+    the `keep` ones whose end angles and pendulum rates land nearest the end state, as
+    trapezoidal trajectories on the simulation grid. Each profile is u_max tanh(a v(s)) (v a
+    random sum of 2-7 phase-shifted sines: nearly bang-bang, like minimum-time inputs) plus a
+    linear correction that brings theta and theta_dot exactly to their end values; profiles
+    breaking the arm's limits by more than a few % are redrawn. Kinematic guesses (`seeded`)
+    leave the pendulums' response to the solver, and from them it stopped 12-17 % above the
+    best known times of transitions 3, 4 and 7."""
+    lim, x0, xT = problem.limits, problem.x0, problem.xT
+    s = np.linspace(0.0, 1.0, n_steps + 1)
+    Ts, profiles = [], []
+    for _ in range(50 * draws):  # acceptance is ~20-60 %; the cap only stops a hopeless case
+        if len(profiles) == draws:
+            break
+        T = rng.uniform(*T_range)
+        u = _arm_profile(rng, s, T, lim.u_max, x0, xT)
+        th, thd = _double_integral(u, T / n_steps, x0[0], x0[3])
+        if (
+            np.max(np.abs(u)) <= 1.15 * lim.u_max
+            and np.max(np.abs(thd)) <= 1.05 * lim.theta_dot_max
+            and np.max(np.abs(th)) <= lim.theta_max
+        ):
+            Ts.append(T)
+            profiles.append(u)
+    if not profiles:
+        return []
+    Ts, U = np.array(Ts), np.array(profiles)
+    X = _simulate(problem, Ts, U, n_steps)  # (n_steps + 1, draws, 7)
+    err = X[-1] - xT
+    score = np.abs(err[:, 1]) + np.abs(err[:, 2]) + 0.1 * (np.abs(err[:, 4]) + np.abs(err[:, 5]))
+    score = np.where(np.isfinite(score), score, np.inf)
+    return [
+        Trajectory.from_knots("trapezoidal", s * Ts[i], X[:, i, :], U[i], problem.params)
+        for i in np.argsort(score)[:keep]
+        if np.isfinite(score[i])
+    ]
+
+
+def _arm_profile(rng, s, T, u_max, x0, xT) -> np.ndarray:
+    """A nearly bang-bang u(s) [rad/s^2] whose theta and theta_dot end at xT's."""
+    m = int(rng.integers(2, 8))
+    j = np.arange(1, m + 1)
+    v = np.sin(np.pi * np.outer(s, j) + rng.uniform(0, 2 * np.pi, m)) @ (
+        rng.normal(size=m) / j ** rng.uniform(0, 1)
+    )
+    u = u_max * np.tanh(rng.uniform(1, 6) * v / (np.max(np.abs(v)) + 1e-12))
+    dt = T / (s.size - 1)
+    basis = (np.ones_like(s), s - 0.5)
+    A = np.array([_double_integral(b, dt, 0.0, 0.0) for b in basis])[:, :, -1].T
+    th, thd = _double_integral(u, dt, x0[0], x0[3])
+    a = np.linalg.solve(A, [xT[0] - th[-1], xT[3] - thd[-1]])
+    return u + a[0] * basis[0] + a[1] * basis[1]
+
+
+def _double_integral(u, dt, th0, thd0) -> tuple[np.ndarray, np.ndarray]:
+    """theta, theta_dot under u linear between the grid points (exact, as the simulation)."""
+    thd = thd0 + np.concatenate([[0.0], np.cumsum((u[1:] + u[:-1]) / 2 * dt)])
+    step = thd[:-1] * dt + (2 * u[:-1] + u[1:]) / 6 * dt**2
+    return th0 + np.concatenate([[0.0], np.cumsum(step)]), thd
+
+
+def _simulate(problem: TransitionProblem, Ts, U, n_steps: int) -> np.ndarray:
+    """The model under each row of U (linear between the grid points), all runs at once."""
+    f, pv = problem.f, problem.params.vector()
+
+    def dynamics(x, u):  # the problem's own dynamics, every run at once
+        return np.asarray(f(x.T, u[None, :], pv)).T
+
+    dt = (Ts / n_steps)[:, None]
+    x = np.tile(problem.x0, (U.shape[0], 1))
+    out = [x]
+    with np.errstate(all="ignore"):  # runaway pendulums are scored out, not an error
+        for i in range(n_steps):
+            u0, u1 = U[:, i], U[:, i + 1]
+            um = (u0 + u1) / 2
+            k1 = dynamics(x, u0)
+            k2 = dynamics(x + dt / 2 * k1, um)
+            k3 = dynamics(x + dt / 2 * k2, um)
+            k4 = dynamics(x + dt * k3, u1)
+            x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            x[:, 3:6] = np.clip(x[:, 3:6], -100.0, 100.0)  # keeps runaways finite
+            out.append(x)
+    return np.array(out)

@@ -51,6 +51,11 @@ class SolverSettings:
     mesh_ladder: tuple[int, ...] = (80, 100, 120, 150, 180, 220, 270, 330, 400, 500, 640, 800)
     starts: int = 5
     min_time_starts: int = 30
+    # Minimum time: shooting starts (rdip.feedforward.guesses.shooting), the `keep` best of
+    # `min_time_shooting` simulated arm profiles; they reached transitions 3, 4 and 7's best
+    # known times, which 120 kinematic seeded starts of each did not.
+    min_time_shooting: int = 2000
+    min_time_shooting_keep: int = 20
     refine_top: int = 3
     seed: int = 0
     sample_rate: float = SAMPLE_RATE

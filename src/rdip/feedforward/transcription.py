@@ -19,7 +19,9 @@ Constraints g, segment by segment (segment k = [t_k, t_k+1]), in this order:
 L = number of states with a finite path bound. The interior-point limits make the limits hold
 between the points, not only at them (verified afterwards on a dense grid). Minimum time
 (`hull`): the u row at s = 1/4 becomes the middle Bernstein coefficient 2 u_m - (u_k + u_k+1)/2
-of the quadratic u, which bounds it on the whole segment (bang-bang inputs).
+of the quadratic u, and the limited states' rows at s = 1/4, 3/4 the inner Bernstein
+coefficients x_k + h f_k / 3, x_k+1 - h f_k+1 / 3 of their cubic: each control polygon bounds
+its polynomial on the whole segment (bang-bang inputs, arcs on the limits).
 
 Coarse meshes (N <= EXPAND_MAX_SEGMENTS) are one expanded SX graph; finer ones map one
 segment's SX function over the mesh (the same rows, far cheaper to build).
@@ -218,9 +220,17 @@ class HermiteSimpson(Transcription):
         simpson = xk1 - xk - h / 6 * (fk + 4 * fm + fk1)
         hermite = xm - (xk + xk1) / 2 - h / 8 * (fk - fk1)
         rows = [simpson, hermite]
-        for s in (0.25, 0.75):
-            xs = hermite_cubic(xk, xk1, fk * h, fk1 * h, s)
-            rows += [xs[i, :] for i in limited]
+        if hull:
+            # The inner Bernstein coefficients of the limited states' cubic: inside the
+            # limits, the whole cubic is. theta_dot rides its limit on arcs entered at full
+            # u, and its cubic overshot by up to 0.08 % between s = 1/4 and 3/4 (transition 7
+            # failed the limit check up to N = 800).
+            rows += [(xk + h * fk / 3)[i, :] for i in limited]
+            rows += [(xk1 - h * fk1 / 3)[i, :] for i in limited]
+        else:
+            for s in (0.25, 0.75):
+                xs = hermite_cubic(xk, xk1, fk * h, fk1 * h, s)
+                rows += [xs[i, :] for i in limited]
         if hull:
             # The middle Bernstein coefficient of the quadratic u: inside the limits, the
             # whole quadratic is (its control polygon holds it). Bang-bang inputs overshoot
