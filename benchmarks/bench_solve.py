@@ -200,7 +200,7 @@ def min_time_table(T: dict[int, float], verified: dict[int, bool]) -> None:
     for k, target in enumerate(MIN_TIME_TARGETS, start=1):
         met += T[k] <= target and verified[k]
         print(
-            f"| {k} | {target:.3f} | {T[k]:.4f} | {1e3 * (T[k] - target):+.1f} | "
+            f"| {k} | {target:.3f} | {T[k]:.5f} | {1e3 * (T[k] - target):+.2f} | "
             f"{'yes' if verified[k] else 'NO'} |"
         )
     print(f"\n{met}/12 verified and at or below the target")

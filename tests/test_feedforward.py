@@ -312,3 +312,48 @@ def test_minimum_time_of_transition_4_from_shooting_starts_reaches_the_best_know
     guess = resampled(r.trajectory, hs, 100, shorter.T)
     sol = hs.solve(shorter, 100, guess, max_iter=500, backoff=0.0)
     assert not sol.success, sol.status
+
+
+def test_minimum_time_bounds_the_limited_states_cubic_by_its_control_polygon(catalogue):
+    """Minimum time bounds each limited state's cubic by its inner Bernstein coefficients
+    x_k + h f_k / 3 and x_k+1 - h f_k+1 / 3: with them and the end values inside [-1, 1], the
+    cubic is inside on the whole segment, while its values at s = 1/4, 3/4 alone let it
+    overshoot (theta_dot entering its limit at full u). And the free-time NLP's state rows of
+    each segment are those coefficients."""
+    import casadi as ca
+
+    from rdip.core.interpolants import hermite_cubic
+    from rdip.core.model import NX
+    from rdip.feedforward.transcription import HermiteSimpson
+
+    rng = np.random.default_rng(3)
+    x0, x1 = rng.uniform(-1, 1, (2, 20000, 1))
+    f0, f1 = rng.uniform(-6, 6, (2, 20000, 1))
+    s = np.linspace(0.0, 1.0, 401)[None, :]
+    c = np.abs(hermite_cubic(x0, x1, f0, f1, s))
+    polygon = ((np.abs(x0 + f0 / 3) <= 1) & (np.abs(x1 - f1 / 3) <= 1))[:, 0]
+    assert np.max(c[polygon]) <= 1 + 1e-12
+    quarter = (
+        (np.abs(hermite_cubic(x0, x1, f0, f1, 0.25)) <= 1)
+        & (np.abs(hermite_cubic(x0, x1, f0, f1, 0.75)) <= 1)
+    )[:, 0]
+    assert np.max(c[quarter]) > 1.01
+    problem = TransitionProblem(catalogue.get(7)).minimum_time()
+    tr, N = HermiteSimpson(), 3
+    limited = problem.limited_states()
+    nlp = tr.nlp(N, limited, problem.f, hull=True)
+    g_fn = ca.Function("g", [nlp.problem["x"], nlp.problem["p"]], [nlp.problem["g"]])
+    z = rng.normal(size=tr.n_points(N) * (NX + 1) + 1)
+    p = problem.params.vector()
+    rows = np.asarray(g_fn(z, np.concatenate([p, [1.0, 1e-7]]))).ravel().reshape(N, -1)
+    W = z[:-1].reshape(-1, NX + 1)
+    F = np.asarray(problem.f(W[:, :NX].T, W[:, NX][None, :], p)).T
+    h = z[-1] / N
+    L = len(limited)
+    for j, i in enumerate(limited):
+        np.testing.assert_allclose(
+            rows[:, tr.n_defects + j], W[0:-1:2, i] + h * F[0:-1:2, i] / 3, rtol=1e-12, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            rows[:, tr.n_defects + L + j], W[2::2, i] - h * F[2::2, i] / 3, rtol=1e-12, atol=1e-12
+        )

@@ -27,7 +27,7 @@ from rdip.core.hardware import SAMPLE_RATE
 from rdip.feedforward.explore import distinct, explore, polish
 from rdip.feedforward.problem import TransitionProblem
 from rdip.feedforward.records import Attempt
-from rdip.feedforward.refine import first_fine_mesh, refine, refine_step
+from rdip.feedforward.refine import first_fine_mesh, next_rung, refine, refine_step
 from rdip.feedforward.trajectory import Trajectory
 from rdip.feedforward.transcription import CollocationSolution
 from rdip.feedforward.verify import Tolerances, Verification
@@ -56,6 +56,10 @@ class SolverSettings:
     # known times, which 120 kinematic seeded starts of each did not.
     min_time_shooting: int = 2000
     min_time_shooting_keep: int = 20
+    # Minimum time: a verified solution is refined further while T still falls by more than
+    # this [s] per step; the control polygons are conservative by O(h), so T converges from
+    # above (transition 7: 1.15435 s at N = 150, 1.15389 s at N = 800).
+    min_time_converged: float = 1e-5
     refine_top: int = 3
     seed: int = 0
     sample_rate: float = SAMPLE_RATE
@@ -158,6 +162,8 @@ def solve_transition(
         if step is None:
             continue
         refined = refine(problem, step, settings, attempts, progress)
+        if refined is not None and problem.free_time:
+            refined = _converge_time(problem, refined, settings, attempts, progress)
         if refined is not None:
             verified.append(refined)
             if choose is None:
@@ -187,6 +193,32 @@ def solve_transition(
         why,
         time.perf_counter() - t_start,
     )
+
+
+def _converge_time(problem: TransitionProblem, step, settings, attempts, progress):
+    """Minimum time: refine a verified step on rungs >= 1.5 x its mesh while each verifies
+    and T falls by more than `settings.min_time_converged` [s]; the last verified step."""
+    while step.solution.n_segments < settings.mesh_ladder[-1]:
+        N = step.solution.n_segments
+        finer = refine_step(
+            problem,
+            step.trajectory,
+            next_rung(settings, 1.5 * N, above=N),
+            step.origin,
+            settings,
+            attempts,
+            progress,
+        )
+        if finer is None or not finer.verification.passed:
+            break
+        gain = step.solution.T - finer.solution.T
+        if gain <= 0:
+            break
+        step = finer
+        progress(f"{problem.label}: T {step.solution.T:.6f} s on N = {step.solution.n_segments}")
+        if gain < settings.min_time_converged:
+            break
+    return step
 
 
 def _keep(problem: TransitionProblem, verified: list, choose) -> tuple:
