@@ -77,7 +77,7 @@ def explore(problem, settings, attempts, progress, guesses=()) -> list[Candidate
 
 
 # Minimum time, shooting starts: durations drawn over this fraction of the catalogue's T. The
-# shortest motions of transitions 3, 4 and 7 came from simulations of 0.31-0.57 x T.
+# shortest motions of transitions 3, 4 and 7 came from simulations of 0.36-0.57 x T.
 SHOOTING_T_RANGE = (0.3, 0.75)
 
 

@@ -9,6 +9,8 @@ For one transition:
     default): warm start on a finer uniform mesh, verify, and grow N from the measured error
     (HS error falls as N^-4) until every check of `rdip.feedforward.verify` passes, up to the
     ladder's top.
+    Minimum time: a verified solution is refined further while T still falls (the control
+    polygons that bound it between the points are conservative by O(h)).
  3. Keep the lowest-cost verified solution and say which one and why.
 
 Stage 1 lives in `rdip.feedforward.explore`, stage 2 in `rdip.feedforward.refine`; the records
@@ -52,8 +54,8 @@ class SolverSettings:
     starts: int = 5
     min_time_starts: int = 30
     # Minimum time: shooting starts (rdip.feedforward.guesses.shooting), the `keep` best of
-    # `min_time_shooting` simulated arm profiles; they reached transitions 3, 4 and 7's best
-    # known times, which 120 kinematic seeded starts of each did not.
+    # `min_time_shooting` simulated arm profiles; they found the shortest motions of
+    # transitions 3, 4 and 7, which 120 kinematic seeded starts of each did not.
     min_time_shooting: int = 2000
     min_time_shooting_keep: int = 20
     # Minimum time: a verified solution is refined further while T still falls by more than
