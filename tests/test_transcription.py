@@ -378,6 +378,42 @@ def test_the_mapped_nlp_is_the_expanded_one(tr):
     assert out[1][0][0] == pytest.approx(out[0][0][0], rel=1e-14)
 
 
+@pytest.mark.parametrize("tr", [Trapezoidal(), HermiteSimpson()], ids=lambda t: t.name)
+def test_the_mapped_nlp_derivatives_are_casadis(tr):
+    """The mapped NLP hands IPOPT a Jacobian and a Lagrangian Hessian assembled from one
+    segment's derivatives (shared knots and T summed over segments): the same sparsity and
+    the same values as the derivatives CasADi generates for the NLP, to 1e-12, at a point with
+    a free T and a nonzero time weight (every term of the Hessian, T's row included)."""
+    problem = TransitionProblem(load_catalogue().get(11))
+    N = 7
+    nlp = tr.nlp(N, problem.limited_states(), problem.f, expand=False)
+    assert nlp.derivatives is not None
+    rng = np.random.default_rng(4)
+    z = rng.normal(size=tr.n_points(N) * (NX + 1) + 1)
+    z[-1] = 2.5
+    p = np.concatenate([problem.params.vector(), [0.3, 1.0]])
+    lam_g = rng.normal(size=nlp.problem["g"].shape[0])
+    auto = ca.nlpsol("auto", "ipopt", nlp.problem, {"print_time": False})
+    pairs = (
+        (auto.get_function("nlp_jac_g")(z, p)[1], nlp.derivatives["jac_g"](z, p)[1]),
+        (
+            auto.get_function("nlp_hess_l")(z, p, 0.7, lam_g),
+            nlp.derivatives["hess_lag"](z, p, 0.7, lam_g),
+        ),
+    )
+    for ref, ours in pairs:
+        assert ours.sparsity() == ref.sparsity()
+        scale = float(np.max(np.abs(ref.full())))
+        np.testing.assert_allclose(ours.full(), ref.full(), rtol=0, atol=1e-12 * scale)
+
+
+def test_minimum_time_keeps_casadis_derivatives():
+    """The minimum-time (hull) NLP was measured with CasADi's own derivatives: it keeps them."""
+    problem = TransitionProblem(load_catalogue().get(2)).minimum_time()
+    nlp = HermiteSimpson().nlp(120, problem.limited_states(), problem.f, hull=True)
+    assert not nlp.expand and nlp.derivatives is None
+
+
 def test_the_hull_row_bounds_the_whole_quadratic_input():
     """Minimum time bounds u by the middle Bernstein coefficient 2 u_m - (u_0 + u_1)/2 of the
     quadratic: with it and the end values inside [-1, 1], the quadratic is inside on the whole
