@@ -444,3 +444,42 @@ def test_the_hull_row_bounds_the_whole_quadratic_input():
     np.testing.assert_allclose(
         rows[:, first_u_row], 2 * U[1::2] - (U[0:-1:2] + U[2::2]) / 2, rtol=1e-13, atol=1e-13
     )
+
+
+def test_a_warm_refinement_on_the_mapped_nlp_finds_the_expanded_solution(monkeypatch):
+    """Fixed-T refinement solves every rung on the mapped NLP (segment-wise derivatives); from
+    the same warm start it converges to the expanded NLP's solution, and refine_step asks for
+    the mapped NLP (minimum time: the default)."""
+    from rdip.feedforward.guesses import resampled
+    from rdip.feedforward.pipeline import SolverSettings
+    from rdip.feedforward.refine import refine_step
+    from rdip.feedforward.trajectory import Trajectory
+
+    problem = TransitionProblem(load_catalogue().get(11))
+    hs = HermiteSimpson()
+    coarse = hs.solve(problem, 50, straight_line(problem, hs, 50), backoff=5e-4)
+    traj = Trajectory.from_solution(coarse, problem.params)
+    guess = resampled(traj, hs, 80, problem.T)
+    sols = [
+        hs.solve(problem, 80, guess, problem.T, 150, 5e-4, warm=True, expand=e)
+        for e in (True, False)
+    ]
+    assert all(s.success for s in sols)
+    np.testing.assert_allclose(sols[1].points, sols[0].points, rtol=0, atol=1e-7)
+    assert sols[1].energy == pytest.approx(sols[0].energy, rel=1e-9)
+
+    asked = []
+
+    def record(self, *args, expand=None, **kwargs):
+        asked.append(expand)
+        return sols[0]
+
+    monkeypatch.setattr(HermiteSimpson, "solve", record)
+    monkeypatch.setattr("rdip.feedforward.refine.verify", lambda *a, **k: None)
+    monkeypatch.setattr(Trajectory, "sample", lambda *a, **k: None)
+    for prob in (problem, problem.minimum_time()):
+        try:
+            refine_step(prob, traj, 80, "test", SolverSettings(), [], lambda m: None)
+        except AttributeError:  # the stubbed verification has no figures to report
+            pass
+    assert asked == [False, None]

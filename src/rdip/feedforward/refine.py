@@ -45,14 +45,32 @@ def refine_step(problem, guess_traj, N, origin, settings, attempts, progress) ->
     """One solve of the final transcription on N segments from `guess_traj`, verified."""
     tr = get_transcription(settings.final)
     guess, T_guess = start_from(problem, guess_traj, tr, N)
+    # Fixed T: the mapped NLP on every rung (built in ~0.05 s; the expanded one of N = 80, 100
+    # took 0.5-0.7 s for 4-13 warm iterations). Minimum time keeps the default it was measured with.
+    expand = None if problem.free_time else False
     sol = tr.solve(
-        problem, N, guess, T_guess, settings.refine_max_iter, settings.backoff, warm=True
+        problem,
+        N,
+        guess,
+        T_guess,
+        settings.refine_max_iter,
+        settings.backoff,
+        warm=True,
+        expand=expand,
     )
     if not sol.success:  # the warm start stalled: start the barrier afresh from the same guess
         attempts.append(
             Attempt.of("refine", origin, sol, False, "warm start stalled; retrying cold")
         )
-        sol = tr.solve(problem, N, guess, T_guess, 2 * settings.refine_max_iter, settings.backoff)
+        sol = tr.solve(
+            problem,
+            N,
+            guess,
+            T_guess,
+            2 * settings.refine_max_iter,
+            settings.backoff,
+            expand=expand,
+        )
     if not sol.success:
         attempts.append(Attempt.of("refine", origin, sol, False, "solver failed"))
         progress(f"{problem.label}: refine {origin} N={N}: {sol.status}")

@@ -51,7 +51,8 @@ from rdip.feedforward.problem import TransitionProblem
 NW = NX + 1  # variables per point: x (7) and u (1)
 # Building the expanded (SX) NLP grows faster than linearly with N (2-5 s at N = 300), which
 # fine meshes solved in 5-20 warm iterations never earn back; coarse meshes, solved from many
-# starts for hundreds of iterations, do.
+# starts for hundreds of iterations, do (and their results were measured with it; the fixed-T
+# refinement asks for the mapped NLP on every rung, `rdip.feedforward.refine`).
 EXPAND_MAX_SEGMENTS = 100
 
 
@@ -115,7 +116,8 @@ class Transcription:
     ) -> _NLP:
         """The NLP on n_segments. `expand` (default: N <= EXPAND_MAX_SEGMENTS): one SX graph,
         slow to build but fast to iterate; else the segment's SX function mapped over the
-        mesh, built in ~0.1 s at any N (the same NLP; each iteration costs ~2x). `hull`: bound
+        mesh, built in ~0.05 s at any N (the same NLP; with the segment-wise derivatives, as
+        fast per iteration as the expanded one, HS N = 150: 9.7 ms). `hull`: bound
         u between the points by its control polygon (minimum time: bang-bang inputs)."""
         f = f if f is not None else symbolic().f
         if expand is None:
@@ -131,15 +133,16 @@ class Transcription:
         max_iter: int = 3000,
         backoff: float = 1e-4,
         warm: bool = False,
+        expand: bool | None = None,
     ) -> CollocationSolution:
         """Solve from `guess` (P, 8) on this transcription's points. Never raises on solver
         failure: `success` and `status` say what happened. Path limits are imposed tightened by
         the fraction `backoff`, so that the interpolant between the constrained points stays
         inside the true limits (checked by `rdip.feedforward.verify`). `warm`: the guess is already close
         to a solution (refinement), so the barrier starts small and the guess is kept nearly
-        as given instead of being pushed into the interior."""
+        as given instead of being pushed into the interior. `expand`: as for `nlp`."""
         limited = problem.limited_states()
-        nlp = self.nlp(n_segments, limited, problem.f, hull=problem.free_time)
+        nlp = self.nlp(n_segments, limited, problem.f, expand, hull=problem.free_time)
         P = self.n_points(n_segments)
         if guess.shape != (P, NW):
             raise ValueError(f"guess: expected shape ({P}, {NW}), got {guess.shape}")
