@@ -53,6 +53,14 @@ def median_time(fn, repeats):
     return statistics.median(times), out
 
 
+def log_difference(a, b) -> float:
+    """The largest |difference| between two ExperimentLogs over every logged signal."""
+    return max(
+        float(np.abs(getattr(a, f) - getattr(b, f)).max())
+        for f in ("y", "x_true", "x_est", "x_ref", "u", "u_actual")
+    )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
@@ -113,10 +121,7 @@ def main() -> None:
     )
     for blas, name in ((True, "numpy OpenBLAS"), (False, "kernel order")):
         t_c, log_c = median_time(compiled(blas), args.repeats)
-        diff = max(
-            float(np.abs(getattr(log_c, f) - getattr(log_py, f)).max())
-            for f in ("y", "x_true", "x_est", "x_ref", "u", "u_actual")
-        )
+        diff = log_difference(log_c, log_py)
         print(
             f"compiled ({name:14s}) {t_c:8.3f} s  {dur / t_c:8.1f} x real time  "
             f"({t_py / t_c:.0f} x the Python loop; max |log difference| {diff:.3g})"
@@ -124,10 +129,7 @@ def main() -> None:
         if blas:
             t_plain = t_c
     t_ca, log_ca = median_time(compiled_adaptive, args.repeats)
-    diff = max(
-        float(np.abs(getattr(log_ca, f) - getattr(log_ad, f)).max())
-        for f in ("y", "x_true", "x_est", "x_ref", "u", "u_actual")
-    )
+    diff = log_difference(log_ca, log_ad)
     print(
         f"compiled, adaptive design   {t_ca:8.3f} s  {dur / t_ca:8.1f} x real time  "
         f"({t_ca / t_plain:.2f} x the plain compiled loop's time, {t_ad / t_ca:.0f} x faster "

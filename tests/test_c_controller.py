@@ -251,11 +251,7 @@ def test_the_c_controller_flies_an_adaptive_tour_like_the_python_one(adaptive):
 
 
 def test_the_adaptive_export_is_strict_c99(adaptive, tmp_path):
-    cc = compiler()
-    flags = [f for f in STRICT_C99 if f != "-O2"]
-    for src in ("rdip_tables.c", "rdip_controller.c"):
-        subprocess.run([cc, *flags, "-c", str(adaptive.folder / src), "-o", str(tmp_path / "x.o")], check=True, capture_output=True)  # fmt: skip
-    subprocess.run([cc, *flags, "-DRDIP_NO_ESTIMATOR", "-c", str(adaptive.folder / "rdip_tables.c"), "-o", str(tmp_path / "y.o")], check=True, capture_output=True)  # fmt: skip
+    compile_strict(adaptive.folder, tmp_path)
 
 
 def test_the_rebuilt_adaptive_tables_are_checked_against_the_design(tmp_path_factory):
@@ -479,13 +475,21 @@ def test_an_outside_stop_brakes_like_the_python_one(small):
 # ---- strict C99 ---------------------------------------------------------------------------------
 
 
-def test_the_export_is_strict_c99(small, tmp_path):
+def compile_strict(folder, tmp_path) -> list[str]:
+    """Compile the export in `folder` as strict C99, and its tables without the estimator's
+    (the law still builds); the flags used."""
     cc = compiler()
     flags = [f for f in STRICT_C99 if f != "-O2"]
     for src in ("rdip_tables.c", "rdip_controller.c"):
-        subprocess.run([cc, *flags, "-c", str(small.folder / src), "-o", str(tmp_path / "x.o")], check=True, capture_output=True)  # fmt: skip
-    # without the estimator tables the law still builds; the controller refuses, saying why
-    subprocess.run([cc, *flags, "-DRDIP_NO_ESTIMATOR", "-c", str(small.folder / "rdip_tables.c"), "-o", str(tmp_path / "y.o")], check=True, capture_output=True)  # fmt: skip
+        subprocess.run([cc, *flags, "-c", str(folder / src), "-o", str(tmp_path / "x.o")], check=True, capture_output=True)  # fmt: skip
+    subprocess.run([cc, *flags, "-DRDIP_NO_ESTIMATOR", "-c", str(folder / "rdip_tables.c"), "-o", str(tmp_path / "y.o")], check=True, capture_output=True)  # fmt: skip
+    return flags
+
+
+def test_the_export_is_strict_c99(small, tmp_path):
+    cc = compiler()
+    flags = compile_strict(small.folder, tmp_path)
+    # without the estimator tables the controller refuses, saying why
     p = subprocess.run([cc, *flags, "-DRDIP_NO_ESTIMATOR", "-c", str(small.folder / "rdip_controller.c"), "-o", str(tmp_path / "z.o")], capture_output=True, text=True)  # fmt: skip
     assert p.returncode != 0 and "needs the estimator tables" in p.stderr
     assert shutil.which(cc)
