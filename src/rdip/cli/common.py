@@ -187,11 +187,14 @@ def add_scheduler(p: argparse.ArgumentParser, what: str = "tours") -> None:
 
 
 def add_design(p: argparse.ArgumentParser) -> None:
+    from rdip.design.names import DEFAULT_DESIGN, design_names
+
     p.add_argument(
         "--design",
         metavar="NAME|FILE",
-        help="design: a named design (robust, paper) or a design TOML file: weights, margins, "
-        "estimator noise, candidate rule (default: robust; docs/robustness.md)",
+        help=f"design: a named design ({', '.join(design_names())}) or a design TOML file: "
+        f"weights, margins, estimator noise, candidate rule (default: {DEFAULT_DESIGN}; "
+        "docs/design.md)",
     )
 
 

@@ -55,6 +55,7 @@ import numpy as np
 from rdip.core.errors import RdipError
 from rdip.core.fileio import atomic_write_text
 from rdip.core.model import NX, STATE_NAMES
+from rdip.design.names import DEFAULT_DESIGN, design_names
 from rdip.feedback.hold import Q_HOLD, R_HOLD
 from rdip.feedback.schedule import W_RATES
 from rdip.feedback.tracking import Q_TRACK, R_TRACK
@@ -62,7 +63,6 @@ from rdip.feedback.tracking import Q_TRACK, R_TRACK
 FORMAT = "rdip-design"
 VERSION = 1
 CANDIDATE_RULES = ("energy", "tube")
-DEFAULT_DESIGN = "adaptive"
 TOP_KEYS = (
     "format",
     "version",
@@ -413,12 +413,6 @@ def design_of_summary(summary: dict, source: str) -> Design:
     if not isinstance(summary["design"], dict):
         raise DesignError(f"{source}: field 'design' must be a table")
     return Design.from_mapping(summary["design"], f"{source} field 'design'")
-
-
-def design_names() -> tuple[str, ...]:
-    """The named designs shipped with the package."""
-    root = resources.files("rdip") / "data" / "designs"
-    return tuple(sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml")))
 
 
 def load_design(spec: str | Path | None = None) -> Design:
