@@ -33,7 +33,15 @@ import time
 from itertools import pairwise
 from pathlib import Path
 
+import numpy as np
 from bench_solve import BASELINE, PIPELINE, _median, rigs, run
+
+from rdip.core.hardware import SAMPLE_RATE
+from rdip.core.params import Params
+from rdip.feedforward.catalogue import load_catalogue
+from rdip.feedforward.problem import TransitionProblem
+from rdip.feedforward.trajectory import Trajectory
+from rdip.feedforward.verify import Tolerances, verify, window_error
 
 N_KNOTS = 101
 KINDS = ("baseline", "pipeline", "drake")
@@ -42,7 +50,7 @@ KINDS = ("baseline", "pipeline", "drake")
 DRAKE = r"""
 import json, sys, time
 sys.path.insert(0, sys.argv[2])
-import bench_drake, drake_model, pydrake.planning, pydrake.solvers
+import bench_drake, drake_model, pydrake.planning, pydrake.solvers, pydrake.trajectories
 t0 = time.perf_counter()
 res = bench_drake.solve_catalogue(sys.argv[1], int(sys.argv[3]))
 res["wall"] = time.perf_counter() - t0
@@ -65,11 +73,7 @@ def solve_catalogue(params_file: str, n_knots: int) -> dict:
     Returns {"ok": solved count, "costs": {number: J [rad^2/s^3] or None}, "status": {number:
     IPOPT status}, "knots": {number: {"t": (N,) [s], "x": (N, 7), "u": (N,) [rad/s^2]}}}.
     """
-    from drake_model import rdip_system
-
-    from rdip.core.params import Params
-    from rdip.feedforward.catalogue import load_catalogue
-    from rdip.feedforward.problem import TransitionProblem
+    from drake_model import rdip_system  # pydrake: only where Drake runs
 
     params = Params.from_toml(params_file)
     system = rdip_system(params)
@@ -89,7 +93,6 @@ def solve_drake(system, context, problem, n_knots: int) -> dict:
 
     Returns {"success", "status", "cost" (the optimal J), "knots" (as in solve_catalogue)}.
     """
-    import numpy as np
     from pydrake.planning import DirectCollocation
     from pydrake.solvers import IpoptSolver
     from pydrake.trajectories import PiecewisePolynomial
@@ -133,8 +136,6 @@ def check_model(files: dict[str, str]) -> None:
     """Print the translated dynamics' agreement with rdip's on each rig."""
     from drake_model import dynamics_check, rdip_system
 
-    from rdip.core.params import Params
-
     for rig, path in files.items():
         params = Params.from_toml(path)
         f_err, jac_err = dynamics_check(rdip_system(params), params)
@@ -150,15 +151,6 @@ def accuracy(params_file: str, number: int, knots: dict) -> dict:
     the midpoint u the mean). Returns the largest limit use [%] between the knots, the
     knot-interval angle error [rad], the 10 ms window error of its 1 kHz samples [rad], and
     the names of the checks of rdip.feedforward.verify it fails (window included)."""
-    import numpy as np
-
-    from rdip.core.hardware import SAMPLE_RATE
-    from rdip.core.params import Params
-    from rdip.feedforward.catalogue import load_catalogue
-    from rdip.feedforward.problem import TransitionProblem
-    from rdip.feedforward.trajectory import Trajectory
-    from rdip.feedforward.verify import Tolerances, verify, window_error
-
     params = Params.from_toml(params_file)
     problem = TransitionProblem(load_catalogue().get(number), params)
     t, x, u = (np.asarray(knots[k], float) for k in ("t", "x", "u"))
