@@ -27,6 +27,7 @@ between the knots, knot-interval error, 10 ms window error of its 1 kHz samples 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 import time
@@ -171,28 +172,30 @@ def accuracy(params_file: str, number: int, knots: dict) -> dict:
 
 
 # -- the benchmark ------------------------------------------------------------------------------
-def bench(repeats: int, workers: int, n_knots: int) -> None:
+def bench(repeats: int, workers: int, n_knots: int, save: str | None) -> None:
+    """Run, check and print; `save`: also write every run and check there (JSON)."""
     here = str(Path(__file__).resolve().parent)
     with tempfile.TemporaryDirectory() as tmp:
         files = rigs(Path(tmp))
         check_model(files)
+        commands = {
+            "baseline": (BASELINE,),
+            "pipeline": (PIPELINE, str(workers), "fixed"),
+            "drake": (DRAKE, here, str(n_knots)),
+        }
         runs = {(rig, kind): [] for rig in files for kind in KINDS}
         for i in range(repeats):
             for rig, path in files.items():
+                line = []
                 for kind in KINDS:
-                    if kind == "baseline":
-                        r = run(BASELINE, path)
-                    elif kind == "pipeline":
-                        r = run(PIPELINE, path, str(workers), "fixed")
-                    else:
-                        r = run(DRAKE, path, here, str(n_knots))
+                    code, *args = commands[kind]
+                    r = run(code, path, *args)
                     runs[rig, kind].append(r)
-                    print(
-                        f"  {rig}, {kind} run {i + 1}/{repeats}: {r['wall']:.2f} s wall, "
-                        f"{r['cpu']:.1f} s CPU ({r['ok']}/12)",
-                        file=sys.stderr,
-                        flush=True,
-                    )
+                    line.append(f"{kind} {r['wall']:.1f} s / {r['cpu']:.1f} s CPU ({r['ok']}/12)")
+                print(
+                    f"  {rig}, run {i + 1}/{repeats}: {'; '.join(line)}",
+                    file=sys.stderr,
+                )
         checks = {
             rig: {
                 int(n): accuracy(path, int(n), kn)
@@ -200,6 +203,9 @@ def bench(repeats: int, workers: int, n_knots: int) -> None:
             }
             for rig, path in files.items()
         }
+    if save:
+        record = {"runs": {f"{r} / {k}": v for (r, k), v in runs.items()}, "checks": checks}
+        Path(save).write_text(json.dumps(record))
     timing_table(runs, files, workers, n_knots)
     for rig in files:
         cost_table(rig, runs, checks[rig], n_knots)
@@ -235,7 +241,7 @@ def timing_table(runs: dict, files: dict, workers: int, n_knots: int) -> None:
 def cost_table(rig: str, runs: dict, checks: dict, n_knots: int) -> None:
     """Per transition: the costs of the three runs (their last repetition) and the Drake
     solution's figures from `accuracy`."""
-    pipe, base, drake = (runs[rig, kind][-1] for kind in KINDS)
+    base, pipe, drake = (runs[rig, kind][-1] for kind in KINDS)
     print(f"\n{rig} rig: J [rad^2/s^3]; the Drake solutions checked by rdip.feedforward.verify")
     print(
         "| # | rdip J (verified) | plain HS N=100 J | Drake J | Drake / rdip - 1 | Drake IPOPT | "
@@ -270,12 +276,13 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--knots", type=int, default=N_KNOTS, help="Drake's knot count N")
+    ap.add_argument("--save", metavar="FILE", help="also write the runs and checks (JSON)")
     args = ap.parse_args()
     if not have_drake():
         print("pydrake is not installed: `pip install drake` to run this benchmark; skipped")
         return
     t0 = time.perf_counter()
-    bench(args.repeats, args.workers, args.knots)
+    bench(args.repeats, args.workers, args.knots, args.save)
     print(f"\n(benchmark took {time.perf_counter() - t0:.0f} s)")
 
 
