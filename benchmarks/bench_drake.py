@@ -7,8 +7,8 @@ duration T, the limits on |theta|, |theta_dot|, |u|, the objective integral_0^T 
 rdip's one model (rdip.core.model, translated from its CasADi algorithm by
 benchmarks/drake_model.py; the check against rdip is printed). Drake transcribes it its own
 way: N = 101 knots (fixed, equal steps T / 100), u first-order hold, x the cubic Hermite of its
-knot values and rates, collocated at the segment midpoints; the limits and the cost's u at the
-knots only; the cost the exact integral of the first-order-hold u^2; straight-line guess
+knot values and rates, collocated at the segment midpoints; the limits at the knots only; the cost the exact
+integral of the first-order-hold u^2; straight-line guess
 (x linear between the boundary states, u = 0); IPOPT with Drake's options (limited-memory
 Hessian: Drake passes no second derivatives; IPOPT's tol 1e-8). One solve per transition, no
 refinement, as in the issue's measurement.
@@ -21,7 +21,11 @@ transition the costs and the Drake solution's accuracy by rdip.feedforward.verif
 between the knots, knot-interval error, 10 ms window error of its 1 kHz samples against rdip's
 1e-4 rad target).
 
-    python benchmarks/bench_drake.py --repeats 3
+    python benchmarks/bench_drake.py --repeats 3 [--save runs.json]
+
+Drake installs from PyPI into any venv that has rdip (`pip install drake`, ~42 MB wheel); to
+keep the project's venv clean: `python -m venv /tmp/drakevenv && /tmp/drakevenv/bin/pip
+install drake -e .`, then run the script with /tmp/drakevenv/bin/python.
 """
 
 from __future__ import annotations
