@@ -185,6 +185,32 @@ def test_a_ceiling_skips_the_refinement_of_motions_that_cannot_win(
     assert result.cost == pytest.approx(forward.cost, rel=1e-4)
 
 
+def _off_rig() -> Params:
+    """benchmarks/off_rig.py's rig (every parameter 10 % off), loaded from its one definition."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "off_rig.py"
+    spec = importlib.util.spec_from_file_location("off_rig", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.off_rig()
+
+
+@pytest.mark.slow  # ~25 s
+def test_more_starts_never_cost_more(catalogue):
+    """The lowest-cost rule refines every coarse motion that may still win, not only the one
+    cheapest on the coarse mesh: on the 10 %-off rig, transition 11's 20 starts find a motion
+    cheaper at N = 50 that refines to more (601 against 519), and the kept solution must
+    still be the cheaper one that 5 starts keep."""
+    problem = TransitionProblem(catalogue.get(11), _off_rig())
+    few = solve_transition(problem, SolverSettings(starts=5))
+    many = solve_transition(problem, SolverSettings(starts=20))
+    assert few.verification.passed and many.verification.passed
+    assert many.cost <= few.cost * (1 + 1e-6)
+    refined = {a.guess for a in many.attempts if a.stage.startswith("refine")}
+    assert len(refined) >= 2, refined  # a rival motion was refined too
+
+
 # ---- (c) a real transition ----------------------------------------------------------------------
 
 

@@ -11,7 +11,9 @@ For one transition:
     ladder's top.
     Minimum time: a verified solution is refined further while T still falls (the control
     polygons that bound it between the points are conservative by O(h)).
- 3. Keep the lowest-cost verified solution and say which one and why.
+ 3. Keep the lowest-cost verified solution and say which one and why. A motion after the first
+    verified one is refined only while it may still win (its coarse cost within CEILING_MARGIN
+    of the cheapest refined; minimum time: never), or, with a candidate rule, always.
 
 Stage 1 lives in `rdip.feedforward.explore`, stage 2 in `rdip.feedforward.refine`; the records
 they pass are in `rdip.feedforward.records`.
@@ -158,6 +160,8 @@ def solve_transition(
             )
     verified = []
     for c in polished:  # cheapest first; the next takes over if one fails
+        if verified and not _rival(problem, c, verified, choose):
+            continue
         coarse = Trajectory.from_solution(c.solution, problem.params)
         n_first = first_fine_mesh(problem, c, settings)
         step = refine_step(problem, coarse, n_first, c.origin, settings, attempts, progress)
@@ -168,8 +172,6 @@ def solve_transition(
             refined = _converge_time(problem, refined, settings, attempts, progress)
         if refined is not None:
             verified.append(refined)
-            if choose is None:
-                break
     if not verified:
         raise SolveError(
             _failure_message(problem, attempts, "no refined solution passed verification")
@@ -223,11 +225,25 @@ def _converge_time(problem: TransitionProblem, step, settings, attempts, progres
     return step
 
 
+def _rival(problem: TransitionProblem, c, verified: list, choose) -> bool:
+    """Whether coarse motion `c` is refined after a verified solution is in hand: always for a
+    candidate rule (it compares every motion); for the lowest cost only when its coarse cost
+    is within CEILING_MARGIN of the cheapest refined one (coarse and refined costs of one motion
+    differ by up to 15 %: the motion cheapest on the coarse mesh need not be the cheapest
+    refined), and never in minimum time (T, its cost, is what the coarse mesh resolves
+    worst; each refinement there takes tens of seconds)."""
+    if choose is not None:
+        return True
+    if problem.free_time:
+        return False
+    return c.solution.cost <= CEILING_MARGIN * min(v.solution.cost for v in verified)
+
+
 def _keep(problem: TransitionProblem, verified: list, choose) -> tuple:
-    """The kept refinement step and why: the first (lowest cost) verified one, or the one of
-    smallest `choose.score(...)["measure"]`."""
+    """The kept refinement step and why: the lowest-cost verified one, or the one of smallest
+    `choose.score(...)["measure"]`."""
     if choose is None:
-        best = verified[0]
+        best = min(verified, key=lambda v: v.solution.cost)  # the first of equal costs
         return best, f"lowest-cost verified solution, J = {best.solution.energy:.2f}"
     cap = getattr(choose, "max_price", None)
     if cap is not None:  # robustness bought at any price is no bargain
