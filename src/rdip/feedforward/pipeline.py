@@ -12,7 +12,7 @@ For one transition:
     Minimum time: a verified solution is refined further while T still falls (the control
     polygons that bound it between the points are conservative by O(h)).
  3. Keep the lowest-cost verified solution and say which one and why. A motion after the first
-    verified one is refined only while it may still win (its coarse cost within CEILING_MARGIN
+    verified one is refined only while it may still win (its coarse cost within `rival_margin`
     of the cheapest refined; minimum time: never), or, with a candidate rule, always.
 
 Stage 1 lives in `rdip.feedforward.explore`, stage 2 in `rdip.feedforward.refine`; the records
@@ -65,6 +65,9 @@ class SolverSettings:
     # above (transition 7: 1.15435 s at N = 150, 1.15389 s at N = 800).
     min_time_converged: float = 1e-5
     refine_top: int = 3
+    # Lowest cost: after the first verified motion, another is refined while its coarse cost is
+    # within this factor of the cheapest refined (0: only the first, as before 2026-12-16).
+    rival_margin: float = CEILING_MARGIN
     seed: int = 0
     sample_rate: float = SAMPLE_RATE
     tol: Tolerances = field(default_factory=Tolerances)
@@ -160,7 +163,7 @@ def solve_transition(
             )
     verified = []
     for c in polished:  # cheapest first; the next takes over if one fails
-        if verified and not _rival(problem, c, verified, choose):
+        if verified and not _rival(problem, c, verified, choose, settings.rival_margin):
             continue
         coarse = Trajectory.from_solution(c.solution, problem.params)
         n_first = first_fine_mesh(problem, c, settings)
@@ -225,18 +228,17 @@ def _converge_time(problem: TransitionProblem, step, settings, attempts, progres
     return step
 
 
-def _rival(problem: TransitionProblem, c, verified: list, choose) -> bool:
+def _rival(problem: TransitionProblem, c, verified: list, choose, margin: float) -> bool:
     """Whether coarse motion `c` is refined after a verified solution is in hand: always for a
     candidate rule (it compares every motion); for the lowest cost only when its coarse cost
-    is within CEILING_MARGIN of the cheapest refined one (coarse and refined costs of one motion
+    is within `margin` of the cheapest refined one (coarse and refined costs of one motion
     differ by up to 15 %: the motion cheapest on the coarse mesh need not be the cheapest
-    refined), and never in minimum time (T, its cost, is what the coarse mesh resolves
-    worst; each refinement there takes tens of seconds)."""
+    refined), and never in minimum time (each refinement there takes tens of seconds)."""
     if choose is not None:
         return True
     if problem.free_time:
         return False
-    return c.solution.cost <= CEILING_MARGIN * min(v.solution.cost for v in verified)
+    return c.solution.cost <= margin * min(v.solution.cost for v in verified)
 
 
 def _keep(problem: TransitionProblem, verified: list, choose) -> tuple:
