@@ -197,8 +197,8 @@ def _off_rig() -> Params:
 
 
 @pytest.mark.slow  # ~25 s
-def test_more_starts_never_cost_more(catalogue):
-    """The lowest-cost rule refines every coarse motion that may still win, not only the one
+def test_a_rival_motion_that_refines_cheaper_is_kept(catalogue):
+    """The lowest-cost rule refines every polished motion that may still win, not only the one
     cheapest on the coarse mesh: on the 10 %-off rig, transition 11's 20 starts find a motion
     cheaper at N = 50 that refines to more (601 against 519), and the kept solution must
     still be the cheaper one that 5 starts keep."""
