@@ -233,12 +233,15 @@ def test_the_tube_rule_keeps_the_least_sensitive_solution_within_its_energy_cap(
         def score(self, _transition, trajectory):
             return {"measure": trajectory}
 
-    def step(energy, measure):
-        return NS(solution=NS(energy=energy), trajectory=measure, origin=f"J={energy}")
+    def step(energy, measure):  # fixed T: the objective is the energy
+        return NS(solution=NS(energy=energy, cost=energy), trajectory=measure, origin=f"J={energy}")
 
     verified = [step(100.0, 5.0), step(125.0, 3.0), step(180.0, 1.0)]
     problem = NS(transition=None)
     assert _keep(problem, verified, None)[0] is verified[0]  # the energy rule: the cheapest
+    # ... also when a rival refined after the first is cheaper (the coarse order is not the
+    # refined one: rdip.feedforward.pipeline._rival)
+    assert _keep(problem, verified[::-1], None)[0] is verified[0]
     assert _keep(problem, verified, Rule(1.0))[0] is verified[2]  # all within 2 x: the least
     assert _keep(problem, verified, Rule(0.3))[0] is verified[1]  # 180 is beyond 1.3 x 100
     assert _keep(problem, verified, Rule(0.0))[0] is verified[0]
