@@ -66,7 +66,7 @@ class SolverSettings:
     min_time_converged: float = 1e-5
     refine_top: int = 3
     # Lowest cost: after the first verified motion, another is refined while its coarse cost is
-    # within this factor of the cheapest refined (0: only the first, as before 2026-12-16).
+    # within this factor of the cheapest refined (0: only the first, the rule before this one).
     rival_margin: float = CEILING_MARGIN
     seed: int = 0
     sample_rate: float = SAMPLE_RATE
