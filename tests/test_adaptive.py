@@ -15,6 +15,7 @@ from rdip.core.model import dynamics
 from rdip.core.params import Params
 from rdip.design import load_design
 from rdip.feedback.adaptive import (
+    AdaptiveTables,
     adaptive_kalman,
     compensation_gains,
     parameter_directions,
@@ -149,6 +150,38 @@ def test_the_design_file_carries_adaptive_tracking_and_old_hashes_stay(tmp_path)
         robust.to_toml_text().replace("[estimator]\n", "[estimator]\nparameter_directions = 0\n")
     )
     assert load_design(off).content_hash() == robust.content_hash()
+    # the bound: carried by the file, and a design without it keeps the hash it had
+    adaptive = load_design("adaptive")
+    unbounded = replace(adaptive, estimator=replace(adaptive.estimator, parameter_bound=0.0))
+    assert "parameter_bound" not in unbounded.as_dict()["estimator"]
+    bounded = replace(adaptive, estimator=replace(adaptive.estimator, parameter_bound=0.07))
+    bounded.to_toml(tmp_path / "c.toml")
+    assert load_design(tmp_path / "c.toml").estimator.parameter_bound == 0.07
+    assert len({unbounded.content_hash(), bounded.content_hash()}) == 2
+    zero = tmp_path / "zero.toml"
+    zero.write_text(
+        unbounded.to_toml_text().replace("[estimator]\n", "[estimator]\nparameter_bound = 0\n")
+    )
+    assert load_design(zero).content_hash() == unbounded.content_hash()
+
+
+def test_the_projection_keeps_the_estimate_in_its_ball_and_its_direction():
+    n, nd = 4, 2
+
+    def tables(bound):
+        return AdaptiveTables(
+            np.eye(18)[:, :nd], np.zeros((n, 7, nd)), np.zeros((n, nd)),
+            np.zeros((n, NE + nd, 3)), np.eye(nd), False, bound,
+        )  # fmt: skip
+
+    out = np.array([0.3, -0.4])  # |c| = 0.5
+    p = tables(0.1).project(out)
+    assert np.linalg.norm(p) == pytest.approx(0.1, rel=1e-15)
+    np.testing.assert_allclose(p, out / 5, rtol=1e-15)  # the nearest point of the ball
+    inside = np.array([0.06, 0.07])
+    assert tables(0.1).project(inside) is inside
+    assert tables(0.0).project(out) is out  # no bound
+    assert tables(0.0).bound == 0.0 and tables(0.1).n_dir == nd
 
 
 def test_the_feedforward_leads_the_drive_s_lag_by_its_derivative(swing):
@@ -177,3 +210,56 @@ def test_the_feedforward_leads_the_drive_s_lag_by_its_derivative(swing):
     led = replace(d, drive_lag=tau)
     assert led.as_dict()["controller"]["drive_lag"] == tau
     assert led.content_hash() != d.content_hash()
+
+
+def test_the_bound_keeps_an_unknown_delay_from_running_the_estimate_off():
+    """Transition 3 behind 10 ms of command delay the controller does not know of (the
+    robustness benchmark's delay axis, on its plant): the filter reads the delay as parameter
+    errors and, unbounded, its estimate runs to |c| > 0.3 and the compensation leaves the
+    pendulums several times further from their targets in the judged last second than with
+    the estimate bounded at |c| <= 0.2, which stays inside the success band; without the
+    delay the bound changes nothing that matters."""
+    from rdip.design.apply import adaptive_settings, design_holds
+    from rdip.experiment.loop import run_experiment, transition_metrics
+    from rdip.experiment.robustness_axes import base_profile
+    from rdip.feedback.controller import TransitionController
+    from rdip.feedback.schedule import build_schedule
+    from rdip.feedforward.catalogue import Catalogue, load_catalogue
+    from rdip.feedforward.pipeline import SolverSettings, solve_transition
+    from rdip.feedforward.problem import TransitionProblem
+    from rdip.rig.kinds import make_plant
+
+    tr = load_catalogue().get(3)
+    sol = solve_transition(TransitionProblem(tr, PARAMS), SolverSettings(starts=1))
+    assert sol.verification.passed
+    one = Catalogue("one", (tr,), "test")
+    adaptive = load_design("adaptive")
+    err, peak = {}, {}
+    for bound in (0.0, 0.2):
+        d = replace(adaptive, estimator=replace(adaptive.estimator, parameter_bound=bound))
+        sch = build_schedule(
+            one, {3: sol.trajectory}, PARAMS, holds=design_holds(d, PARAMS),
+            rate_noise=d.estimator.rate_noise, adaptive=adaptive_settings(d),
+            drive_lag=d.drive_lag, first_start=2.0,
+        )  # fmt: skip
+        for delay in (0, 10):
+            profile = replace(base_profile(), extra_delay_steps=delay)
+            ctl = TransitionController(sch, delay_steps=profile.delay_steps)
+            norms = []
+            track = ctl._track
+
+            def spy(k, y, track=track, ctl=ctl, norms=norms):
+                u = track(k, y)
+                if ctl._c is not None and ctl.mode == "transition":
+                    norms.append(float(np.linalg.norm(ctl._c)))
+                return u
+
+            ctl._track = spy
+            plant = make_plant("builtin", PARAMS, profile, tr.x0, np.random.default_rng(0))
+            log = run_experiment(sch, plant, ctl, profile)
+            (m,) = transition_metrics(log, sch)
+            err[bound, delay] = float(m["last_second_max_error_rad"])
+            peak[bound, delay] = max(norms)
+    assert peak[0.0, 10] > 0.3 and peak[0.2, 10] <= 0.2 * (1 + 1e-12), peak
+    assert err[0.2, 10] < 0.05 and err[0.0, 10] > 2 * err[0.2, 10], err
+    assert abs(err[0.2, 0] - err[0.0, 0]) < 0.01, err

@@ -48,6 +48,7 @@ class _Adaptive(ctypes.Structure):  # rdip_tables.h's rdip_adaptive_t
         *((n, ctypes.c_int32) for n in ("n_dir", "carried", "g_rows")),
         ("g_row", ctypes.POINTER(ctypes.c_int32)),
         *((n, ctypes.c_void_p) for n in ("G", "K_c", "L_c")),
+        ("bound", ctypes.c_float),
     ]
 
 
@@ -84,10 +85,10 @@ def small(tmp_path_factory) -> Flight:
     return Flight(res, out)
 
 
-@pytest.fixture(scope="module", params=["adaptive", "adaptive-carried"])
+@pytest.fixture(scope="module", params=["adaptive", "adaptive-carried", "adaptive-tight"])
 def adaptive(request, tmp_path_factory) -> Flight:
     """The two-transition run flown with adaptive tracking (the default design; the same with
-    parameter_carry = true), exported."""
+    parameter_carry = true; with the estimate projected onto a tight ball), exported."""
     res, run_dir = two_transition_result(tmp_path_factory, request.param)
     out = tmp_path_factory.mktemp(f"c-{request.param}") / "c"
     export_run(run_dir, "c", out)
@@ -215,8 +216,8 @@ def test_the_c_controller_flies_the_tour_like_the_python_one(small):
 
 
 def test_the_export_carries_the_adaptive_tables(adaptive):
-    """Every transition's G (the non-zero rows), K_c, L_c and carried flag, in float; the
-    holds none; the lead of the drive's lag in the controller's u_ref."""
+    """Every transition's G (the non-zero rows), K_c, L_c, carried flag and bound, in float;
+    the holds none; the lead of the drive's lag in the controller's u_ref."""
     sch, folder = adaptive.res.schedule, adaptive.folder
     assert header_define(folder, "RDIP_ADAPTIVE") == "1"
     assert header_define(folder, "RDIP_MAX_DIR") == "12"
@@ -230,6 +231,7 @@ def test_the_export_carries_the_adaptive_tables(adaptive):
         ad, n, nd = ph.adaptive, ph.n, ph.adaptive.n_dir
         c = ctypes.cast(p.adaptive, ctypes.POINTER(_Adaptive)).contents
         assert (c.n_dir, c.carried) == (nd, int(ad.carried))
+        assert c.bound == np.float32(ad.bound)
         rows = [c.g_row[r] for r in range(c.g_rows)]
         assert rows == [4, 5]  # the pendulums' accelerations: the others are zero
         np.testing.assert_array_equal(np.delete(ad.G, rows, axis=1), 0.0)

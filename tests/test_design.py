@@ -78,6 +78,9 @@ def test_the_hash_follows_the_choices_not_the_name():
         ("[estimator]\nparameter_level = 0", "parameter_level"),
         ("[estimator]\nparameter_rate_noise = [0.1, 0.1]", "parameter_rate_noise"),
         ("[estimator]\nparameter_carry = 1", "parameter_carry"),
+        ("[estimator]\nparameter_bound = -0.1", "parameter_bound"),
+        ("[estimator]\nparameter_bound = 2", "parameter_bound"),
+        ('[estimator]\nparameter_bound = "0.2"', "parameter_bound"),
         ("colour = 1", "'colour'"),
     ],
 )

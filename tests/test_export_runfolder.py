@@ -21,12 +21,18 @@ from rdip.feedback.discretize import zoh
 _RESULT: dict = {}
 
 
+# A bound far inside what the rig's mismatch makes the estimate reach (|c| ~ 0.01-0.1), so
+# that the projection acts on most steps of the flight.
+TIGHT_BOUND = 0.002
+
+
 def two_transition_result(tmp_path_factory, design: str = "robust"):
     """(RunResult, folder): a real run folder written by `runner.write_run`, with the result the
     runner held in memory: transitions 11 and 12 of the paper's catalogue (a closed tour, so
     `run_tour` accepts it), one quick solve each (~10 s in all), flown with `design`: a named
-    design, or 'adaptive-carried' (the adaptive design with parameter_carry = true). Built once
-    per design and test session and shared through pytest's base temp folder."""
+    design, 'adaptive-carried' (the adaptive design with parameter_carry = true) or
+    'adaptive-tight' (its estimate bounded at |c| <= TIGHT_BOUND, projected on most steps).
+    Built once per design and test session and shared through pytest's base temp folder."""
     suffix = "" if design == "robust" else f"_{design}"
     root = tmp_path_factory.getbasetemp() / f"rdip_two_transition_run{suffix}"
     if design in _RESULT:
@@ -46,9 +52,14 @@ def two_transition_result(tmp_path_factory, design: str = "robust"):
     # tests compare fault steps against the Python controller within +-3 samples, measured
     # on this plant (with them, the two part by 4 samples at rest).
     rig = dataclasses.replace(get_profile("rig"), coulomb=(0.0, 0.0), encoder_offset=0.0)
-    if design == "adaptive-carried":
+    if design in ("adaptive-carried", "adaptive-tight"):
         d = load_design("adaptive")
-        d = dataclasses.replace(d, estimator=dataclasses.replace(d.estimator, parameter_carry=True))
+        change = (
+            {"parameter_carry": True}
+            if design == "adaptive-carried"
+            else {"parameter_bound": TIGHT_BOUND}
+        )
+        d = dataclasses.replace(d, estimator=dataclasses.replace(d.estimator, **change))
     else:
         d = load_design(design)
     # Flown in the Python loop: the reference the compiled loop's tests compare against.

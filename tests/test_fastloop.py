@@ -20,12 +20,13 @@ import pytest
 
 from rdip.core.cbuild import compiler
 from rdip.core.hardware import ENCODER_RESOLUTION
+from rdip.design import load_design
 from rdip.experiment.fastloop import choose_loop, run_experiment_compiled
 from rdip.experiment.loop import run_experiment
 from rdip.feedback.controller import TransitionController
 from rdip.rig.kinds import make_plant
 from rdip.rig.plant import Push, perturbed_params
-from test_export_runfolder import two_transition_result
+from test_export_runfolder import TIGHT_BOUND, two_transition_result
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc or $CC)")
 
@@ -75,10 +76,11 @@ def small(tmp_path_factory):
     return two_transition_result(tmp_path_factory)[0]
 
 
-@pytest.fixture(scope="module", params=["adaptive", "adaptive-carried"])
+@pytest.fixture(scope="module", params=["adaptive", "adaptive-carried", "adaptive-tight"])
 def adaptive(request, tmp_path_factory):
     """The two-transition run flown with adaptive tracking: the default design (c restarts
-    at each transition) and the same with parameter_carry = true (c carried on)."""
+    at each transition), the same with parameter_carry = true (c carried on) and with the
+    estimate projected onto a tight ball (tests/test_export_runfolder.TIGHT_BOUND)."""
     return request.param, two_transition_result(tmp_path_factory, request.param)[0]
 
 
@@ -106,6 +108,21 @@ def test_adaptive_tracking_compiled_gives_the_python_log(adaptive, blas, delay_s
         np.testing.assert_array_equal(py.y, res.log.y)  # `rdip run`'s flight
     print(f"\nadaptive: max |compiled - Python| = {assert_same_log(py, c):.3g}")
     assert py.fault is None
+
+
+def test_the_tight_bound_acts_on_the_flight(tmp_path_factory):
+    """The projection is exercised where the compiled loop is compared: bounded at
+    TIGHT_BOUND, the estimate's compensation (K_c c, up to tens of rad/s^2 per unit c) moves
+    the commands by more than the quantisation-scale differences of two flights."""
+    tight = two_transition_result(tmp_path_factory, "adaptive-tight")[0]
+    free = two_transition_result(tmp_path_factory, "adaptive")[0]
+    for res, bound in (
+        (tight, TIGHT_BOUND),
+        (free, load_design("adaptive").estimator.parameter_bound),
+    ):
+        assert {ph.adaptive.bound for ph in res.schedule.phases if ph.adaptive} == {bound}
+    assert tight.log.fault is None
+    assert np.abs(tight.log.u - free.log.u).max() > 0.1  # rad/s^2
 
 
 def test_adaptive_tracking_with_noise_and_a_safe_stop(tmp_path_factory):

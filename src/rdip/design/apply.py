@@ -103,6 +103,7 @@ def adaptive_settings(design: Design):
         float(design.tracking.r),
         design.terminal_scale,
         est.parameter_carry,
+        est.parameter_bound,
     )
 
 

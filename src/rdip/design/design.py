@@ -21,6 +21,7 @@
     parameter_level = 0.05      # their prior: +-5 % (relative)
     parameter_rate_noise = [3e-4, 3e-3, 3e-3]   # the rates' process noise while adaptive
     parameter_carry = false     # true: one set of directions for the tour, the estimate carried
+    parameter_bound = 0.0       # > 0: the estimate is projected onto |c| <= this (relative)
 
     [feedforward]               # fractions of the catalogue's limits kept free for feedback
     theta_margin = 0.0
@@ -109,13 +110,17 @@ class EstimatorDesign:
     prior +-parameter_level (relative), with parameter_rate_noise (3,) [rad/s] on the rates
     there (the model's error is then mostly in the estimated directions), and the law
     compensates them; parameter_carry: one set of directions for the tour, each transition
-    starting from the estimate the one before left."""
+    starting from the estimate the one before left; parameter_bound > 0: after each update the
+    estimate c is projected onto the ball |c| <= parameter_bound (relative, as the prior; 0:
+    no bound), which keeps an error the filter does not model (an unknown delay) from driving
+    the compensation far beyond any parameter error it was designed for."""
 
     rate_noise: tuple[float, float, float] = tuple(float(w) for w in W_RATES)
     parameter_directions: int = 0
     parameter_level: float = 0.05
     parameter_rate_noise: tuple[float, float, float] = tuple(float(w) / 10 for w in W_RATES)
     parameter_carry: bool = False
+    parameter_bound: float = 0.0
 
     @property
     def adaptive(self) -> bool:
@@ -130,6 +135,8 @@ class EstimatorDesign:
             d["parameter_level"] = self.parameter_level
             d["parameter_rate_noise"] = list(self.parameter_rate_noise)
             d["parameter_carry"] = self.parameter_carry
+            if self.parameter_bound:  # only when set: the hashes of designs before it stay
+                d["parameter_bound"] = self.parameter_bound
         return d
 
 
@@ -246,6 +253,7 @@ class Design:
                 "parameter_level",
                 "parameter_rate_noise",
                 "parameter_carry",
+                "parameter_bound",
             ),
             f"{source} [estimator]",
         )
@@ -306,6 +314,7 @@ class Design:
                         "estimator",
                     ),
                     flag(e, "parameter_carry", False, "estimator"),
+                    num(e, "parameter_bound", 0.0, "estimator"),
                 ),
                 feedforward=FeedforwardDesign(
                     num(ff, "theta_margin", 0.0, "feedforward"),
@@ -364,6 +373,11 @@ def _check(d: Design, source: str) -> None:
     if prn.shape != (3,) or not np.all(np.isfinite(prn)) or np.any(prn <= 0):
         raise DesignError(
             f"[estimator] parameter_rate_noise must be 3 numbers > 0 [rad/s], got {list(prn)}"
+        )
+    if not (0.0 <= est.parameter_bound <= 1.0):
+        raise DesignError(
+            f"[estimator] parameter_bound must be 0 (no bound) or in (0, 1] (relative), "
+            f"got {est.parameter_bound}"
         )
     ff = d.feedforward
     for key in ("theta_margin", "theta_dot_margin", "u_margin"):

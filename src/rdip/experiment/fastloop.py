@@ -74,6 +74,7 @@ class _Adaptive(ctypes.Structure):  # rdip_sim.h's rdip_adaptive_t
     _fields_ = [
         *((n, _I) for n in ("n_dir", "carried", "g_rows")),
         *((n, _P) for n in ("g_row", "G", "K_c", "L_c")),
+        ("bound", _D),
     ]
 
 
@@ -268,7 +269,7 @@ def _adaptive(ph, keep: list) -> int | None:
                 f"needs float64 {shape}, C-contiguous"
             )
         keep.append(a)
-    st = _Adaptive(nd, int(bool(ad.carried)), NX, None, ad.G.ctypes.data, ad.K_c.ctypes.data, ad.L_c.ctypes.data)  # fmt: skip
+    st = _Adaptive(nd, int(bool(ad.carried)), NX, None, ad.G.ctypes.data, ad.K_c.ctypes.data, ad.L_c.ctypes.data, float(ad.bound))  # fmt: skip
     keep.append(st)
     return ctypes.addressof(st)
 

@@ -136,6 +136,7 @@ typedef struct {{
     const float *G;       /* (n, g_rows, n_dir) [state units per unit c] */
     const float *K_c;     /* (n, n_dir) [rad/s^2 per unit c] */
     const float *L_c;     /* (n, n_dir, 3) [per rad of innovation] */
+    float bound;          /* > 0: c is projected onto |c| <= bound after each update */
 }} rdip_adaptive_t;
 
 typedef struct {{
@@ -332,13 +333,14 @@ def _adaptive_tables(p: str, ph, rows_g: list[int]) -> list[str]:
         f"static const float {p}_Lc[{n}][{nd}][3] = {{\n{_rows(ad.L_c)}\n}};",
         f"static const rdip_adaptive_t {p}_ad = {{{nd}, {int(bool(ad.carried))}, {g}, "
         + (f"rdip_g_row, &{p}_G[0][0][0], " if g else "0, 0, ")
-        + f"&{p}_Kc[0][0], &{p}_Lc[0][0][0]}};",
+        + f"&{p}_Kc[0][0], &{p}_Lc[0][0][0], {_literals(np.array([ad.bound]))[0]}}};",
     ]
     return out
 
 
 _ADAPTIVE_DOC = """\
- *                         update   c += L_c innov (after dx's update; before the law)
+ *                         update   c += L_c innov (after dx's update; before the law),
+ *                                  then c *= bound / |c| where |c| > bound > 0
  *                         law      u = u_ref - K (x_hat - x_ref) - K_c . c
  *                         predict  dx+ = Ad dx + Bd (u - u_ref) + G c
  *                       c restarts at zero in each transition (carried: from the one before);

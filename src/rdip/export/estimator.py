@@ -12,8 +12,9 @@ gives them bit for bit; a folder whose gains were edited or designed otherwise i
 the stored references to 1e-9. A design with adaptive tracking (rdip.feedback.adaptive) gets
 its tables rebuilt the same way (the run folder stores none) and checked against the design:
 every transition and no hold has them, with the design's n_dir directions, carried as its
-`parameter_carry` says, G (n, 7, n_dir), K_c (n, n_dir), L_c (n, n_dir, 3) finite; `g_rows`
-records the state rows of G that are not zero at some step (the export stores only those).
+`parameter_carry` says, bounded as its `parameter_bound` says, G (n, 7, n_dir), K_c (n, n_dir),
+L_c (n, n_dir, 3) finite; `g_rows` records the state rows of G that are not zero at some step
+(the export stores only those).
 The controller's settings (delay, margins, brake) are those `rdip run` flies with: the
 profile's delay and `TransitionController`'s defaults, read from a controller built on the
 rebuilt schedule.
@@ -174,6 +175,11 @@ def _check_adaptive(schedule: Schedule, design, where) -> tuple[int, ...]:
             raise RunFolderError(
                 f"{where}: {ph.label}: the estimate is {'' if ad.carried else 'not '}carried, "
                 f"design '{design.name}' has parameter_carry = {str(est.parameter_carry).lower()}"
+            )
+        if ad.bound != est.parameter_bound:
+            raise RunFolderError(
+                f"{where}: {ph.label}: the estimate is bounded at {ad.bound:g}, design "
+                f"'{design.name}' has parameter_bound = {est.parameter_bound:g}"
             )
         n = ph.K.shape[0]
         for name, shape in (("G", (n, 7, nd)), ("K_c", (n, nd)), ("L_c", (n, nd, 3))):

@@ -22,10 +22,19 @@ depend on the parameters (G = 0 there): the estimate restarts from the prior at 
 transition, or, with `carry`, one set of directions serves the whole tour (the top singular
 vectors over every transition) and each transition starts from the estimate, and the filter
 from the covariance, the transition before left.
+
+With `bound` > 0 the estimate is projected onto the ball |c| <= bound after every update (the
+standard projection of adaptive control): c then stays where parameter errors of the size the
+design is for put it (V orthonormal, so |c| <= |e|), whatever else the innovations see. An
+unknown command delay is such an error: the filter reads it as parameter errors, c runs to
+0.3-1.9 in the transitions it upsets (0.05-0.4 for any one parameter 10 % off), and the
+compensation, an integral action of the innovations, then erodes the loop's delay margin
+(docs/feedback.md#adaptive-tracking).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,13 +62,15 @@ class AdaptiveSettings:
     R: float
     terminal_scale: float
     carry: bool = False  # one set of directions for the whole tour, the estimate carried on
+    bound: float = 0.0  # > 0: c is projected onto |c| <= bound after each update (0: no bound)
 
 
 @dataclass(frozen=True)
 class AdaptiveTables:
     """One transition's adaptive tables (n steps): `V` (n_p, n_dir) the parameter directions,
     `G` (n, 7, n_dir) dx_{k+1} per unit c, `K_c` (n, n_dir) the law's gain on c [rad/s^2],
-    `L` (n, 6 + n_dir, 3) the filter's update gains (`L_c` = its rows on c)."""
+    `L` (n, 6 + n_dir, 3) the filter's update gains (`L_c` = its rows on c); `bound`: the
+    radius c is projected into after each update (0: none)."""
 
     V: np.ndarray
     G: np.ndarray
@@ -67,6 +78,7 @@ class AdaptiveTables:
     L: np.ndarray
     S_c_end: np.ndarray  # (n_dir, n_dir): the covariance of c after the transition
     carried: bool = False  # True: the estimate comes from the transition before (same V)
+    bound: float = 0.0
 
     def __post_init__(self) -> None:
         # Plain per-step rows for the 1 kHz loop (cheaper than slicing NumPy each step).
@@ -75,6 +87,15 @@ class AdaptiveTables:
     @property
     def n_dir(self) -> int:
         return self.V.shape[1]
+
+    def project(self, c: np.ndarray) -> np.ndarray:
+        """c (n_dir,) projected onto |c| <= bound (c itself when inside or unbounded); the
+        compiled controllers compute the same, in the same order."""
+        if self.bound > 0.0:
+            nc = math.sqrt(float(c @ c))
+            if nc > self.bound:
+                return c * (self.bound / nc)
+        return c
 
 
 def parameter_directions(
@@ -185,11 +206,12 @@ def adaptive_tables(
     dt: float,
     V: np.ndarray | None = None,
     S_c0: np.ndarray | None = None,
+    bound: float = 0.0,
 ) -> AdaptiveTables:
     """The adaptive tables of one transition flown with the gains K (n, 7) on the ZOH model
     Ad (n, 7, 7), Bd (n, 7) (see the module docstring). `V`: the tour's directions (None: this
     transition's own); `S_c0`: the covariance of c the transition starts from (None: the prior;
-    given: the estimate is carried from the transition before)."""
+    given: the estimate is carried from the transition before); `bound`: AdaptiveTables'."""
     n = K.shape[0]
     carried = S_c0 is not None
     if V is None:
@@ -198,4 +220,4 @@ def adaptive_tables(
     G = dt * (F * params.vector()[None, None, :]) @ V
     Kc = compensation_gains(Ad, Bd, G, Q, R, H_d, dt)
     L, S_c_end = adaptive_kalman(Ad, G, W, V_meas, S0, level, S_c0)
-    return AdaptiveTables(V, G, Kc, L, S_c_end, carried)
+    return AdaptiveTables(V, G, Kc, L, S_c_end, carried, bound)

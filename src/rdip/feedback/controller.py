@@ -199,7 +199,7 @@ class TransitionController:
             self._learn_noise(innov3)
         c = None
         if ad is not None:
-            c = self._c + ad.L_c[j] @ innov
+            c = ad.project(self._c + ad.L_c[j] @ innov)
             self._c = c
         if self.delay_steps == 0:
             u_fb = u_ref - float(K @ full)

@@ -262,7 +262,7 @@ def build_schedule(
             ad = adaptive_tables(
                 traj, params, K, Ad, Bd, adaptive.Q, adaptive.R,
                 adaptive.terminal_scale * hd.P_d, process_noise(adaptive.rate_noise), V, S0,
-                adaptive.n_dir, adaptive.level, dt, V_tour, S_c,
+                adaptive.n_dir, adaptive.level, dt, V_tour, S_c, adaptive.bound,
             )  # fmt: skip
             if adaptive.carry:
                 S_c = ad.S_c_end

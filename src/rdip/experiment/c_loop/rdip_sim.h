@@ -9,11 +9,13 @@
 
 /* A transition's adaptive tables (rdip.feedback.adaptive.AdaptiveTables), n = the phase's
  * rows: G (n, g_rows, n_dir) row-major, here always all RDIP_NX rows (g_row unused), K_c
- * (n, n_dir), L_c (n, n_dir, 3); carried: c comes from the transition before. */
+ * (n, n_dir), L_c (n, n_dir, 3); carried: c comes from the transition before; bound: the
+ * radius c is projected into after each update (0: none). */
 typedef struct {
     int32_t n_dir, carried, g_rows;
     const int32_t *g_row;
     const double *G, *K_c, *L_c;
+    double bound;
 } rdip_adaptive_t;
 
 typedef struct {

@@ -540,8 +540,28 @@ static void learn_noise(rdip_ctrl_t *c, const rdip_real innov[3])
 }
 
 /* ---- adaptive tracking (rdip.feedback.adaptive; the Python's _track) --------------------
- * Per transition step r: c += L_c[r] innov (the filter's rows on c), the law adds
- * -K_c[r] . c and the prediction G[r] c; tables of rdip_adaptive_t (rdip_tables.h). */
+ * Per transition step r: c += L_c[r] innov (the filter's rows on c), then c is projected onto
+ * |c| <= bound (bound > 0), the law adds -K_c[r] . c and the prediction G[r] c; tables of
+ * rdip_adaptive_t (rdip_tables.h). */
+
+#ifndef RDIP_SIM
+/* sqrt(v) for v > 0 without libm (the target build links none): Newton's iteration from
+ * max(v, 1), which decreases monotonically to the root; to float precision in <= 40 steps
+ * for any v the projection meets (|c|^2 of a few hundred at most). */
+static rdip_real newton_sqrt(rdip_real v)
+{
+    rdip_real x = v > 1.0f ? v : 1.0f, next;
+    int32_t i;
+    for (i = 0; i < 40; ++i) {
+        next = 0.5f * (x + v / x);
+        if (!(next < x)) {
+            break;
+        }
+        x = next;
+    }
+    return x;
+}
+#endif
 
 static void adaptive_update(rdip_ctrl_t *c, const rdip_adaptive_t *ad, int32_t r,
                             const rdip_real innov[3])
@@ -554,10 +574,30 @@ static void adaptive_update(rdip_ctrl_t *c, const rdip_adaptive_t *ad, int32_t r
     for (i = 0; i < nd; ++i) {
         c->c_dir[i] = c->c_dir[i] + t[i];
     }
+    if (ad->bound > 0.0) {
+        rdip_real nc = sqrt(rdip_sim_dot(nd, c->c_dir, c->c_dir)); /* numpy's c @ c */
+        if (nc > ad->bound) {
+            rdip_real f = ad->bound / nc;
+            for (i = 0; i < nd; ++i) {
+                c->c_dir[i] = c->c_dir[i] * f;
+            }
+        }
+    }
 #else
+    rdip_real s = 0.0f;
     for (i = 0; i < nd; ++i) {
         const rdip_real *l = Lc + 3 * i;
         c->c_dir[i] += l[0] * innov[0] + l[1] * innov[1] + l[2] * innov[2];
+        s += c->c_dir[i] * c->c_dir[i];
+    }
+    if (ad->bound > 0.0f && s > ad->bound * ad->bound) {
+        rdip_real nc = newton_sqrt(s);
+        if (nc > ad->bound) {
+            rdip_real f = ad->bound / nc;
+            for (i = 0; i < nd; ++i) {
+                c->c_dir[i] *= f;
+            }
+        }
     }
 #endif
 }

@@ -15,9 +15,10 @@
  *             saturated at the phase's u_max
  *   adaptive  in a transition with adaptive tables (rdip_phase_t.adaptive, not NULL) the
  *             filter also estimates c, the rig's parameter errors along n_dir directions:
- *             after the update c += L_c innov, the law subtracts K_c . c and the prediction
- *             adds G c (rdip_tables.h has the tables; c restarts at zero in each transition
- *             unless `carried`, holds leave it alone)
+ *             after the update c += L_c innov (then projected onto |c| <= bound when the
+ *             tables' bound > 0), the law subtracts K_c . c and the prediction adds G c
+ *             (rdip_tables.h has the tables; c restarts at zero in each transition unless
+ *             `carried`, holds leave it alone)
  *   safety    the supervisor faults when (1) |theta| > theta_max + RDIP_THETA_MARGIN, or the
  *             arm braked from now would stop beyond it (brake look-ahead); (2) a pendulum is
  *             more than RDIP_NEIGHBOURHOOD rad (wrapped) from its reference; (3) an encoder
