@@ -19,3 +19,19 @@ def solve_cache(tmp_path_factory):
     """A trajectory cache under pytest's basetemp, shared by the session's CLI runs (never the
     user's ~/.cache/rdip): the first run solves, later ones load."""
     return tmp_path_factory.mktemp("rdip-solve-cache")
+
+
+def record_estimates(ctl) -> list:
+    """Make the TransitionController `ctl` record its parameter estimate c (a copy, (n_dir,))
+    at every transition step it tracks; returns the list it appends to."""
+    estimates: list = []
+    track = ctl._track
+
+    def spy(k, y):
+        u = track(k, y)
+        if ctl._c is not None and ctl.mode == "transition":
+            estimates.append(ctl._c.copy())
+        return u
+
+    ctl._track = spy
+    return estimates

@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from conftest import record_estimates
 from rdip.core.equilibria import equilibria
 from rdip.core.integrate import rk4
 from rdip.core.model import dynamics
@@ -245,21 +246,12 @@ def test_the_bound_keeps_an_unknown_delay_from_running_the_estimate_off():
         for delay in (0, 10):
             profile = replace(base_profile(), extra_delay_steps=delay)
             ctl = TransitionController(sch, delay_steps=profile.delay_steps)
-            norms = []
-            track = ctl._track
-
-            def spy(k, y, track=track, ctl=ctl, norms=norms):
-                u = track(k, y)
-                if ctl._c is not None and ctl.mode == "transition":
-                    norms.append(float(np.linalg.norm(ctl._c)))
-                return u
-
-            ctl._track = spy
+            estimates = record_estimates(ctl)
             plant = make_plant("builtin", PARAMS, profile, tr.x0, np.random.default_rng(0))
             log = run_experiment(sch, plant, ctl, profile)
             (m,) = transition_metrics(log, sch)
             err[bound, delay] = float(m["last_second_max_error_rad"])
-            peak[bound, delay] = max(norms)
+            peak[bound, delay] = max(float(np.linalg.norm(c)) for c in estimates)
     assert peak[0.0, 10] > 0.3 and peak[0.2, 10] <= 0.2 * (1 + 1e-12), peak
     assert err[0.2, 10] < 0.05 and err[0.0, 10] > 2 * err[0.2, 10], err
     assert abs(err[0.2, 0] - err[0.0, 0]) < 0.01, err

@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from conftest import record_estimates
 from rdip.core.params import Params
 from rdip.design import DesignError, load_design
 from rdip.design.apply import TubeRule, design_holds, tightened, with_margins
@@ -294,16 +295,7 @@ def test_adaptive_tracking_estimates_and_compensates_a_rig_that_is_off():
     for rig_name, rig in rigs.items():
         for name, sch in schedules.items():
             ctl = TransitionController(sch, delay_steps=profile.delay_steps)
-            estimates = []
-            track = ctl._track
-
-            def spy(k, y, track=track, ctl=ctl, estimates=estimates):
-                u = track(k, y)
-                if ctl._c is not None and ctl.mode == "transition":
-                    estimates.append(ctl._c.copy())
-                return u
-
-            ctl._track = spy
+            estimates = record_estimates(ctl)
             plant = make_plant("builtin", rig, profile, tr.x0, np.random.default_rng(1))
             log = run_experiment(sch, plant, ctl, profile)
             assert log.fault_reason is None, (rig_name, name, log.fault_reason)
