@@ -563,6 +563,19 @@ static rdip_real newton_sqrt(rdip_real v)
 }
 #endif
 
+/* c (nd) scaled onto the sphere |c| = bound when its norm nc is beyond it (the Python's
+ * AdaptiveTables.project: c * (bound / nc)). */
+static void project_ball(rdip_real *c_dir, int32_t nd, rdip_real bound, rdip_real nc)
+{
+    int32_t i;
+    if (nc > bound) {
+        rdip_real f = bound / nc;
+        for (i = 0; i < nd; ++i) {
+            c_dir[i] = c_dir[i] * f;
+        }
+    }
+}
+
 static void adaptive_update(rdip_ctrl_t *c, const rdip_adaptive_t *ad, int32_t r,
                             const rdip_real innov[3])
 {
@@ -575,13 +588,7 @@ static void adaptive_update(rdip_ctrl_t *c, const rdip_adaptive_t *ad, int32_t r
         c->c_dir[i] = c->c_dir[i] + t[i];
     }
     if (ad->bound > 0.0) {
-        rdip_real nc = sqrt(rdip_sim_dot(nd, c->c_dir, c->c_dir)); /* numpy's c @ c */
-        if (nc > ad->bound) {
-            rdip_real f = ad->bound / nc;
-            for (i = 0; i < nd; ++i) {
-                c->c_dir[i] = c->c_dir[i] * f;
-            }
-        }
+        project_ball(c->c_dir, nd, ad->bound, sqrt(rdip_sim_dot(nd, c->c_dir, c->c_dir)));
     }
 #else
     rdip_real s = 0.0f;
@@ -591,13 +598,7 @@ static void adaptive_update(rdip_ctrl_t *c, const rdip_adaptive_t *ad, int32_t r
         s += c->c_dir[i] * c->c_dir[i];
     }
     if (ad->bound > 0.0f && s > ad->bound * ad->bound) {
-        rdip_real nc = newton_sqrt(s);
-        if (nc > ad->bound) {
-            rdip_real f = ad->bound / nc;
-            for (i = 0; i < nd; ++i) {
-                c->c_dir[i] *= f;
-            }
-        }
+        project_ball(c->c_dir, nd, ad->bound, newton_sqrt(s));
     }
 #endif
 }
