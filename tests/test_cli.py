@@ -265,3 +265,42 @@ def test_console_script(tmp_path):
     assert list(ep_blocks(proc.stdout)) == ["EP0", "EP1", "EP2", "EP3"]
     assert proc.stdout.count("rank 7/7 (Krylov)") == 4
     assert list(tmp_path.iterdir()) == []  # wrote nothing
+
+
+# ---- rdip hold ----------------------------------------------------------------------------------
+
+
+def printed_hold(out: str) -> dict[str, tuple[np.ndarray, float]]:
+    """Per EP: the printed K_d (7,) and the delay margin [ms]."""
+    result = {}
+    for name, block in ep_blocks(out).items():
+        k = re.search(r"K_d = \[([^\]]*)\]", block)[1]
+        delay = re.search(rf"delay margin ({NUMBER}) ms", block)[1]
+        result[name] = (np.array([float(v) for v in k.split(",")]), float(delay))
+    return result
+
+
+def test_hold_prints_the_design_s_gains_and_the_stiffer_default_keeps_margin(capsys):
+    from rdip.design import load_design
+    from rdip.feedback.hold import design_hold
+
+    rc, out, err = run(capsys, "hold", "--design", "paper")
+    assert rc == 0 and err == "" and "design 'paper'" in out
+    paper = printed_hold(out)
+    for ep in equilibria(2):
+        np.testing.assert_allclose(paper[ep.name][0], design_hold(ep).K_d[0], atol=6e-4)
+    rc, out, _ = run(capsys, "hold")
+    d = load_design(None)
+    assert rc == 0 and f"design '{d.name}'" in out
+    stiff = printed_hold(out)
+    for ep in equilibria(2):
+        K = design_hold(ep, Q=d.hold.Q, R=d.hold.R).K_d[0]
+        np.testing.assert_allclose(stiff[ep.name][0], K, atol=6e-4)
+        # A stiffer loop has less delay margin, but still far more than the rig's one sample
+        # of computation delay and 3 ms of drive lag.
+        assert 4.0 * 4 < stiff[ep.name][1] <= paper[ep.name][1]
+
+
+def test_hold_with_a_bad_design_is_one_line_error(capsys, tmp_path):
+    rc, out, err = run(capsys, "hold", "--design", str(tmp_path / "none.toml"))
+    assert rc == 2 and out == "" and len(err.splitlines()) == 1 and "none.toml" in err

@@ -73,6 +73,9 @@ def test_the_hash_follows_the_choices_not_the_name():
         ("[estimator]\nrate_noise = [0.1, 0.0, 0.1]", "rate_noise"),
         ("[controller]\ncommand_limit = 0.5", "command_limit"),
         ("[controller]\ndrive_lag = 1", "drive_lag"),
+        ("[controller]\ndrive_limit = -120", "drive_limit"),
+        ("[controller]\ndrive_limit = 0.5", "drive_limit"),
+        ('[controller]\ndrive_limit = "120"', "drive_limit"),
         ("[estimator]\nparameter_directions = -1", "parameter_directions"),
         ("[estimator]\nparameter_directions = 2.5", "parameter_directions"),
         ("[estimator]\nparameter_directions = 40", "parameter_directions"),
@@ -166,6 +169,20 @@ def test_the_paper_design_builds_the_paper_schedule(transition_8):
             np.testing.assert_array_equal(getattr(pa, f), getattr(pb, f))
     c = build_schedule(one, trajs, PARAMS, command_limit=1.5)
     assert [p.u_max for p in c.phases] == [1.5 * p.u_max for p in a.phases]
+    # Past the drive's limit the supervisor would count on braking the drive cannot deliver.
+    capped = build_schedule(one, trajs, PARAMS, command_limit=10.0, drive_limit=120.0)
+    assert tr.limits.u_max < 120.0 < 10 * tr.limits.u_max
+    assert [p.u_max for p in capped.phases] == [120.0] * len(a.phases)
+
+
+def test_the_drive_limit_is_written_only_when_set_and_survives_its_file(tmp_path):
+    d = load_design("robust")
+    assert "drive_limit" not in d.as_dict()["controller"]
+    capped = replace(d, command_limit=10.0, drive_limit=120.0)
+    assert capped.as_dict()["controller"]["drive_limit"] == 120.0
+    assert capped.content_hash() != replace(d, command_limit=10.0).content_hash()
+    capped.to_toml(tmp_path / "c.toml")
+    assert load_design(tmp_path / "c.toml") == capped
 
 
 # ---- the tube ---------------------------------------------------------------------------------

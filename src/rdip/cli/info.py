@@ -9,10 +9,12 @@ import numpy as np
 
 from rdip.cli.common import (
     add_catalogue,
+    add_design,
     add_force,
     add_params,
     command,
     eig_str,
+    load_design_arg,
     load_params,
     pi_str,
     protected_caches,
@@ -99,19 +101,22 @@ def cmd_equilibria(args) -> int:
 def cmd_hold(args) -> int:
     """the LQ hold design at each equilibrium
 
-    Print the hold LQR at every equilibrium: closed-loop poles, damping, return difference,
-    phase and delay margins, discrete gains.
+    Print the hold LQR of a design (--design; default: the default design) at every
+    equilibrium: closed-loop poles, damping, return difference, phase and delay margins,
+    discrete gains.
     """
     from rdip.core.equilibria import equilibria
-    from rdip.feedback.hold import Q_HOLD, R_HOLD, design_hold, loop_margins
+    from rdip.feedback.hold import design_hold, loop_margins
 
     params = load_params(args.params)
+    design = load_design_arg(args)
+    Q, R = design.hold.Q, design.hold.R
     print(
-        f"LQ hold, Q = diag{tuple(float(q) for q in np.diag(Q_HOLD))}, R = {R_HOLD[0, 0]:g}, "
-        f"dt = {1e3 * SAMPLE_PERIOD:g} ms (parameters {params.content_hash()})"
+        f"LQ hold of design '{design.name}', Q = diag{tuple(float(q) for q in np.diag(Q))}, "
+        f"R = {R[0, 0]:g}, dt = {1e3 * SAMPLE_PERIOD:g} ms (parameters {params.content_hash()})"
     )
     for ep in equilibria():
-        d = design_hold(ep, params)
+        d = design_hold(ep, params, Q=Q, R=R)
         m = loop_margins(d)
         pc = d.poles_c
         zeta = -pc.real / np.abs(pc)
@@ -212,3 +217,4 @@ def register(sub) -> None:
 
     p = command(sub, "hold", cmd_hold)
     add_params(p)
+    add_design(p)

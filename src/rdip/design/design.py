@@ -35,6 +35,8 @@
     [controller]
     command_limit = 1.0         # |u| clip as a multiple of the catalogue's u limit
     drive_lag = 0.0             # [s] the drive's lag the transitions' feedforward leads by
+    drive_limit = 0.0           # > 0: [rad/s^2] the most the rig's drive delivers; no command
+                                # (and no braking the supervisor counts on) exceeds it
 
 State order of q: theta, alpha, beta, theta_dot, alpha_dot, beta_dot, int_theta
 (rdip.core.model.STATE_NAMES). Every section and key may be left out (its default, the paper's
@@ -60,6 +62,7 @@ from rdip.design.names import DEFAULT_DESIGN, design_names
 from rdip.feedback.hold import Q_HOLD, R_HOLD
 from rdip.feedback.schedule import W_RATES
 from rdip.feedback.tracking import Q_TRACK, R_TRACK
+from rdip.feedforward.catalogue import U_MAX as MAX_DRIVE_LIMIT
 
 FORMAT = "rdip-design"
 VERSION = 1
@@ -170,6 +173,7 @@ class Design:
     feedforward: FeedforwardDesign = field(default_factory=FeedforwardDesign)
     command_limit: float = 1.0
     drive_lag: float = 0.0  # s: the feedforward commands u* + drive_lag du*/dt
+    drive_limit: float = 0.0  # rad/s^2: > 0 caps every phase's command limit (0: no cap)
 
     def __post_init__(self) -> None:
         _check(self, "design")
@@ -191,7 +195,8 @@ class Design:
             "estimator": self.estimator.as_dict(),
             "feedforward": dict(d["feedforward"]),
             "controller": {"command_limit": self.command_limit}
-            | ({"drive_lag": self.drive_lag} if self.drive_lag else {}),
+            | ({"drive_lag": self.drive_lag} if self.drive_lag else {})
+            | ({"drive_limit": self.drive_limit} if self.drive_limit else {}),
         }
 
     def content_hash(self) -> str:
@@ -262,7 +267,11 @@ class Design:
             ("theta_margin", "theta_dot_margin", "u_margin", "candidate", "max_price"),
             f"{source} [feedforward]",
         )
-        _expect_keys(tables["controller"], ("command_limit", "drive_lag"), f"{source} [controller]")
+        _expect_keys(
+            tables["controller"],
+            ("command_limit", "drive_lag", "drive_limit"),
+            f"{source} [controller]",
+        )
         h, t, e = tables["hold"], tables["tracking"], tables["estimator"]
         ff, ctl = tables["feedforward"], tables["controller"]
 
@@ -325,6 +334,7 @@ class Design:
                 ),
                 command_limit=num(ctl, "command_limit", base.command_limit, "controller"),
                 drive_lag=num(ctl, "drive_lag", 0.0, "controller"),
+                drive_limit=num(ctl, "drive_limit", 0.0, "controller"),
             )
         except DesignError as err:
             raise DesignError(f"{source}: {err}") from None
@@ -394,6 +404,11 @@ def _check(d: Design, source: str) -> None:
     if not (0.0 <= d.drive_lag <= MAX_DRIVE_LAG):
         raise DesignError(
             f"[controller] drive_lag must be in [0, {MAX_DRIVE_LAG}] s, got {d.drive_lag}"
+        )
+    if not (d.drive_limit == 0.0 or 1.0 <= d.drive_limit <= MAX_DRIVE_LIMIT):
+        raise DesignError(
+            f"[controller] drive_limit must be 0 (no cap) or in [1, {MAX_DRIVE_LIMIT:g}] "
+            f"rad/s^2, got {d.drive_limit}"
         )
     if not (1.0 <= d.command_limit <= 10.0):
         raise DesignError(f"[controller] command_limit must be in [1, 10], got {d.command_limit}")

@@ -109,6 +109,7 @@ def transition_schedules(design, hold_before: float = HOLD_BEFORE) -> dict[int, 
             command_limit=choices.command_limit,
             adaptive=adaptive_settings(choices),
             drive_lag=choices.drive_lag,
+            drive_limit=choices.drive_limit,
         )
     return out
 

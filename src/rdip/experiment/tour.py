@@ -145,6 +145,7 @@ def design_tour(
         command_limit=design.command_limit,
         adaptive=adaptive_settings(design),
         drive_lag=design.drive_lag,
+        drive_limit=design.drive_limit,
     )
     timings["gain_design_s"] = time.perf_counter() - t1
     progress(

@@ -201,6 +201,7 @@ def build_schedule(
     command_limit: float = 1.0,
     adaptive: AdaptiveSettings | None = None,
     drive_lag: float = 0.0,
+    drive_limit: float = 0.0,
 ) -> Schedule:
     """Phases for the whole tour; `trajectories[number]` is each transition's knot trajectory
     (its transcription-consistent interpolant feeds the gain design). `designs`: precomputed
@@ -210,7 +211,10 @@ def build_schedule(
     the controller's |u| clip as a multiple of each transition's u limit; `adaptive`: estimate
     and compensate parameter errors along the transitions (rdip.feedback.adaptive);
     `drive_lag` [s]: the transitions' feedforward leads the drive's first-order lag,
-    u* + drive_lag du*/dt, so that the acceleration the drive delivers is u* to first order."""
+    u* + drive_lag du*/dt, so that the acceleration the drive delivers is u* to first order;
+    `drive_limit` [rad/s^2] (> 0): no phase's limit exceeds what the drive delivers, whatever
+    `command_limit` asks (the supervisor brakes at the phase's limit and checks the drive
+    against the commands, so a limit beyond the drive's would be a promise it cannot keep)."""
     V, W = measurement_noise(quantised, noise_std), process_noise(rate_noise)
     holds = dict(holds or {})
 
@@ -220,6 +224,10 @@ def build_schedule(
         return holds[ep.name]
 
     trs: list[Transition] = list(catalogue)
+
+    def u_limit(tr: Transition) -> float:
+        u = command_limit * tr.limits.u_max
+        return min(u, drive_limit) if drive_limit > 0 else u
 
     gains: dict[int, tuple] = {}
 
@@ -244,7 +252,7 @@ def build_schedule(
     k = 0
     x_hold = trs[0].x0.copy()
     ep = trs[0].start
-    u_max = trs[0].limits.u_max * command_limit
+    u_max = u_limit(trs[0])
     for i, tr in enumerate(trs):
         k_start = int(round((first_start + cycle * i) / dt))
         phases.append(
@@ -282,13 +290,13 @@ def build_schedule(
                 Ad,
                 Bd,
                 L,
-                tr.limits.u_max * command_limit,
+                u_limit(tr),
                 tr.limits.theta_max,
                 ad,
             )
         )
         k = k_start + n
-        ep, x_hold, u_max = tr.end, tr.xT.copy(), tr.limits.u_max * command_limit
+        ep, x_hold, u_max = tr.end, tr.xT.copy(), u_limit(tr)
     phases.append(
         _hold_phase(ep, x_hold, k, n_total - k, hold_of(ep), V, W, u_max, trs[-1].limits.theta_max)
     )
