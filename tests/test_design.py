@@ -328,3 +328,10 @@ def test_adaptive_tracking_estimates_and_compensates_a_rig_that_is_off():
     truth = ph.adaptive.V.T @ e
     cos = seen["off"] @ truth / (np.linalg.norm(seen["off"]) * np.linalg.norm(truth))
     assert cos > 0.8, (seen["off"], truth)
+
+
+def test_the_default_design_asks_no_more_than_the_simulated_rig_s_drive():
+    from rdip.rig.plant import get_profile
+
+    d = load_design(None)
+    assert 0 < d.drive_limit <= get_profile("rig").accel_limit

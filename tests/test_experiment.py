@@ -12,8 +12,11 @@ import pytest
 
 from rdip.cli.main import main
 from rdip.core.equilibria import wrap_angle
+from rdip.design import load_design
 from rdip.experiment.loop import MODES
+from rdip.feedback.discretize import zoh
 from rdip.feedback.hold import design_hold
+from rdip.feedback.schedule import command_ceiling
 from rdip.feedforward.catalogue import load_catalogue
 
 CAT = load_catalogue()
@@ -29,6 +32,17 @@ EXPERIMENT_HEADER = ",".join(
 )
 COL = {name: i for i, name in enumerate(EXPERIMENT_HEADER.split(","))}
 GAINS_HEADER = "t,K1,K2,K3,K4,K5,K6,K7"
+DESIGN = load_design(None)  # what `rdip run` flies without --design
+
+
+def hold_gain(ep) -> np.ndarray:
+    """The default design's discrete hold gain at `ep` (7,)."""
+    return design_hold(ep, Q=DESIGN.hold.Q, R=DESIGN.hold.R).K_d[0]
+
+
+def command_limit(tr) -> float:
+    """The controller's |u| clip during `tr` [rad/s^2] under the default design."""
+    return command_ceiling(tr.limits.u_max, DESIGN.command_limit, DESIGN.drive_limit)
 
 
 @pytest.fixture(scope="module")
@@ -122,7 +136,7 @@ def test_summary_json_says_success_for_all_twelve(run):
         assert t["start_s"] == pytest.approx(5.0 * tr.number)
         assert t["duration_s"] == pytest.approx(tr.T)
         assert t["last_second_max_error_rad"] < 0.05
-        assert t["peak_abs_u"] <= tr.limits.u_max + 1e-9
+        assert t["peak_abs_u"] <= command_limit(tr) + 1e-9
     assert summary["showcase_transition"] == CAT.showcase().number == 11
     assert summary["tour_duration_s"] == pytest.approx(N_STEPS * DT)
     text = (out_dir / "summary.txt").read_text()
@@ -198,9 +212,15 @@ def test_gain_files(run):
         assert g.shape == (M, 8)
         np.testing.assert_allclose(g[:, 0], np.arange(M) * DT, rtol=1e-12, atol=1e-12)
         assert np.all(np.isfinite(g))
-        # Smooth hand-over: the last gain is the hold gain at the target EP.
-        K_hold = design_hold(tr.end).K_d[0]
-        assert np.abs(g[-1, 1:] - K_hold).max() < 1e-6 * np.abs(K_hold).max()
+        # The hand-over: the last gain is the one-step LQ gain on the terminal weight
+        # terminal_scale x the hold's Riccati matrix at the target EP. It is the hold's own gain
+        # when the tracking R is terminal_scale x the hold's (the paper's weights, test_lqr.py);
+        # the default design's tracking R is 3 x its hold's at scale 1, so its gain steps there.
+        hd = design_hold(tr.end, Q=DESIGN.hold.Q, R=DESIGN.hold.R)
+        Ad, Bd = zoh(hd.A, hd.B, DT)
+        P = DESIGN.terminal_scale * hd.P_d
+        K_end = np.linalg.solve(DESIGN.tracking.R * DT + Bd.T @ P @ Bd, Bd.T @ P @ Ad)[0]
+        assert np.abs(g[-1, 1:] - K_end).max() < 1e-6 * np.abs(K_end).max()
         meta = json.loads(path.with_suffix(".json").read_text())
         assert meta["transition"] == tr.number
         assert meta["sign_convention"] == "u = u* - K (x - x*)"
@@ -216,7 +236,7 @@ def test_hold_gains_file(run):
     for h in holds:
         assert h["in_schedule"] is True  # the paper's tour holds at every equilibrium
         assert h["dt_s"] == DT
-        K = design_hold(next(tr.end for tr in CAT if tr.end.name == h["name"])).K_d[0]
+        K = hold_gain(next(tr.end for tr in CAT if tr.end.name == h["name"]))
         np.testing.assert_allclose(h["K_d"], K, rtol=0, atol=1e-12 * np.abs(K).max())
 
 

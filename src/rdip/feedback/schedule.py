@@ -186,6 +186,13 @@ def tracking_kalman(Ad: np.ndarray, W: np.ndarray, V: np.ndarray, S0: np.ndarray
     return L
 
 
+def command_ceiling(u_max: float, command_limit: float, drive_limit: float = 0.0) -> float:
+    """The controller's |u| clip [rad/s^2] for a phase whose catalogue limit is `u_max`:
+    `command_limit` times it, capped at `drive_limit` when that is > 0 (what the drive delivers)."""
+    u = command_limit * u_max
+    return min(u, drive_limit) if drive_limit > 0 else u
+
+
 def build_schedule(
     catalogue: Catalogue,
     trajectories: dict[int, Trajectory],
@@ -226,8 +233,7 @@ def build_schedule(
     trs: list[Transition] = list(catalogue)
 
     def u_limit(tr: Transition) -> float:
-        u = command_limit * tr.limits.u_max
-        return min(u, drive_limit) if drive_limit > 0 else u
+        return command_ceiling(tr.limits.u_max, command_limit, drive_limit)
 
     gains: dict[int, tuple] = {}
 
