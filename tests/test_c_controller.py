@@ -279,6 +279,22 @@ def test_the_rebuilt_adaptive_tables_are_checked_against_the_design(tmp_path_fac
             _check_adaptive(est.schedule, bad, "summary.json")
 
 
+def test_the_export_clips_where_the_run_clipped(tmp_path_factory):
+    """Every exported phase saturates at the |u| limit the run's controller flew with: the
+    design's multiple of the catalogue's limit, capped at its drive's (above the catalogue's
+    50 rad/s^2 for the default design), not the catalogue's own."""
+    from rdip.export.tables import load_run_folder
+    from rdip.feedforward.catalogue import load_catalogue
+
+    res, run_dir = two_transition_result(tmp_path_factory, "adaptive")
+    tables = load_run_folder(run_dir)
+    flown = [p.u_max for p in res.schedule.phases]
+    assert [e.u_max for e in tables.phases] == flown
+    assert [tr.limits["u_max"] for tr in tables.transitions] == flown[1::2]
+    # transitions 11 and 12 are limited to 50 rad/s^2 in the catalogue
+    assert min(flown) > max(t.limits.u_max for t in load_catalogue() if t.number in (11, 12))
+
+
 @pytest.mark.slow
 def test_replay_of_the_65_s_tour(tour):
     check_replay(tour)

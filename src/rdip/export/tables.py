@@ -31,9 +31,11 @@ from rdip.core.equilibria import equilibrium_by_name
 from rdip.core.hardware import SAMPLE_PERIOD
 from rdip.core.model import STATE_NAMES, STATE_UNITS
 from rdip.core.params import Params
+from rdip.design.design import design_of_summary
 from rdip.experiment import runfolder as rf
 from rdip.experiment.runfolder import GAINS_HEADER, SIGN_CONVENTION, RunFolderError
 from rdip.experiment.runfolder_record import open_run
+from rdip.feedback.schedule import command_ceiling
 
 __all__ = ["GAINS_HEADER", "SIGN_CONVENTION", "RunFolderError", "RunTables", "load_run_folder"]
 
@@ -47,7 +49,10 @@ class TransitionTable:
     `STATE_NAMES` order; u_ref: (n,) [rad/s^2]; K: (n, 7).
     x_start, x_end: (7,) the exact boundary states of the catalogue (the CSV's first and last
     rows equal them to the solver's boundary tolerance). `limits`: theta_max [rad],
-    theta_dot_max [rad/s], u_max [rad/s^2] (+ optional alpha/beta bounds, None when unset);
+    theta_dot_max [rad/s] (the catalogue's), u_max [rad/s^2]: the controller's |u| clip the run
+    flew (the catalogue's u limit scaled and capped by the run's design:
+    `rdip.feedback.schedule.command_ceiling`; the feedforward keeps the catalogue's own)
+    (+ optional alpha/beta bounds, None when unset);
     `energy` the feedforward's integral of u^2 dt [rad^2/s^3]."""
 
     number: int
@@ -164,6 +169,7 @@ def load_run_folder(run_dir: Path, warn: Callable[[str], None] | None = None) ->
     the summary's start times after each other."""
     run = open_run(Path(run_dir), warn)
     params = run.params
+    design = design_of_summary(run.summary, str(run.path / rf.SUMMARY))
     transitions = []
     tracking_Q = tracking_R = None
     dt = SAMPLE_PERIOD
@@ -189,7 +195,12 @@ def load_run_folder(run_dir: Path, warn: Callable[[str], None] | None = None) ->
                 K=K,
                 x_end=np.array(tr["xT"], dtype=float),
                 x_start=np.array(tr["x0"], dtype=float),
-                limits=dict(tr["limits"]),
+                limits=dict(tr["limits"])
+                | {
+                    "u_max": command_ceiling(
+                        float(tr["limits"]["u_max"]), design.command_limit, design.drive_limit
+                    )
+                },
                 energy=stored.energy,
             )
         )
