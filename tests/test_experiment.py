@@ -12,10 +12,11 @@ import pytest
 
 from rdip.cli.main import main
 from rdip.core.equilibria import wrap_angle
+from rdip.core.params import Params
 from rdip.design import load_design
+from rdip.design.apply import design_holds
 from rdip.experiment.loop import MODES
 from rdip.feedback.discretize import zoh
-from rdip.feedback.hold import design_hold
 from rdip.feedback.schedule import command_ceiling
 from rdip.feedforward.catalogue import load_catalogue
 
@@ -35,9 +36,7 @@ GAINS_HEADER = "t,K1,K2,K3,K4,K5,K6,K7"
 DESIGN = load_design(None)  # what `rdip run` flies without --design
 
 
-def hold_gain(ep) -> np.ndarray:
-    """The default design's discrete hold gain at `ep` (7,)."""
-    return design_hold(ep, Q=DESIGN.hold.Q, R=DESIGN.hold.R).K_d[0]
+HOLDS = design_holds(DESIGN, Params())  # its hold at every equilibrium, by name
 
 
 def command_limit(tr) -> float:
@@ -216,7 +215,7 @@ def test_gain_files(run):
         # terminal_scale x the hold's Riccati matrix at the target EP. It is the hold's own gain
         # when the tracking R is terminal_scale x the hold's (the paper's weights, test_lqr.py);
         # the default design's tracking R is 3 x its hold's at scale 1, so its gain steps there.
-        hd = design_hold(tr.end, Q=DESIGN.hold.Q, R=DESIGN.hold.R)
+        hd = HOLDS[tr.end.name]
         Ad, Bd = zoh(hd.A, hd.B, DT)
         P = DESIGN.terminal_scale * hd.P_d
         K_end = np.linalg.solve(DESIGN.tracking.R * DT + Bd.T @ P @ Bd, Bd.T @ P @ Ad)[0]
@@ -236,7 +235,7 @@ def test_hold_gains_file(run):
     for h in holds:
         assert h["in_schedule"] is True  # the paper's tour holds at every equilibrium
         assert h["dt_s"] == DT
-        K = hold_gain(next(tr.end for tr in CAT if tr.end.name == h["name"]))
+        K = HOLDS[h["name"]].K_d[0]
         np.testing.assert_allclose(h["K_d"], K, rtol=0, atol=1e-12 * np.abs(K).max())
 
 

@@ -105,8 +105,8 @@ def cmd_hold(args) -> int:
     equilibrium: closed-loop poles, damping, return difference, phase and delay margins,
     discrete gains.
     """
-    from rdip.core.equilibria import equilibria
-    from rdip.feedback.hold import design_hold, loop_margins
+    from rdip.design.apply import design_holds
+    from rdip.feedback.hold import loop_margins
 
     params = load_params(args.params)
     design = load_design_arg(args)
@@ -115,8 +115,8 @@ def cmd_hold(args) -> int:
         f"LQ hold of design '{design.name}', Q = diag{tuple(float(q) for q in np.diag(Q))}, "
         f"R = {R[0, 0]:g}, dt = {1e3 * SAMPLE_PERIOD:g} ms (parameters {params.content_hash()})"
     )
-    for ep in equilibria():
-        d = design_hold(ep, params, Q=Q, R=R)
+    for d in design_holds(design, params).values():
+        ep = d.equilibrium
         m = loop_margins(d)
         pc = d.poles_c
         zeta = -pc.real / np.abs(pc)
