@@ -1,4 +1,5 @@
-"""`rdip tune` (choose a design's weights by Monte Carlo tours on tuning seeds) and
+"""`rdip tune` (choose a design's weights by Monte Carlo tours, and optionally the robustness
+benchmark, on tuning seeds) and
 `rdip design` (show a design, or write it as a file to edit)."""
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from rdip.cli.common import (
     load_design_arg,
     percentage,
     positive_int,
+    real,
     say,
     seed_int,
     solve_inputs,
@@ -23,32 +25,51 @@ TUNING_SEED = 1000  # disjoint from the evaluation seed 0 of `rdip montecarlo` a
 
 
 def cmd_tune(args) -> int:
-    """tune a design's weights by seeded Monte Carlo tours (tuning seeds, not evaluation ones)
+    """tune a design's weights by seeded Monte Carlo tours and the robustness benchmark (tuning
+    seeds, not evaluation ones)
 
-    From --design (default: the default design), scale each knob (tracking and hold weights,
-    terminal weight, estimator noise) up and down in turn and keep a change when the mean
-    whole-tour success rate over --perturb levels rises; --trials tours per level on --seed
-    (default 1000, disjoint from the evaluation seed 0). Writes the tuned design to --out
-    with its provenance (base, seeds, levels, score, every evaluation).
+    From --design (default: the default design), scale each knob (--knobs; default all: the
+    tracking and hold weights, terminal weight, estimator noises and bound, command and drive
+    limits) up and down in turn and keep a change when the score rises by more than
+    --min-gain. The score is the mean whole-tour success rate over --perturb levels, --trials
+    tours per level on --seed (default 1000, disjoint from the evaluation seed 0); with
+    --benchmark, the mean of that and `rdip robustness`'s overall score on the same seed.
+    Writes the tuned design to --out with its provenance (base, seeds, levels, score, every
+    evaluation).
     """
-    from rdip.cli.tour import tour_schedule
-    from rdip.design.tune import tune
+    from rdip.design.tune import KNOBS, tune
     from rdip.experiment.montecarlo import default_workers, run_montecarlo, summarise
+    from rdip.experiment.tour import design_tour
     from rdip.rig.plant import get_profile
 
     if args.seed == 0:
         say("warning: --seed 0 is the evaluation seed; figures tuned on it are not honest")
+    knobs = KNOBS if args.knobs is None else args.knobs
     out = check_out_file(args.out, args, (args.params, args.catalogue, args.design))
     base = load_design_arg(args)
     inp = solve_inputs(args, default_workers=default_workers)
     profile = get_profile("rig")
     levels = sorted(set(args.perturb))
     x0 = inp.catalogue.transitions[0].x0
+    quiet = lambda _m: None  # noqa: E731
 
     def evaluate(design):
-        schedule = tour_schedule(inp, design, profile, progress=lambda _m: None)
+        # One design of the tour for both: the benchmark's schedules are the tour's (quantised
+        # encoders, no noise: the rig profile's sensors).
+        tour = design_tour(
+            inp.params,
+            inp.catalogue,
+            inp.settings,
+            inp.cache,
+            inp.workers,
+            quantised=profile.quantise,
+            noise_std=profile.noise_std,
+            continuous_gains=False,
+            progress=quiet,
+            design=design,
+        )
         results = run_montecarlo(
-            schedule,
+            tour.schedule,
             inp.params,
             profile,
             x0,
@@ -56,31 +77,70 @@ def cmd_tune(args) -> int:
             args.trials,
             args.seed,
             inp.workers,
-            progress=lambda _m: None,
+            progress=quiet,
         )
         study = summarise(results, levels, [t.number for t in inp.catalogue], args.seed)
-        return tuple(study.tour_rates)
+        return tuple(study.tour_rates), (benchmark(tour) if args.benchmark else None)
 
-    say(
-        f"rdip tune: from design '{base.name}', {args.trials} tours x +-{levels} %, tuning "
-        f"seed {args.seed}, {inp.workers} workers"
+    def benchmark(tour) -> float:
+        from rdip.experiment.robustness import (
+            RobustnessInputs,
+            run_robustness,
+            transition_schedules,
+        )
+        from rdip.experiment.robustness_axes import AXES, base_profile
+        from rdip.experiment.robustness_score import summarise as score_benchmark
+
+        schedules = transition_schedules(tour)
+        inputs = RobustnessInputs(schedules, inp.params, base_profile(), args.seed)
+        results, unphysical = run_robustness(
+            inputs, AXES, args.benchmark_trials, inp.workers, progress=quiet
+        )
+        return score_benchmark(
+            AXES, results, unphysical, list(schedules), args.seed, args.benchmark_trials, False
+        ).score
+
+    bench = (
+        f" and the robustness benchmark ({args.benchmark_trials} trial(s) per random level)"
+        if args.benchmark
+        else ""
     )
-    best, history = tune(base, evaluate, rounds=args.rounds, progress=say)
+    say(
+        f"rdip tune: from design '{base.name}', {args.trials} tours x +-{levels} %{bench}, "
+        f"tuning seed {args.seed}, {len(knobs)} knobs, {inp.workers} workers"
+    )
+    caps = {"controller.drive_limit": profile.accel_limit}  # no more than the rig's drive gives
+    best, history = tune(
+        base,
+        evaluate,
+        rounds=args.rounds,
+        min_gain=args.min_gain,
+        knobs=knobs,
+        caps=caps,
+        progress=say,
+    )
     name = args.name or f"{base.name}-tuned"
     tuned = best.renamed(name, f"tuned by rdip tune from '{base.name}'")
+    best_ev = max(history, key=lambda e: e.score)
     provenance = {
         "tuned_from": base.name,
         "tuned_from_hash": base.content_hash(),
         "tuning_seed": args.seed,
         "tuning_levels_percent": levels,
         "tuning_trials_per_level": args.trials,
-        "score": max(e.score for e in history),
+        "objective": "mean of the whole-tour rate and the benchmark score"
+        if args.benchmark
+        else "whole-tour rate",
+        "score": best_ev.score,
         "base_score": history[0].score,
         "evaluations": [e.as_dict() for e in history],
     }
+    if args.benchmark:
+        provenance["benchmark_trials"] = args.benchmark_trials
     tuned.to_toml(out, provenance)
+    what = "score (tours and benchmark)" if args.benchmark else "mean whole-tour success"
     print(
-        f"tuned design '{name}' ({tuned.content_hash()}): mean whole-tour success "
+        f"tuned design '{name}' ({tuned.content_hash()}): {what} "
         f"{history[0].score:.3f} -> {provenance['score']:.3f} on the tuning seeds "
         f"({len(history)} evaluations); wrote {out}"
     )
@@ -99,7 +159,25 @@ def cmd_design(args) -> int:
     return 0
 
 
+def knob_list(text: str):
+    """--knobs: comma-separated names of rdip.design.tune.KNOB_NAMES -> the knobs."""
+    import argparse
+
+    from rdip.design.design import DesignError
+    from rdip.design.tune import knobs_named
+
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("no knob given")
+    try:
+        return knobs_named(names)
+    except DesignError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def register(sub) -> None:
+    from rdip.design.tune import KNOB_NAMES
+
     p = command(sub, "tune", cmd_tune)
     add_params(p)
     add_catalogue(p)
@@ -124,6 +202,32 @@ def register(sub) -> None:
     )
     p.add_argument(
         "--rounds", type=positive_int, default=2, help="search rounds over all knobs (default 2)"
+    )
+    p.add_argument(
+        "--knobs",
+        type=knob_list,
+        metavar="K,K",
+        help="the knobs to search, comma-separated (default all: "
+        + ", ".join(KNOB_NAMES)
+        + "; docs/design.md#tuning-rdip-tune)",
+    )
+    p.add_argument(
+        "--benchmark",
+        action="store_true",
+        help="score each candidate by the mean of its whole-tour rate and the robustness "
+        "benchmark's overall score on the tuning seed (rdip robustness; ~1 min more each)",
+    )
+    p.add_argument(
+        "--benchmark-trials",
+        type=positive_int,
+        default=3,
+        help="seeds per level on the benchmark's random axes (default 3, as rdip robustness)",
+    )
+    p.add_argument(
+        "--min-gain",
+        type=real(0.0, 1.0),
+        default=0.01,
+        help="keep a change when it raises the score by more than this (default 0.01)",
     )
     add_solver_options(p, hidden=True)
 

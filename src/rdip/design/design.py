@@ -224,7 +224,7 @@ class Design:
             lines += [f"{k} = {_toml_value(v)}" for k, v in d[section].items()]
         if provenance:
             lines += ["", "[provenance]"]
-            lines += [f"{k} = {json.dumps(v)}" for k, v in provenance.items()]
+            lines += [f"{k} = {_toml_value(v)}" for k, v in provenance.items()]
         return "\n".join(lines) + "\n"
 
     def to_toml(self, path: str | Path, provenance: dict[str, Any] | None = None) -> None:
@@ -423,6 +423,11 @@ def _expect_keys(table: dict, allowed: tuple[str, ...], source: str) -> None:
 
 
 def _toml_value(v) -> str:
+    """v as a TOML value: booleans, strings, numbers, lists and (inline) tables of them."""
+    if isinstance(v, dict):
+        return (
+            "{" + ", ".join(f"{json.dumps(str(k))} = {_toml_value(x)}" for k, x in v.items()) + "}"
+        )
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):

@@ -1,15 +1,20 @@
-"""`rdip tune`: choose a design's weights by the Monte Carlo tour, not by hand.
+"""`rdip tune`: choose a design's weights by seeded flights, not by hand.
 
 A greedy coordinate search: from a base design, each knob in `KNOBS` is scaled by each of its
-factors in turn; a change is kept when it raises the score — the mean whole-tour success rate
-over the tuning levels, `trials` seeded tours per level — by more than `min_gain`. Rounds repeat
-until one changes nothing or `rounds` are done. Every candidate is flown on the same tuning
-seeds (`seed`, default 1000: disjoint from the evaluation seed 0 that `rdip montecarlo` and the
-docs quote), so candidates are compared on common random numbers. The knobs that change the
-feedforward (margins) re-solve the trajectories (cached once solved).
+factors in turn; a change is kept when it raises the score by more than `min_gain`. The score
+is the mean whole-tour success rate over the tuning levels (`trials` seeded tours per level),
+or, with the benchmark, the mean of that and the robustness benchmark's overall score on the
+same tuning seed (rdip.experiment.robustness). Rounds repeat until one changes nothing or
+`rounds` are done. Every candidate is flown on the same tuning seeds (default 1000: disjoint
+from the evaluation seed 0 that `rdip montecarlo`, `rdip robustness` and the docs quote), so
+candidates are compared on common random numbers. A candidate the design file refuses (e.g. a
+command limit above 10) or beyond a cap (`caps`: the drive limit at the rig's saturation) is
+not flown. The knobs that change the feedforward's choice (margins; with the tube rule, the
+weights) re-solve or re-choose the trajectories (cached once solved).
 
-Each evaluation costs one gain design (seconds) and `trials x levels` tours (0.19 s of one core
-each); the history of every evaluation is kept with the tuned design's provenance.
+Each evaluation costs one gain design (seconds), `trials x levels` tours (about 0.1 s of one
+core each, compiled loop) and, with the benchmark, its ~2,700 flights of 7 s (~1 min on 2
+cores); the history of every evaluation is kept with the tuned design's provenance.
 """
 
 from __future__ import annotations
@@ -20,11 +25,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rdip.design.design import Design
+from rdip.core.model import STATE_NAMES
+from rdip.design.design import Design, DesignError
 
-# (name, how to read it, how to set it, factors tried); q indices follow STATE_NAMES.
 Getter = Callable[[Design], float]
 Setter = Callable[[Design, float], Design]
+SHORT = ("theta", "alpha", "beta", "theta_dot", "alpha_dot", "beta_dot", "int_theta")
+assert len(SHORT) == len(STATE_NAMES)
 
 
 def _q(section: str, i: int) -> tuple[Getter, Setter]:
@@ -54,14 +61,26 @@ def _field(name: str) -> tuple[Getter, Setter]:
     return (lambda d: getattr(d, name)), (lambda d, v: replace(d, **{name: v}))
 
 
-def _noise() -> tuple[Getter, Setter]:
+def _estimator_scalar(name: str) -> tuple[Getter, Setter]:
     def get(d: Design) -> float:
-        return d.estimator.rate_noise[1]
+        return getattr(d.estimator, name)
 
     def put(d: Design, v: float) -> Design:
-        scale = v / d.estimator.rate_noise[1]
-        rn = tuple(w * scale for w in d.estimator.rate_noise)
-        return replace(d, estimator=replace(d.estimator, rate_noise=rn))
+        return replace(d, estimator=replace(d.estimator, **{name: v}))
+
+    return get, put
+
+
+def _noise(name: str) -> tuple[Getter, Setter]:
+    """A 3-vector of rate noises, scaled as one (read and set by its pendulum-1 entry)."""
+
+    def get(d: Design) -> float:
+        return getattr(d.estimator, name)[1]
+
+    def put(d: Design, v: float) -> Design:
+        old = getattr(d.estimator, name)
+        scale = v / old[1]
+        return replace(d, estimator=replace(d.estimator, **{name: tuple(w * scale for w in old)}))
 
     return get, put
 
@@ -72,20 +91,55 @@ class Knob:
     get: Getter
     put: Setter
     factors: tuple[float, ...]
+    applies: Callable[[Design], bool] = lambda d: True  # False: the knob does nothing there
 
 
+def _weight(section: str, state: str, factors: tuple[float, ...]) -> Knob:
+    return Knob(f"{section}.q_{state}", *_q(section, SHORT.index(state)), factors)
+
+
+# Named as the design file's keys (docs/design.md); a knob at 0 (off) is not searched.
 KNOBS = (
-    Knob("tracking q_theta", *_q("tracking", 0), (10.0, 0.1)),
-    Knob("tracking q_int_theta", *_q("tracking", 6), (10.0, 0.1)),
-    Knob("tracking r", *_r("tracking"), (0.3, 3.0)),
-    Knob("tracking q_alpha", *_q("tracking", 1), (3.0, 0.3)),
-    Knob("tracking q_beta", *_q("tracking", 2), (3.0, 0.3)),
-    Knob("tracking q_theta_dot", *_q("tracking", 3), (10.0,)),
-    Knob("terminal scale", *_field("terminal_scale"), (3.0, 0.3)),
-    Knob("hold q_theta", *_q("hold", 0), (3.0, 0.3)),
-    Knob("hold r", *_r("hold"), (0.3, 3.0)),
-    Knob("estimator rate noise", *_noise(), (3.0, 0.3)),
+    _weight("tracking", "theta", (10.0, 0.1)),
+    _weight("tracking", "int_theta", (10.0, 0.1)),
+    Knob("tracking.r", *_r("tracking"), (0.3, 3.0)),
+    _weight("tracking", "alpha", (3.0, 0.3)),
+    _weight("tracking", "beta", (3.0, 0.3)),
+    _weight("tracking", "theta_dot", (10.0, 0.3)),
+    _weight("tracking", "alpha_dot", (3.0, 0.3)),
+    _weight("tracking", "beta_dot", (3.0, 0.3)),
+    Knob("tracking.terminal_scale", *_field("terminal_scale"), (3.0, 0.3)),
+    _weight("hold", "theta", (3.0, 0.3)),
+    _weight("hold", "theta_dot", (3.0, 0.3)),
+    _weight("hold", "int_theta", (3.0, 0.3)),
+    Knob("hold.r", *_r("hold"), (0.3, 3.0)),
+    Knob("estimator.rate_noise", *_noise("rate_noise"), (3.0, 0.3)),
+    Knob(
+        "estimator.parameter_rate_noise",
+        *_noise("parameter_rate_noise"),
+        (2.0, 0.5),
+        lambda d: d.estimator.adaptive,
+    ),
+    Knob(
+        "estimator.parameter_bound",
+        *_estimator_scalar("parameter_bound"),
+        (1.25, 0.75),
+        lambda d: d.estimator.adaptive,
+    ),
+    Knob("controller.command_limit", *_field("command_limit"), (2.0, 0.5)),
+    Knob("controller.drive_limit", *_field("drive_limit"), (1.25, 0.8)),
 )
+KNOB_NAMES = tuple(k.name for k in KNOBS)
+
+
+def knobs_named(names) -> tuple[Knob, ...]:
+    """The knobs of `names` (an iterable of KNOB_NAMES), in KNOBS order; DesignError naming an
+    unknown one."""
+    names = list(names)
+    unknown = [n for n in names if n not in KNOB_NAMES]
+    if unknown:
+        raise DesignError(f"unknown knob {unknown[0]!r}; expected some of {', '.join(KNOB_NAMES)}")
+    return tuple(k for k in KNOBS if k.name in names)
 
 
 @dataclass(frozen=True)
@@ -95,6 +149,7 @@ class Evaluation:
     score: float
     tour_rates: tuple[float, ...]
     seconds: float
+    benchmark: float | None = None  # the robustness benchmark's overall score, when tuned on it
 
     def as_dict(self) -> dict:
         return {
@@ -103,29 +158,47 @@ class Evaluation:
             "score": self.score,
             "tour_rates": list(self.tour_rates),
             "seconds": round(self.seconds, 2),
-        }
+        } | ({} if self.benchmark is None else {"benchmark": self.benchmark})
+
+
+def tuning_score(tour_rates, benchmark: float | None = None) -> float:
+    """The search's objective: the mean whole-tour success rate over the tuning levels, or with
+    the benchmark's overall score, the mean of the two (each in [0, 1])."""
+    tours = float(np.mean(tour_rates))
+    return tours if benchmark is None else 0.5 * (tours + float(benchmark))
 
 
 def tune(
     base: Design,
-    evaluate: Callable[[Design], tuple[float, ...]],
+    evaluate: Callable[[Design], tuple],
     rounds: int = 2,
     min_gain: float = 0.01,
     knobs: tuple[Knob, ...] = KNOBS,
+    caps: dict[str, float] | None = None,
     progress=print,
 ) -> tuple[Design, list[Evaluation]]:
-    """Greedy coordinate search from `base`. `evaluate(design)` -> whole-tour success rate per
-    tuning level; score = their mean. Returns the best design and every evaluation made."""
+    """Greedy coordinate search from `base`. `evaluate(design)` -> (whole-tour success rate per
+    tuning level, benchmark score or None); the score is `tuning_score` of them. `caps`: the
+    largest value a knob may take, by name (a candidate above it is set to it, and skipped when
+    that is no change). Returns the best design and every evaluation made."""
     history: list[Evaluation] = []
+    caps = caps or {}
 
     def run(d: Design, change: str) -> Evaluation:
         t0 = time.perf_counter()
-        rates = tuple(float(r) for r in evaluate(d))
-        ev = Evaluation(d, change, float(np.mean(rates)), rates, time.perf_counter() - t0)
+        rates, bench = evaluate(d)
+        rates = tuple(float(r) for r in rates)
+        bench = None if bench is None else float(bench)
+        ev = Evaluation(
+            d, change, tuning_score(rates, bench), rates, time.perf_counter() - t0, bench
+        )
         history.append(ev)
+        figures = f"tours {', '.join(f'{r:.3f}' for r in rates)}"
+        if bench is not None:
+            figures += f"; benchmark {bench:.3f}"
         progress(
-            f"  [{len(history):>2}] {change:<40} score {ev.score:.3f} "
-            f"(tours {', '.join(f'{r:.3f}' for r in rates)}; {ev.seconds:.0f} s)"
+            f"  [{len(history):>2}] {change:<42} score {ev.score:.3f} ({figures}; "
+            f"{ev.seconds:.0f} s)"
         )
         return ev
 
@@ -134,10 +207,21 @@ def tune(
         changed = False
         for knob in knobs:
             v0 = knob.get(best.design)
-            if v0 == 0:
+            if v0 == 0 or not knob.applies(best.design):
                 continue
             for f in knob.factors:
-                cand = run(knob.put(best.design, v0 * f), f"{knob.name} x {f:g}")
+                v = min(v0 * f, caps.get(knob.name, np.inf))
+                if v == v0:
+                    continue
+                try:
+                    cand_design = knob.put(best.design, v)
+                except DesignError as e:
+                    progress(f"       {knob.name} x {f:g}: not a design ({e}); skipped")
+                    continue
+                cand = run(
+                    cand_design,
+                    f"{knob.name} x {f:g}" + ("" if v == v0 * f else f" (capped at {v:g})"),
+                )
                 if cand.score > best.score + min_gain:
                     best, changed = cand, True
                     break
