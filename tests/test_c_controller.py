@@ -221,6 +221,9 @@ def test_the_export_carries_the_adaptive_tables(adaptive):
     sch, folder = adaptive.res.schedule, adaptive.folder
     assert header_define(folder, "RDIP_ADAPTIVE") == "1"
     assert header_define(folder, "RDIP_MAX_DIR") == "12"
+    # the default design's latency estimate: up to 20 samples, less the drive lag's 3
+    assert header_define(folder, "RDIP_LATENCY_MAX") == str(sch.latency_max) == "20"
+    assert header_define(folder, "RDIP_LATENCY_OFFSET") == str(sch.latency_offset) == "3"
     ctl = CController(folder)
     f32 = ctypes.POINTER(ctypes.c_float)
     for i, ph in enumerate(sch.phases):

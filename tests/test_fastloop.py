@@ -110,6 +110,31 @@ def test_adaptive_tracking_compiled_gives_the_python_log(adaptive, blas, delay_s
     assert py.fault is None
 
 
+@pytest.mark.parametrize("extra", [0, 12], ids=["no-latency", "12-ms-latency"])
+def test_the_latency_estimate_compiled_gives_the_python_log(tmp_path_factory, extra):
+    """The latency estimate (its scores, the switch, the prediction over 1 + L steps through
+    phase changes, with adaptive tracking) in the C step: the same log as the Python loop,
+    with no unknown latency and with 12 ms of it; the estimate moved in both. (The default
+    design estimates a latency up to 20 ms.)"""
+    res = two_transition_result(tmp_path_factory, "adaptive")[0]
+    assert res.schedule.latency_max == 20
+    assert choose_loop("auto", "builtin", res.schedule) == "compiled"
+    profile = dataclasses.replace(res.profile, extra_delay_steps=extra)
+    ctl = TransitionController(res.schedule, delay_steps=profile.delay_steps)
+    sch, x0 = res.schedule, res.schedule.phases[0].x_ref[0]
+    rng = np.random.default_rng(res.seed)
+    pp = perturbed_params(res.params, profile.mismatch, rng)
+    run_experiment(sch, make_plant("builtin", pp, profile, x0, rng), ctl, profile)
+    # the drive's 3 ms lag reads as ~3 samples, which the law does not predict over (its
+    # feedforward leads the lag); 12 more of latency read as ~15
+    est = ctl.latency_estimate
+    assert (2 <= est <= 5) if extra == 0 else (13 <= est <= 17), est
+    assert res.schedule.latency_offset == 3 and ctl.latency == max(est - 3, 0)
+    py, c = fly_both(res, profile)
+    print(f"\nlatency: max |compiled - Python| = {assert_same_log(py, c):.3g}")
+    assert py.fault is None
+
+
 def test_the_tight_bound_acts_on_the_flight(tmp_path_factory):
     """The projection is exercised where the compiled loop is compared: bounded at
     TIGHT_BOUND, the estimate's compensation (K_c c, up to tens of rad/s^2 per unit c) moves

@@ -37,9 +37,9 @@ def cmd_tune(args) -> int:
     Writes the tuned design to --out with its provenance (base, seeds, levels, score, every
     evaluation).
     """
+    from rdip.cli.tour import tour_design_for
     from rdip.design.tune import KNOBS, tune
     from rdip.experiment.montecarlo import default_workers, run_montecarlo, summarise
-    from rdip.experiment.tour import design_tour
     from rdip.rig.plant import get_profile
 
     if args.seed == 0:
@@ -56,18 +56,7 @@ def cmd_tune(args) -> int:
     def evaluate(design):
         # One design of the tour for both: the benchmark's schedules are the tour's (quantised
         # encoders, no noise: the rig profile's sensors).
-        tour = design_tour(
-            inp.params,
-            inp.catalogue,
-            inp.settings,
-            inp.cache,
-            inp.workers,
-            quantised=profile.quantise,
-            noise_std=profile.noise_std,
-            continuous_gains=False,
-            progress=quiet,
-            design=design,
-        )
+        tour = tour_design_for(inp, design, profile, progress=quiet)
         results = run_montecarlo(
             tour.schedule,
             inp.params,

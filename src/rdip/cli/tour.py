@@ -129,9 +129,14 @@ def cmd_montecarlo(args) -> int:
 def tour_schedule(inp, design, profile, progress=say):
     """The tour's 1 kHz schedule as `design` makes it for a rig of `profile`'s sensors: the one
     way `montecarlo` and `robustness` build what they fly (`rdip run` through run_tour)."""
+    return tour_design_for(inp, design, profile, progress).schedule
+
+
+def tour_design_for(inp, design, profile, progress=say):
+    """The whole TourDesign behind `tour_schedule` (its trajectories, gains and schedule)."""
     from rdip.experiment.tour import design_tour
 
-    d = design_tour(
+    return design_tour(
         inp.params,
         inp.catalogue,
         inp.settings,
@@ -143,7 +148,6 @@ def tour_schedule(inp, design, profile, progress=say):
         progress=progress,
         design=design,
     )
-    return d.schedule
 
 
 def _inputs(args) -> tuple:

@@ -37,6 +37,8 @@
     drive_lag = 0.0             # [s] the drive's lag the transitions' feedforward leads by
     drive_limit = 0.0           # > 0: [rad/s^2] the most the rig's drive delivers; no command
                                 # (and no braking the supervisor counts on) exceeds it
+    latency_max = 0.0           # > 0: [s] the controller estimates a command latency it was
+                                # not told of, 0 .. this (at most 0.02), from the arm's response
 
 State order of q: theta, alpha, beta, theta_dot, alpha_dot, beta_dot, int_theta
 (rdip.core.model.STATE_NAMES). Every section and key may be left out (its default, the paper's
@@ -57,9 +59,11 @@ import numpy as np
 
 from rdip.core.errors import RdipError
 from rdip.core.fileio import atomic_write_text
+from rdip.core.hardware import SAMPLE_PERIOD
 from rdip.core.model import NX, STATE_NAMES
 from rdip.design.names import DEFAULT_DESIGN, design_names
 from rdip.feedback.hold import Q_HOLD, R_HOLD
+from rdip.feedback.latency import MAX_LATENCY
 from rdip.feedback.schedule import W_RATES
 from rdip.feedback.tracking import Q_TRACK, R_TRACK
 from rdip.feedforward.catalogue import U_MAX as MAX_DRIVE_LIMIT
@@ -174,6 +178,7 @@ class Design:
     command_limit: float = 1.0
     drive_lag: float = 0.0  # s: the feedforward commands u* + drive_lag du*/dt
     drive_limit: float = 0.0  # rad/s^2: > 0 caps every phase's command limit (0: no cap)
+    latency_max: float = 0.0  # s: > 0 estimates an unknown command latency up to this
 
     def __post_init__(self) -> None:
         _check(self, "design")
@@ -196,7 +201,8 @@ class Design:
             "feedforward": dict(d["feedforward"]),
             "controller": {"command_limit": self.command_limit}
             | ({"drive_lag": self.drive_lag} if self.drive_lag else {})
-            | ({"drive_limit": self.drive_limit} if self.drive_limit else {}),
+            | ({"drive_limit": self.drive_limit} if self.drive_limit else {})
+            | ({"latency_max": self.latency_max} if self.latency_max else {}),
         }
 
     def content_hash(self) -> str:
@@ -269,7 +275,7 @@ class Design:
         )
         _expect_keys(
             tables["controller"],
-            ("command_limit", "drive_lag", "drive_limit"),
+            ("command_limit", "drive_lag", "drive_limit", "latency_max"),
             f"{source} [controller]",
         )
         h, t, e = tables["hold"], tables["tracking"], tables["estimator"]
@@ -335,6 +341,7 @@ class Design:
                 command_limit=num(ctl, "command_limit", base.command_limit, "controller"),
                 drive_lag=num(ctl, "drive_lag", 0.0, "controller"),
                 drive_limit=num(ctl, "drive_limit", 0.0, "controller"),
+                latency_max=num(ctl, "latency_max", 0.0, "controller"),
             )
         except DesignError as err:
             raise DesignError(f"{source}: {err}") from None
@@ -409,6 +416,12 @@ def _check(d: Design, source: str) -> None:
         raise DesignError(
             f"[controller] drive_limit must be 0 (no cap) or in [1, {MAX_DRIVE_LIMIT:g}] "
             f"rad/s^2, got {d.drive_limit}"
+        )
+    lat = d.latency_max / SAMPLE_PERIOD
+    if not (d.latency_max == 0.0 or (1 <= lat <= MAX_LATENCY and abs(lat - round(lat)) < 1e-9)):
+        raise DesignError(
+            f"[controller] latency_max must be 0 (off) or a whole number of {SAMPLE_PERIOD:g} s "
+            f"samples in [{SAMPLE_PERIOD:g}, {MAX_LATENCY * SAMPLE_PERIOD:g}] s, got {d.latency_max}"
         )
     if not (1.0 <= d.command_limit <= 10.0):
         raise DesignError(f"[controller] command_limit must be in [1, 10], got {d.command_limit}")

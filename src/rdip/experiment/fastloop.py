@@ -48,6 +48,7 @@ from rdip.core.model import NX
 from rdip.core.params import Params
 from rdip.experiment.loop import ExperimentLog, fault_record
 from rdip.export.c_controller import fault_sentence
+from rdip.feedback import latency as LAT
 from rdip.feedback import supervisor as S
 from rdip.feedback.controller import TransitionController
 from rdip.feedback.schedule import NE, Schedule
@@ -102,6 +103,8 @@ class _Loop(ctypes.Structure):  # rdip_loop.c's rdip_loop_t
         *((n, _I) for n in ("n_phases", "n_steps", "delay_steps", "encoder_checks")),
         *((n, _D) for n in ("theta_margin", "neighbourhood", "encoder_gate", "brake_tau")),
         *((n, _D) for n in ("rest_rate",)),
+        ("latency_max", _I),
+        ("latency_offset", _I),
         ("p", _P),
         *((n, _D) for n in ("tau", "accel_limit", "gain")),
         *((n, _I) for n in ("with_lag", "quantise", "loop_delay")),
@@ -177,7 +180,8 @@ def tables_header() -> str:
         **{f"RDIP_ENC_RES_{n.upper()}": repr(float(q)) for n, q in zip(names, ENCODER_RESOLUTION, strict=True)},
         "RDIP_THETA_MARGIN": "0.5", "RDIP_NEIGHBOURHOOD": "1.0",
         "RDIP_ENCODER_GATE": repr(float(S.ENCODER_GATE)), "RDIP_BRAKE_TAU": repr(S.BRAKE_TAU),
-        "RDIP_REST_RATE": repr(S.REST_RATE), "RDIP_MAX_DIR": MAX_DIR,
+        "RDIP_REST_RATE": repr(S.REST_RATE), "RDIP_MAX_DIR": MAX_DIR, "RDIP_LATENCY_MAX": 0, "RDIP_LATENCY_OFFSET": 0,
+        "RDIP_LATENCY_FORGET": repr(LAT.LATENCY_FORGET), "RDIP_LATENCY_SWITCH": repr(LAT.LATENCY_SWITCH), "RDIP_LATENCY_EVIDENCE": repr(LAT.LATENCY_EVIDENCE),
         **{f"RDIP_{n}": getattr(S, n) for n in ("GATE_SAMPLES", "GATE_WARMUP", "REST_SAMPLES", "RATE_WINDOW", "HISTORY", "FROZEN_SAMPLES", "DRIVE_WINDOW", "DRIVE_LATENCY", "NOISE_SAMPLES")},
         **{f"RDIP_{n}": repr(float(getattr(S, n))) for n in ("STOP_LATENCY", "FROZEN_RATE", "FROZEN_ANGLE", "FROZEN_DRIFT", "DRIVE_GATE", "RETRUST_RATE", "NOISE_MAX", "ENCODER_SIGMAS", "DRIVE_SIGMAS", "RATE_NOISE_GAIN")},
     }  # fmt: skip
@@ -283,7 +287,9 @@ def _loop(schedule: Schedule, ctl: TransitionController, blas: bool):
         delay_steps=ctl.delay_steps, encoder_checks=int(ctl.encoder_gate is not None),
         theta_margin=ctl.theta_margin, neighbourhood=ctl.neighbourhood,
         encoder_gate=float(ctl.encoder_gate or 0.0), brake_tau=ctl.brake_tau,
-        rest_rate=ctl.rest_rate, ddot=hooks and hooks[0], dgemv=hooks and hooks[1],
+        rest_rate=ctl.rest_rate, latency_max=ctl.latency_max,
+        latency_offset=ctl.latency_offset,
+        ddot=hooks and hooks[0], dgemv=hooks and hooks[1],
     )  # fmt: skip
     return loop, [phases, keep]
 

@@ -110,6 +110,7 @@ def transition_schedules(design, hold_before: float = HOLD_BEFORE) -> dict[int, 
             adaptive=adaptive_settings(choices),
             drive_lag=choices.drive_lag,
             drive_limit=choices.drive_limit,
+            latency_max=choices.latency_max,
         )
     return out
 

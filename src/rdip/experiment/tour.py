@@ -146,6 +146,7 @@ def design_tour(
         adaptive=adaptive_settings(design),
         drive_lag=design.drive_lag,
         drive_limit=design.drive_limit,
+        latency_max=design.latency_max,
     )
     timings["gain_design_s"] = time.perf_counter() - t1
     progress(

@@ -12,6 +12,7 @@ import numpy as np
 from rdip.core.hardware import ENCODER_CPR, ENCODER_RESOLUTION
 from rdip.export.estimator import EstimatorTables
 from rdip.export.tables import RunTables
+from rdip.feedback import latency as LAT
 from rdip.feedback import supervisor as S
 from rdip.feedback.schedule import NE
 from rdip.feedback.supervisor import ENCODER_NAMES
@@ -195,6 +196,19 @@ def _defines(tables: RunTables, est: EstimatorTables) -> str:
         ("RDIP_ENCODER_GATE", f32(s.encoder_gate if checks else 0.0), "[counts] innovation gate"),
         ("RDIP_BRAKE_TAU", f32(s.brake_tau), "[s] the brake's time constant"),
         ("RDIP_REST_RATE", f32(s.rest_rate), "[rad/s] at rest below"),
+        (
+            "RDIP_LATENCY_MAX",
+            est.schedule.latency_max,
+            "> 0: estimate a latency of 0 .. this [samples] beyond the delay",
+        ),
+        (
+            "RDIP_LATENCY_OFFSET",
+            est.schedule.latency_offset,
+            "... less this (the drive lag's) [samples]",
+        ),
+        ("RDIP_LATENCY_FORGET", f32(LAT.LATENCY_FORGET), "its scores' forgetting per sample"),
+        ("RDIP_LATENCY_SWITCH", f32(LAT.LATENCY_SWITCH), "it moves below this x the current ..."),
+        ("RDIP_LATENCY_EVIDENCE", f32(LAT.LATENCY_EVIDENCE), "... and by more [(rad/s)^2]"),
         "The supervisor's constants (rdip.feedback.supervisor; docs/reliability.md).",
         ("RDIP_GATE_SAMPLES", S.GATE_SAMPLES, "samples running over the gate: a fault"),
         ("RDIP_GATE_WARMUP", S.GATE_WARMUP, "samples before checks (3)-(5) start"),

@@ -128,6 +128,7 @@ def load_estimator(tables: RunTables) -> EstimatorTables:
         rate_noise=design.estimator.rate_noise,
         adaptive=adaptive_settings(design),
         drive_lag=design.drive_lag,
+        latency_max=design.latency_max,
     )
     _check(schedule, tables, trajectories, design.drive_lag)
     g_rows = _check_adaptive(schedule, design, run.path / SUMMARY)

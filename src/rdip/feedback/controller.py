@@ -8,7 +8,10 @@ The same object drives the simulator and, later, a real rig over a serial link: 
   law        u = u*(t) - K(t) (x_hat - x*(t)), angle errors wrapped to [-pi, pi) so a 2 pi
              winding (transition 3 ends at alpha = 2 pi) never causes a turn
   delay      with a one-sample computation delay, u computed at step k is applied over
-             [k+1, k+2): the estimate is predicted one step with the model before the law
+             [k+1, k+2): the estimate is predicted one step with the model before the law;
+             with a latency estimate (the schedule's `latency_max` > 0,
+             rdip.feedback.latency), over 1 + L steps for the L samples of latency the arm's
+             response shows, and the law is that of the step the command will act on
   limits     saturation at the phase's u limit
   safety     the supervisor faults when (1) |theta| is beyond its limit + `theta_margin`, or
              the arm, braked from now, would stop beyond it; (2) a pendulum is more than
@@ -36,10 +39,13 @@ brake's distance and time live in rdip.feedback.supervisor.
 
 from __future__ import annotations
 
+from collections import deque
+
 import numpy as np
 
 from rdip.core.hardware import ENCODER_CPR, ENCODER_RESOLUTION, SAMPLE_PERIOD
 from rdip.core.model import NX
+from rdip.feedback.latency import LatencyEstimate
 from rdip.feedback.schedule import NE, Schedule
 from rdip.feedback.supervisor import (
     BRAKE_TAU,
@@ -90,6 +96,10 @@ class TransitionController:
             raise ValueError(f"rest_rate: expected a rate > 0 rad/s, got {rest_rate}")
         self.schedule = schedule
         self.delay_steps = delay_steps
+        # The latency estimate extends the one-sample delay's prediction; without that delay
+        # (an ideal loop) the controller runs without it, as the C controller does.
+        self.latency_max = int(getattr(schedule, "latency_max", 0)) if delay_steps == 1 else 0
+        self.latency_offset = int(getattr(schedule, "latency_offset", 0))
         self.theta_margin = theta_margin
         self.neighbourhood = neighbourhood
         # None: no encoder checks (a replay that injects glitches on purpose).
@@ -113,6 +123,11 @@ class TransitionController:
         self._dx7 = 0.0
         self._c = None  # the parameter directions' estimate (adaptive transitions)
         self._u_next = 0.0
+        n = self.latency_max
+        self._latency = LatencyEstimate(n) if n else None
+        self._sent = deque([0.0] * (n + 1), maxlen=n + 1)  # the commands of steps k-n-1 .. k-1
+        self.latency_estimate = 0  # samples of latency beyond the known delay the arm shows
+        self.latency = 0  # ... and those the prediction covers (less the drive lag's)
         self._phase = None
         self.mode = "hold"
         self.fault_reason: str | None = None
@@ -209,6 +224,8 @@ class TransitionController:
             nxt = Ad @ full + Bd * (u - u_ref)
             if c is not None:
                 nxt += ad.G[j] @ c  # the parameter errors' share of the next error
+        elif self._latency is not None:
+            return self._track_latent(k, ph, j, full, u_ref, Ad, Bd, ad, c)
         else:
             nxt = Ad @ full + Bd * (self._u_next - u_ref)  # what is applied over [k, k+1)
             if c is not None:
@@ -225,6 +242,43 @@ class TransitionController:
             self._u_next = u
         self._dx_pred = nxt[:NE]
         self._dx7 = nxt[NE]
+        return u
+
+    def _track_latent(self, k, ph, j, full, u_ref, Ad, Bd, ad, c) -> float:
+        """The law under the latency estimate L: the command of step k - 1 - L is applied over
+        [k, k+1); the estimate is predicted to k + 1 + L under the commands in flight, and u is
+        the law of that step, where it will act."""
+        self.latency_estimate = self._latency.update(self.arm)
+        lat = max(self.latency_estimate - self.latency_offset, 0)
+        self.latency = lat
+        sent = self._sent
+        first = len(sent) - 1 - lat  # sent[first + i]: the command applied over [k+i, k+i+1)
+        nxt = Ad @ full + Bd * (sent[first] - u_ref)
+        if c is not None:
+            nxt += ad.G[j] @ c
+        pc, jc = self.schedule.at(k + 1)
+        if pc is not ph:
+            nxt[NE] = 0.0
+        self._dx_pred = nxt[:NE]
+        self._dx7 = nxt[NE]
+        z = nxt
+        for i in range(1, lat + 1):
+            _, Ai, Bi, _ = pc.gains(jc)
+            z = Ai @ z + Bi * (sent[first + i] - pc.u_ref[min(jc, pc.u_ref.shape[0] - 1)])
+            if c is not None and pc is ph:
+                z += ad.G[jc] @ c
+            pn, jn = self.schedule.at(k + 1 + i)
+            if pn is not pc:
+                z[NE] = 0.0
+            pc, jc = pn, jn
+        u_fb = pc.u_ref[min(jc, pc.u_ref.shape[0] - 1)] - float(
+            pc.K[jc if pc.K.shape[0] > 1 else 0] @ z
+        )
+        if c is not None and pc is ph:
+            u_fb -= float(ad.K_c[jc] @ c)
+        u = _clip(u_fb, pc.u_max)
+        sent.append(u)
+        self._u_next = sent[-1 - lat]  # applied over [k+1, k+2) under the estimate
         return u
 
     # ---- the supervisor -----------------------------------------------------------------------

@@ -123,6 +123,8 @@ class Schedule:
     dt: float
     _index: np.ndarray  # phase index of every step
     cycle: float = CYCLE
+    latency_max: int = 0  # samples: > 0, the controller estimates an unknown latency up to it
+    latency_offset: int = 0  # samples of that estimate the law does not predict over (the lag's)
 
     @property
     def duration(self) -> float:
@@ -209,6 +211,7 @@ def build_schedule(
     adaptive: AdaptiveSettings | None = None,
     drive_lag: float = 0.0,
     drive_limit: float = 0.0,
+    latency_max: float = 0.0,
 ) -> Schedule:
     """Phases for the whole tour; `trajectories[number]` is each transition's knot trajectory
     (its transcription-consistent interpolant feeds the gain design). `designs`: precomputed
@@ -221,7 +224,9 @@ def build_schedule(
     u* + drive_lag du*/dt, so that the acceleration the drive delivers is u* to first order;
     `drive_limit` [rad/s^2] (> 0): no phase's limit exceeds what the drive delivers, whatever
     `command_limit` asks (the supervisor brakes at the phase's limit and checks the drive
-    against the commands, so a limit beyond the drive's would be a promise it cannot keep)."""
+    against the commands, so a limit beyond the drive's would be a promise it cannot keep);
+    `latency_max` [s] (> 0): the controller estimates a command latency beyond its known
+    delay, up to this, and predicts over it (rdip.feedback.latency)."""
     V, W = measurement_noise(quantised, noise_std), process_noise(rate_noise)
     holds = dict(holds or {})
 
@@ -309,7 +314,9 @@ def build_schedule(
     index = np.empty(n_total, dtype=np.int32)
     for i, ph in enumerate(phases):
         index[ph.start : ph.start + ph.n] = i
-    return Schedule(tuple(phases), n_total, dt, index, cycle)
+    n_lat = int(round(latency_max / dt))
+    offset = int(round(drive_lag / dt)) if n_lat else 0
+    return Schedule(tuple(phases), n_total, dt, index, cycle, n_lat, offset)
 
 
 class ScheduleError(RdipError, ValueError):

@@ -27,6 +27,7 @@ typedef struct {
     /* the controller's settings (TransitionController's) */
     int32_t delay_steps, encoder_checks;
     double theta_margin, neighbourhood, encoder_gate, brake_tau, rest_rate;
+    int32_t latency_max, latency_offset; /* Schedule's */
     /* the plant (PlantProfile, rig_params(...).vector()) */
     const double *p;
     double tau, accel_limit, gain;
@@ -150,6 +151,8 @@ static void start(const rdip_loop_t *L, rdip_ctrl_t *c)
     c->encoder_gate = L->encoder_gate;
     c->brake_tau = L->brake_tau;
     c->rest_rate = L->rest_rate;
+    c->latency_max = L->latency_max;
+    c->latency_offset = L->latency_offset;
 }
 
 /* The pushes of sample k on the state (SimulatedRig's apply_pushes); ip: the next push. */

@@ -294,6 +294,12 @@ void rdip_ctrl_init(rdip_ctrl_t *c)
         c->c_dir[i] = 0.0f;
     }
     c->c_set = 0;
+    c->latency_max = RDIP_LATENCY_MAX;
+    c->latency_offset = RDIP_LATENCY_OFFSET;
+    c->latency = c->sent_head = 0;
+    for (i = 0; i < RDIP_LATENCY_RING; ++i) {
+        c->lat_score[i] = c->sent[i] = 0.0f;
+    }
     c->cur = -1;
     c->reckoning = c->rest = 0;
     c->retrust_from = -1;
@@ -645,11 +651,131 @@ static void adaptive_predict(const rdip_ctrl_t *c, const rdip_adaptive_t *ad, in
 #endif
 }
 
+/* ---- the latency estimate (rdip.feedback.latency) ------------------------------------- */
+
+/* The command of `back` steps before the newest sent (0: step k-1 while tracking step k). */
+static rdip_real sent_at(const rdip_ctrl_t *c, int32_t back)
+{
+    return c->sent[(c->sent_head - back + RDIP_LATENCY_RING) % RDIP_LATENCY_RING];
+}
+
+/* One sample's update of the scores from the arm monitor; the estimate [samples]
+ * (LatencyEstimate.update). */
+static int32_t latency_update(rdip_ctrl_t *c)
+{
+    const rdip_arm_t *a = &c->arm;
+    rdip_real g, q, e;
+    int32_t l, best = 0;
+    if (!(a->steps > RDIP_DRIVE_WINDOW + RDIP_RATE_WINDOW + RDIP_DRIVE_LATENCY)) {
+        return c->latency;
+    }
+    for (l = 0; l <= c->latency_max; ++l) {
+        arm_rate_change(a, l, &g, &q);
+        e = g - q;
+        c->lat_score[l] = RDIP_LATENCY_FORGET * c->lat_score[l] + e * e;
+        if (c->lat_score[l] < c->lat_score[best]) {
+            best = l;
+        }
+    }
+    if (c->lat_score[best] < RDIP_LATENCY_SWITCH * c->lat_score[c->latency] &&
+        c->lat_score[c->latency] - c->lat_score[best] > RDIP_LATENCY_EVIDENCE) {
+        c->latency = best;
+    }
+    return c->latency;
+}
+
+/* out = Ad[r] x + Bd[r] du (numpy's Ad @ x + Bd * du). */
+static void model_step(const rdip_phase_t *ph, int32_t r, const rdip_real x[RDIP_NX], rdip_real du,
+                       rdip_real out[RDIP_NX])
+{
+    int32_t i;
+    const rdip_real *Bd = ph->Bd[r];
+#ifdef RDIP_SIM
+    rdip_sim_gemv(RDIP_NX, RDIP_NX, &ph->Ad[r][0][0], x, out);
+    for (i = 0; i < RDIP_NX; ++i) {
+        out[i] = out[i] + Bd[i] * du;
+    }
+#else
+    int32_t m;
+    for (i = 0; i < RDIP_NX; ++i) {
+        const rdip_real *Ai = ph->Ad[r][i];
+        rdip_real s = 0.0f;
+        for (m = 0; m < RDIP_NX; ++m) {
+            s += Ai[m] * x[m];
+        }
+        out[i] = s + Bd[i] * du;
+    }
+#endif
+}
+
+/* The law under the latency estimate L (TransitionController._track_latent): the command of
+ * step k-1-L is applied over [k, k+1); the estimate is predicted to k+1+L under the commands
+ * in flight and u is the law of that step. */
+static rdip_real track_latent(rdip_ctrl_t *c, int32_t k, int32_t p, const rdip_phase_t *ph,
+                              int32_t r, const rdip_real full[RDIP_NX], rdip_real u_ref,
+                              const rdip_adaptive_t *ad)
+{
+    int32_t lat = latency_update(c) - c->latency_offset, i, pc, jc, rc, pn, jn;
+    const rdip_phase_t *phc;
+    rdip_real nxt[RDIP_NX], z[RDIP_NX], kx, u_fb, u;
+    if (lat < 0) {
+        lat = 0;
+    }
+    model_step(ph, r, full, sent_at(c, lat) - u_ref, nxt);
+    if (ad) {
+        adaptive_predict(c, ad, r, nxt);
+    }
+    pc = rdip_phase_at(k + 1, &jc);
+    phc = rdip_phase_table(pc);
+    if (pc != p) {
+        nxt[RDIP_NE] = 0.0f;
+    }
+    for (i = 0; i < RDIP_NE; ++i) {
+        c->dx_pred[i] = nxt[i];
+    }
+    c->dx7 = nxt[RDIP_NE];
+    for (i = 1; i <= lat; ++i) {
+        rc = row_of(phc, jc);
+        model_step(phc, rc, nxt, sent_at(c, lat - i) - phc->u_ref[rc], z);
+        if (ad && pc == p) {
+            adaptive_predict(c, ad, rc, z);
+        }
+        pn = rdip_phase_at(k + 1 + i, &jn);
+        if (pn != pc) {
+            z[RDIP_NE] = 0.0f;
+        }
+        pc = pn;
+        jc = jn;
+        phc = rdip_phase_table(pc);
+        for (rc = 0; rc < RDIP_NX; ++rc) {
+            nxt[rc] = z[rc];
+        }
+    }
+    rc = row_of(phc, jc);
+#ifdef RDIP_SIM
+    kx = rdip_sim_dot(RDIP_NX, phc->K[rc], nxt);
+#else
+    kx = 0.0f;
+    for (i = 0; i < RDIP_NX; ++i) {
+        kx += phc->K[rc][i] * nxt[i];
+    }
+#endif
+    u_fb = phc->u_ref[rc] - kx;
+    if (ad && pc == p) {
+        u_fb = u_fb - adaptive_law(c, ad, rc);
+    }
+    u = clipf(u_fb, phc->u_max);
+    c->sent_head = (c->sent_head + 1) % RDIP_LATENCY_RING;
+    c->sent[c->sent_head] = u;
+    c->u_next = sent_at(c, lat);
+    return u;
+}
+
 static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
 {
-    int32_t j, jn, p = rdip_phase_at(k, &j), pn, r, rn, i, m;
+    int32_t j, jn, p = rdip_phase_at(k, &j), pn, r, rn, i;
     const rdip_phase_t *ph = rdip_phase_table(p), *phn;
-    const rdip_real *x_ref, *K, *Kn, *Bd;
+    const rdip_real *x_ref, *K, *Kn;
     rdip_real u_ref, d[3], innov[3], full[RDIP_NX], nxt[RDIP_NX], u = 0.0f, du, un_ref;
     int32_t bad_since;
     int frozen;
@@ -673,7 +799,6 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
         }
     }
     K = ph->K[r];
-    Bd = ph->Bd[r];
     d[0] = y[0] - x_ref[0];
     d[1] = wrap(y[1] - x_ref[1]);
     d[2] = wrap(y[2] - x_ref[2]);
@@ -705,6 +830,9 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
     if (ad) {
         adaptive_update(c, ad, r, innov);
     }
+    if (c->delay_steps != 0 && c->latency_max > 0) {
+        return track_latent(c, k, p, ph, r, full, u_ref, ad);
+    }
     if (c->delay_steps == 0) {
         rdip_real kx = 0.0f, u_fb;
 #ifdef RDIP_SIM
@@ -723,22 +851,7 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
     } else {
         du = c->u_next - u_ref; /* what is applied over [k, k+1) */
     }
-#ifdef RDIP_SIM
-    rdip_sim_gemv(RDIP_NX, RDIP_NX, &ph->Ad[r][0][0], full, nxt); /* numpy's Ad @ full */
-    for (i = 0; i < RDIP_NX; ++i) {
-        nxt[i] = nxt[i] + Bd[i] * du;
-    }
-    (void)m;
-#else
-    for (i = 0; i < RDIP_NX; ++i) {
-        const rdip_real *Ai = ph->Ad[r][i];
-        rdip_real s = 0.0f;
-        for (m = 0; m < RDIP_NX; ++m) {
-            s += Ai[m] * full[m];
-        }
-        nxt[i] = s + Bd[i] * du;
-    }
-#endif
+    model_step(ph, r, full, du, nxt); /* numpy's Ad @ full + Bd * du */
     if (ad) {
         adaptive_predict(c, ad, r, nxt); /* the parameter errors' share of the next error */
     }

@@ -11,6 +11,14 @@
  *   delay     with RDIP_DELAY_STEPS = 1 the command computed at step k is applied over
  *             [k+1, k+2): the estimate is predicted one step and the law uses step k+1's
  *             phase (its u_ref, K, u_max; a phase change there restarts the integral)
+ *   latency   with RDIP_LATENCY_MAX > 0 (and the delay above) the controller estimates a
+ *             command latency of L = 0 .. RDIP_LATENCY_MAX samples beyond it from the arm's
+ *             rate changes against the commands (forgotten squared mismatch per L, factor
+ *             RDIP_LATENCY_FORGET; the estimate moves where a score falls below
+ *             RDIP_LATENCY_SWITCH x the current one's and by more than
+ *             RDIP_LATENCY_EVIDENCE), less RDIP_LATENCY_OFFSET (the drive lag's), and
+ *             predicts over 1 + L steps: the law is that of step k+1+L
+ *             (rdip.feedback.latency)
  *   law       u = u_ref - K (x_hat - x_ref), alpha/beta errors wrapped into [-pi, pi),
  *             saturated at the phase's u_max
  *   adaptive  in a transition with adaptive tables (rdip_phase_t.adaptive, not NULL) the
@@ -39,7 +47,7 @@
  *             running: mode RDIP_MODE_STOPPED, u = 0, drive_enabled = 0 (disable the drive).
  *
  * No allocation, no libm, no globals besides the read-only tables: the state is the caller's
- * rdip_ctrl_t (2,964 bytes on x86-64 plus 4 x RDIP_MAX_DIR for the parameter estimate; static
+ * rdip_ctrl_t (3,152 bytes on x86-64 plus 4 x RDIP_MAX_DIR for the parameter estimate; static
  * storage on a microcontroller, not the stack).
  * Call rdip_ctrl_step once per step, k = 0, 1, 2, ... without gaps (the supervisor's arm rate
  * is built from consecutive samples).
@@ -122,6 +130,9 @@ typedef struct {
 #endif
 } rdip_arm_t;
 
+/* The latency estimate's scores and the commands in flight: latencies 0 .. RDIP_DRIVE_LATENCY. */
+#define RDIP_LATENCY_RING (RDIP_DRIVE_LATENCY + 1)
+
 typedef struct {
     /* For the caller to read (logging): */
     int32_t mode;            /* RDIP_MODE_* */
@@ -134,6 +145,9 @@ typedef struct {
     /* Settings, set from rdip_tables.h by rdip_ctrl_init (change before the first step): */
     int32_t delay_steps;     /* 0 or 1 */
     int32_t encoder_checks;  /* checks (3)-(5) on (1) or off (0) */
+    int32_t latency_max;     /* > 0 (with delay_steps 1): estimate a latency of 0 .. this many
+                                samples beyond the known delay and predict over it ... */
+    int32_t latency_offset;  /* ... less this many (the drive lag's, which it also sees) */
     rdip_real theta_margin, neighbourhood, encoder_gate, brake_tau, rest_rate;
     /* Internal: */
     rdip_real dx_pred[RDIP_NE], dx7, u_next, w, theta, gate[3];
@@ -144,6 +158,8 @@ typedef struct {
     int32_t cur, over[3], first_over[3], reckoning, retrust_from, rest;
     rdip_real c_dir[RDIP_MAX_DIR]; /* the parameter errors' estimate c (adaptive tracking) */
     int32_t c_set;                 /* 0 until the first adaptive transition set c */
+    int32_t latency, sent_head;    /* the latency estimate [samples]; the newest in sent */
+    rdip_real lat_score[RDIP_LATENCY_RING], sent[RDIP_LATENCY_RING];
     rdip_arm_t arm;
 } rdip_ctrl_t;
 
