@@ -11,7 +11,9 @@ tour (seed 1, as `rdip run` flies it; solving excluded):
               checked equal to its Python one
   controller  median time of one controller step [us]: TransitionController.step and the
               compiled rdip_ctrl_step (RDIP_SIM build), on the Python flight's readings, the
-              adaptive design's too
+              adaptive design's too (the default design's own schedule, as `rdip run` builds
+              it), and its longest: with 20 ms of latency it was not told of, which its
+              latency estimate finds and predicts over
 
 Needs the 12 trajectories: it solves them first (or takes them from the cache).
 
@@ -21,6 +23,7 @@ Needs the 12 trajectories: it solves them first (or takes them from the cache).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import statistics
 import time
@@ -31,9 +34,9 @@ import numpy as np
 
 from rdip.core.params import Params
 from rdip.design import load_design
-from rdip.design.apply import adaptive_settings, design_holds
 from rdip.experiment.fastloop import replay_compiled, run_experiment_compiled
 from rdip.experiment.loop import run_experiment
+from rdip.experiment.tour import design_tour
 from rdip.feedback.controller import TransitionController
 from rdip.feedback.schedule import build_schedule
 from rdip.feedforward.batch import solve_transitions
@@ -93,12 +96,13 @@ def main() -> None:
 
         return run
 
+    # The default design's own schedule, as `rdip run` builds it (its feedforward choice,
+    # gains, estimator, limits and latency estimate: the one owner, design_tour).
     design = load_design("adaptive")
-    sch_adaptive = build_schedule(
-        cat, trajs, params, holds=design_holds(design, params),
-        rate_noise=design.estimator.rate_noise, adaptive=adaptive_settings(design),
-        drive_lag=design.drive_lag,
-    )  # fmt: skip
+    sch_adaptive = design_tour(
+        params, cat, SolverSettings(), cache, args.workers, quantised=True,
+        continuous_gains=False, progress=lambda m: None, design=design,
+    ).schedule  # fmt: skip
 
     def python_adaptive():
         pp, rng = rig()
@@ -157,6 +161,18 @@ def main() -> None:
     assert np.array_equal(u, log_ad.u)
     print(
         f"controller step: compiled, adaptive design (numpy OpenBLAS) "
+        f"{np.median(ns_c) / 1e3:.3f} us (p99 {np.percentile(ns_c, 99) / 1e3:.2f}; max "
+        f"{ns_c.max() / 1e3:.1f})"
+    )
+    # Its longest step: 20 ms of latency the controller is not told of, which its estimate
+    # finds, so that it predicts over 17 more samples every step.
+    late = dataclasses.replace(profile, extra_delay_steps=20)
+    pp, rng = rig()
+    log_late = run_experiment_compiled(sch_adaptive, pp, late, x0, rng)
+    u, ns_c = replay_compiled(sch_adaptive, log_late.y)
+    assert np.array_equal(u, log_late.u)
+    print(
+        f"controller step: compiled, adaptive design, 20 ms of unknown latency "
         f"{np.median(ns_c) / 1e3:.3f} us (p99 {np.percentile(ns_c, 99) / 1e3:.2f}; max "
         f"{ns_c.max() / 1e3:.1f})"
     )

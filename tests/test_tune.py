@@ -166,8 +166,9 @@ def test_tuning_on_tours_and_benchmark_writes_its_provenance(catalogue, tmp_path
     for e in evs:
         assert 0.0 <= e["benchmark"] <= 1.0 and len(e["tour_rates"]) == 1
         assert e["score"] == pytest.approx(tuning_score(e["tour_rates"], e["benchmark"]))
-    assert prov["score"] == max(e["score"] for e in evs)
-    assert tuned.content_hash() in {e["design_hash"] for e in evs}
+    # the score recorded is the kept design's own evaluation, not the best one seen
+    (kept,) = [e for e in evs if e["design_hash"] == tuned.content_hash()]
+    assert prov["score"] == kept["score"]
     assert "and the robustness benchmark" in capsys.readouterr().err
 
 

@@ -110,7 +110,7 @@ def cmd_tune(args) -> int:
     )
     name = args.name or f"{base.name}-tuned"
     tuned = best.renamed(name, f"tuned by rdip tune from '{base.name}'")
-    best_ev = max(history, key=lambda e: e.score)
+    best_ev = next(e for e in history if e.design == best)  # the kept design's own evaluation
     provenance = {
         "tuned_from": base.name,
         "tuned_from_hash": base.content_hash(),
@@ -131,7 +131,8 @@ def cmd_tune(args) -> int:
     print(
         f"tuned design '{name}' ({tuned.content_hash()}): {what} "
         f"{history[0].score:.3f} -> {provenance['score']:.3f} on the tuning seeds "
-        f"({len(history)} evaluations); wrote {out}"
+        f"({len(history)} evaluations, best {max(e.score for e in history):.3f}; a change is "
+        f"kept above +{args.min_gain:g}); wrote {out}"
     )
     return 0
 

@@ -13,7 +13,7 @@ not flown. The knobs that change the feedforward's choice (margins; with the tub
 weights) re-solve or re-choose the trajectories (cached once solved).
 
 Each evaluation costs one gain design (seconds), `trials x levels` tours (about 0.1 s of one
-core each, compiled loop) and, with the benchmark, its ~2,700 flights of 7 s (~1 min on 2
+core each, compiled loop) and, with the benchmark, its 5,616 flights of 7 s (~1 min on 2
 cores); the history of every evaluation is kept with the tuned design's provenance.
 """
 
