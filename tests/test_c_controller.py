@@ -225,6 +225,11 @@ def test_the_export_carries_the_adaptive_tables(adaptive):
     assert header_define(folder, "RDIP_LATENCY_MAX") == str(sch.latency_max) == "20"
     assert header_define(folder, "RDIP_LATENCY_OFFSET") == str(sch.latency_offset) == "3"
     ctl = CController(folder)
+    # the binding's view of rdip_ctrl_t's settings is where rdip_ctrl_init put them (the fault
+    # sentences read the margin and neighbourhood from it)
+    pub = ctl._pub
+    assert (pub.theta_margin, pub.neighbourhood) == (0.5, 1.0)
+    assert (pub.latency_max, pub.latency_offset) == (20, 3)
     f32 = ctypes.POINTER(ctypes.c_float)
     for i, ph in enumerate(sch.phases):
         p = ctl._phases[i]

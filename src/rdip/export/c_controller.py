@@ -48,6 +48,8 @@ class _Public(ctypes.Structure):
         ("encoder_checks", _I),
         *((n, _F) for n in ("theta_margin", "neighbourhood", "encoder_gate", "brake_tau")),
         ("rest_rate", _F),
+        ("latency_max", _I),
+        ("latency_offset", _I),
     ]
 
 

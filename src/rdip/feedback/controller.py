@@ -122,7 +122,6 @@ class TransitionController:
         self._full = np.zeros(NX)
         self._dx7 = 0.0
         self._c = None  # the parameter directions' estimate (adaptive transitions)
-        self._u_next = 0.0
         n = self.latency_max
         self._latency = LatencyEstimate(n) if n else None
         self._sent = deque([0.0] * (n + 1), maxlen=n + 1)  # the commands of steps k-n-1 .. k-1
@@ -216,41 +215,28 @@ class TransitionController:
         if ad is not None:
             c = ad.project(self._c + ad.L_c[j] @ innov)
             self._c = c
-        if self.delay_steps == 0:
-            u_fb = u_ref - float(K @ full)
-            if c is not None:
-                u_fb -= float(ad.K_c[j] @ c)
-            u = _clip(u_fb, ph.u_max)
-            nxt = Ad @ full + Bd * (u - u_ref)
-            if c is not None:
-                nxt += ad.G[j] @ c  # the parameter errors' share of the next error
-        elif self._latency is not None:
-            return self._track_latent(k, ph, j, full, u_ref, Ad, Bd, ad, c)
-        else:
-            nxt = Ad @ full + Bd * (self._u_next - u_ref)  # what is applied over [k, k+1)
-            if c is not None:
-                nxt += ad.G[j] @ c
-            phn, jn = self.schedule.at(k + 1)
-            if phn is not ph:
-                nxt[NE] = 0.0  # the next phase restarts the integral
-            un_ref = phn.u_ref[min(jn, phn.u_ref.shape[0] - 1)]
-            Kn = phn.K[jn if phn.K.shape[0] > 1 else 0]
-            u_fb = un_ref - float(Kn @ nxt)
-            if c is not None and phn is ph:
-                u_fb -= float(ad.K_c[jn] @ c)
-            u = _clip(u_fb, phn.u_max)
-            self._u_next = u
+        if self.delay_steps:
+            return self._track_ahead(k, ph, j, full, u_ref, Ad, Bd, ad, c)
+        u_fb = u_ref - float(K @ full)
+        if c is not None:
+            u_fb -= float(ad.K_c[j] @ c)
+        u = _clip(u_fb, ph.u_max)
+        nxt = Ad @ full + Bd * (u - u_ref)
+        if c is not None:
+            nxt += ad.G[j] @ c  # the parameter errors' share of the next error
         self._dx_pred = nxt[:NE]
         self._dx7 = nxt[NE]
         return u
 
-    def _track_latent(self, k, ph, j, full, u_ref, Ad, Bd, ad, c) -> float:
-        """The law under the latency estimate L: the command of step k - 1 - L is applied over
-        [k, k+1); the estimate is predicted to k + 1 + L under the commands in flight, and u is
-        the law of that step, where it will act."""
-        self.latency_estimate = self._latency.update(self.arm)
-        lat = max(self.latency_estimate - self.latency_offset, 0)
-        self.latency = lat
+    def _track_ahead(self, k, ph, j, full, u_ref, Ad, Bd, ad, c) -> float:
+        """The law with the computation delay and L samples of latency beyond it (0 without a
+        latency estimate): the command of step k - 1 - L is applied over [k, k+1); the estimate
+        is predicted to k + 1 + L under the commands in flight (a phase change on the way
+        restarts the integral), and u is the law of that step, where it will act."""
+        if self._latency is not None:
+            self.latency_estimate = self._latency.update(self.arm)
+            self.latency = max(self.latency_estimate - self.latency_offset, 0)
+        lat = self.latency
         sent = self._sent
         first = len(sent) - 1 - lat  # sent[first + i]: the command applied over [k+i, k+i+1)
         nxt = Ad @ full + Bd * (sent[first] - u_ref)
@@ -278,7 +264,6 @@ class TransitionController:
             u_fb -= float(ad.K_c[jc] @ c)
         u = _clip(u_fb, pc.u_max)
         sent.append(u)
-        self._u_next = sent[-1 - lat]  # applied over [k+1, k+2) under the estimate
         return u
 
     # ---- the supervisor -----------------------------------------------------------------------

@@ -284,7 +284,7 @@ void rdip_ctrl_init(rdip_ctrl_t *c)
     for (i = 0; i < RDIP_NE; ++i) {
         c->dx_pred[i] = 0.0f;
     }
-    c->dx7 = c->u_next = c->w = c->theta = 0.0f;
+    c->dx7 = c->w = c->theta = 0.0f;
     for (i = 0; i < 3; ++i) {
         c->gate[i] = c->ms[i] = c->gate2[i] = 0.0f;
         c->over[i] = c->first_over[i] = c->n_noise[i] = 0;
@@ -708,18 +708,22 @@ static void model_step(const rdip_phase_t *ph, int32_t r, const rdip_real x[RDIP
 #endif
 }
 
-/* The law under the latency estimate L (TransitionController._track_latent): the command of
- * step k-1-L is applied over [k, k+1); the estimate is predicted to k+1+L under the commands
- * in flight and u is the law of that step. */
-static rdip_real track_latent(rdip_ctrl_t *c, int32_t k, int32_t p, const rdip_phase_t *ph,
-                              int32_t r, const rdip_real full[RDIP_NX], rdip_real u_ref,
-                              const rdip_adaptive_t *ad)
+/* The law with the computation delay and L samples of latency beyond it (0 without a latency
+ * estimate; TransitionController._track_ahead): the command of step k-1-L is applied over
+ * [k, k+1); the estimate is predicted to k+1+L under the commands in flight (a phase change on
+ * the way restarts the integral) and u is the law of that step. */
+static rdip_real track_ahead(rdip_ctrl_t *c, int32_t k, int32_t p, const rdip_phase_t *ph,
+                             int32_t r, const rdip_real full[RDIP_NX], rdip_real u_ref,
+                             const rdip_adaptive_t *ad)
 {
-    int32_t lat = latency_update(c) - c->latency_offset, i, pc, jc, rc, pn, jn;
+    int32_t lat = 0, i, m, pc, jc, rc, pn, jn;
     const rdip_phase_t *phc;
     rdip_real nxt[RDIP_NX], z[RDIP_NX], kx, u_fb, u;
-    if (lat < 0) {
-        lat = 0;
+    if (c->latency_max > 0) {
+        lat = latency_update(c) - c->latency_offset;
+        if (lat < 0) {
+            lat = 0;
+        }
     }
     model_step(ph, r, full, sent_at(c, lat) - u_ref, nxt);
     if (ad) {
@@ -747,8 +751,8 @@ static rdip_real track_latent(rdip_ctrl_t *c, int32_t k, int32_t p, const rdip_p
         pc = pn;
         jc = jn;
         phc = rdip_phase_table(pc);
-        for (rc = 0; rc < RDIP_NX; ++rc) {
-            nxt[rc] = z[rc];
+        for (m = 0; m < RDIP_NX; ++m) {
+            nxt[m] = z[m];
         }
     }
     rc = row_of(phc, jc);
@@ -767,16 +771,15 @@ static rdip_real track_latent(rdip_ctrl_t *c, int32_t k, int32_t p, const rdip_p
     u = clipf(u_fb, phc->u_max);
     c->sent_head = (c->sent_head + 1) % RDIP_LATENCY_RING;
     c->sent[c->sent_head] = u;
-    c->u_next = sent_at(c, lat);
     return u;
 }
 
 static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
 {
-    int32_t j, jn, p = rdip_phase_at(k, &j), pn, r, rn, i;
-    const rdip_phase_t *ph = rdip_phase_table(p), *phn;
-    const rdip_real *x_ref, *K, *Kn;
-    rdip_real u_ref, d[3], innov[3], full[RDIP_NX], nxt[RDIP_NX], u = 0.0f, du, un_ref;
+    int32_t j, p = rdip_phase_at(k, &j), r, i;
+    const rdip_phase_t *ph = rdip_phase_table(p);
+    const rdip_real *x_ref, *K;
+    rdip_real u_ref, d[3], innov[3], full[RDIP_NX], nxt[RDIP_NX], u;
     int32_t bad_since;
     int frozen;
     rdip_fault_t f = c->fault;
@@ -830,10 +833,10 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
     if (ad) {
         adaptive_update(c, ad, r, innov);
     }
-    if (c->delay_steps != 0 && c->latency_max > 0) {
-        return track_latent(c, k, p, ph, r, full, u_ref, ad);
+    if (c->delay_steps != 0) {
+        return track_ahead(c, k, p, ph, r, full, u_ref, ad);
     }
-    if (c->delay_steps == 0) {
+    {
         rdip_real kx = 0.0f, u_fb;
 #ifdef RDIP_SIM
         kx = rdip_sim_dot(RDIP_NX, K, full);
@@ -847,37 +850,10 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
             u_fb = u_fb - adaptive_law(c, ad, r);
         }
         u = clipf(u_fb, ph->u_max);
-        du = u - u_ref;
-    } else {
-        du = c->u_next - u_ref; /* what is applied over [k, k+1) */
     }
-    model_step(ph, r, full, du, nxt); /* numpy's Ad @ full + Bd * du */
+    model_step(ph, r, full, u - u_ref, nxt); /* numpy's Ad @ full + Bd * (u - u_ref) */
     if (ad) {
         adaptive_predict(c, ad, r, nxt); /* the parameter errors' share of the next error */
-    }
-    if (c->delay_steps != 0) {
-        rdip_real kx = 0.0f, u_fb;
-        pn = rdip_phase_at(k + 1, &jn);
-        phn = rdip_phase_table(pn);
-        if (pn != p) {
-            nxt[RDIP_NE] = 0.0f; /* the next phase restarts the integral */
-        }
-        rn = row_of(phn, jn);
-        un_ref = phn->u_ref[rn];
-        Kn = phn->K[rn];
-#ifdef RDIP_SIM
-        kx = rdip_sim_dot(RDIP_NX, Kn, nxt);
-#else
-        for (i = 0; i < RDIP_NX; ++i) {
-            kx += Kn[i] * nxt[i];
-        }
-#endif
-        u_fb = un_ref - kx;
-        if (ad && pn == p) { /* the next step's gain on c; a new phase has none (or restarts) */
-            u_fb = u_fb - adaptive_law(c, ad, rn);
-        }
-        u = clipf(u_fb, phn->u_max);
-        c->u_next = u;
     }
     for (i = 0; i < RDIP_NE; ++i) {
         c->dx_pred[i] = nxt[i];

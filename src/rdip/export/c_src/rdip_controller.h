@@ -47,7 +47,7 @@
  *             running: mode RDIP_MODE_STOPPED, u = 0, drive_enabled = 0 (disable the drive).
  *
  * No allocation, no libm, no globals besides the read-only tables: the state is the caller's
- * rdip_ctrl_t (3,152 bytes on x86-64 plus 4 x RDIP_MAX_DIR for the parameter estimate; static
+ * rdip_ctrl_t (3,148 bytes on x86-64 plus 4 x RDIP_MAX_DIR for the parameter estimate; static
  * storage on a microcontroller, not the stack).
  * Call rdip_ctrl_step once per step, k = 0, 1, 2, ... without gaps (the supervisor's arm rate
  * is built from consecutive samples).
@@ -145,12 +145,12 @@ typedef struct {
     /* Settings, set from rdip_tables.h by rdip_ctrl_init (change before the first step): */
     int32_t delay_steps;     /* 0 or 1 */
     int32_t encoder_checks;  /* checks (3)-(5) on (1) or off (0) */
+    rdip_real theta_margin, neighbourhood, encoder_gate, brake_tau, rest_rate;
     int32_t latency_max;     /* > 0 (with delay_steps 1): estimate a latency of 0 .. this many
                                 samples beyond the known delay and predict over it ... */
     int32_t latency_offset;  /* ... less this many (the drive lag's, which it also sees) */
-    rdip_real theta_margin, neighbourhood, encoder_gate, brake_tau, rest_rate;
     /* Internal: */
-    rdip_real dx_pred[RDIP_NE], dx7, u_next, w, theta, gate[3];
+    rdip_real dx_pred[RDIP_NE], dx7, w, theta, gate[3];
     rdip_real ms[3];       /* the innovations' running mean square [rad^2] ... */
     rdip_real gate2[3];    /* ... the encoder gates^2 from it [rad^2] ... */
     rdip_real drive_gate2; /* ... and the drive gate^2 [(rad/s)^2] */
@@ -158,7 +158,8 @@ typedef struct {
     int32_t cur, over[3], first_over[3], reckoning, retrust_from, rest;
     rdip_real c_dir[RDIP_MAX_DIR]; /* the parameter errors' estimate c (adaptive tracking) */
     int32_t c_set;                 /* 0 until the first adaptive transition set c */
-    int32_t latency, sent_head;    /* the latency estimate [samples]; the newest in sent */
+    int32_t latency, sent_head;    /* the latency estimate [samples]; the newest in sent, the
+                                      commands returned (the last one: applied next) */
     rdip_real lat_score[RDIP_LATENCY_RING], sent[RDIP_LATENCY_RING];
     rdip_arm_t arm;
 } rdip_ctrl_t;
