@@ -22,6 +22,7 @@ from rdip.core.cbuild import compiler
 from rdip.core.hardware import ENCODER_RESOLUTION
 from rdip.design import load_design
 from rdip.experiment.fastloop import choose_loop, run_experiment_compiled
+from rdip.experiment.kernel_order import _fma, emulated_gemv, kernel_order_matches
 from rdip.experiment.loop import run_experiment
 from rdip.feedback.controller import TransitionController
 from rdip.rig.kinds import make_plant
@@ -39,6 +40,11 @@ def fly_both(res, profile=None, blas=True, **settings):
     under `profile` (default the run's) and controller `settings`."""
     profile = profile or res.profile
     sch, x0 = res.schedule, res.schedule.phases[0].x_ref[0]
+    if not blas and not kernel_order_matches():
+        pytest.skip(
+            "numpy's OpenBLAS sums its small products in another order than rdip_loop.c's "
+            "fallback emulates (rdip.experiment.kernel_order); the loop calls numpy's own"
+        )
 
     def rig():
         rng = np.random.default_rng(res.seed)
@@ -133,6 +139,26 @@ def test_the_latency_estimate_compiled_gives_the_python_log(tmp_path_factory, ex
     py, c = fly_both(res, profile)
     print(f"\nlatency: max |compiled - Python| = {assert_same_log(py, c):.3g}")
     assert py.fault is None
+
+
+def test_the_friction_estimate_compiled_gives_the_python_log(tmp_path_factory):
+    """The holds' Coulomb friction estimate and compensation (rdip.feedback.friction) in the C
+    step: 0.5 % of each pendulum's gravity torque in both joints, the same log as the Python
+    loop, and the estimate moved."""
+    from rdip.core.param_ranges import gravity_torque
+
+    res = two_transition_result(tmp_path_factory, "adaptive")[0]
+    assert any(ph.friction is not None for ph in res.schedule.phases)
+    fc = tuple(0.005 * gravity_torque(res.params, j) for j in ("1", "2"))
+    profile = dataclasses.replace(res.profile, coulomb=fc)
+    py, c = fly_both(res, profile)
+    print(f"\nfriction: max |compiled - Python| = {assert_same_log(py, c):.3g}")
+    ctl = TransitionController(res.schedule, delay_steps=profile.delay_steps)
+    sch, x0 = res.schedule, res.schedule.phases[0].x_ref[0]
+    rng = np.random.default_rng(res.seed)
+    pp = perturbed_params(res.params, profile.mismatch, rng)
+    run_experiment(sch, make_plant("builtin", pp, profile, x0, rng), ctl, profile)
+    assert ctl.friction > 0.2 * fc[1]
 
 
 def test_the_tight_bound_acts_on_the_flight(tmp_path_factory):
@@ -297,3 +323,15 @@ def test_the_65_s_tour_compiled_gives_the_python_log(tour):
     py, c = fly_both(tour)
     np.testing.assert_array_equal(py.x_true, tour.log.x_true)
     print(f"\n65 s tour: max |compiled - Python| = {assert_same_log(py, c):.3g}")
+
+
+def test_the_kernel_order_emulation_rounds_an_fma_once():
+    """The emulation of rdip_loop.c's fallback: an FMA is the exact a b + c rounded once
+    (a plain multiply-add loses the 2^-60 here), and the 4-row group sums its lanes pairwise."""
+    e = 2.0**-30
+    assert _fma(1 + e, 1 - e, -1.0) == -(2.0**-60)
+    assert (1 + e) * (1 - e) - 1.0 == 0.0
+    A = np.array([[1.0, 2.0**-53, 2.0**-53, 0.0, 1.0]] * 4)
+    x = np.ones(5)
+    # lanes (1, 2^-53, 2^-53, 0) summed (p0 + p2) + (p1 + p3) = 1 + 2^-53 -> 1, tail fma -> 2
+    assert np.array_equal(emulated_gemv(A, x), np.full(4, 2.0))

@@ -8,6 +8,8 @@
     [hold]                      # LQ hold at every equilibrium: Q diag (7), R
     q = [10.0, 300.0, 500.0, 1.0, 10.0, 40.0, 10.0]
     r = 1.0
+    coulomb_compensation = 0.0  # > 0: the holds estimate a Coulomb friction in pendulum joint 2
+                                # and cancel this multiple of it (rdip.feedback.friction)
 
     [tracking]                  # time-varying LQ along each transition
     q = [1.0, 300.0, 500.0, 1.0, 1.0, 1.0, 1.0]
@@ -87,6 +89,7 @@ TOP_KEYS = (
 MAX_DIRECTIONS = 18
 MAX_MARGIN = 0.5  # a margin takes at most half of a limit: the rest must still solve
 MAX_DRIVE_LAG = 0.05  # s: beyond it a first-order lead no longer describes the drive
+MAX_COULOMB_COMPENSATION = 10.0  # beyond it the compensation is a relay of its own
 
 
 class DesignError(RdipError, ValueError):
@@ -179,6 +182,7 @@ class Design:
     drive_lag: float = 0.0  # s: the feedforward commands u* + drive_lag du*/dt
     drive_limit: float = 0.0  # rad/s^2: > 0 caps every phase's command limit (0: no cap)
     latency_max: float = 0.0  # s: > 0 estimates an unknown command latency up to this
+    coulomb_compensation: float = 0.0  # > 0: the holds estimate joint 2's Coulomb friction
 
     def __post_init__(self) -> None:
         _check(self, "design")
@@ -191,7 +195,12 @@ class Design:
             "version": VERSION,
             "name": self.name,
             "description": self.description,
-            "hold": {"q": list(d["hold"]["q"]), "r": d["hold"]["r"]},
+            "hold": {"q": list(d["hold"]["q"]), "r": d["hold"]["r"]}
+            | (  # only when set: the hashes of designs before it stay
+                {"coulomb_compensation": self.coulomb_compensation}
+                if self.coulomb_compensation
+                else {}
+            ),
             "tracking": {
                 "q": list(d["tracking"]["q"]),
                 "r": d["tracking"]["r"],
@@ -254,7 +263,7 @@ class Design:
             if not isinstance(t, dict):
                 raise DesignError(f"{source}: [{name}] must be a table, got {t!r}")
             tables[name] = t
-        _expect_keys(tables["hold"], ("q", "r"), f"{source} [hold]")
+        _expect_keys(tables["hold"], ("q", "r", "coulomb_compensation"), f"{source} [hold]")
         _expect_keys(tables["tracking"], ("q", "r", "terminal_scale"), f"{source} [tracking]")
         _expect_keys(
             tables["estimator"],
@@ -342,6 +351,7 @@ class Design:
                 drive_lag=num(ctl, "drive_lag", 0.0, "controller"),
                 drive_limit=num(ctl, "drive_limit", 0.0, "controller"),
                 latency_max=num(ctl, "latency_max", 0.0, "controller"),
+                coulomb_compensation=num(h, "coulomb_compensation", 0.0, "hold"),
             )
         except DesignError as err:
             raise DesignError(f"{source}: {err}") from None
@@ -422,6 +432,11 @@ def _check(d: Design, source: str) -> None:
         raise DesignError(
             f"[controller] latency_max must be 0 (off) or a whole number of {SAMPLE_PERIOD:g} s "
             f"samples in [{SAMPLE_PERIOD:g}, {MAX_LATENCY * SAMPLE_PERIOD:g}] s, got {d.latency_max}"
+        )
+    if not (0.0 <= d.coulomb_compensation <= MAX_COULOMB_COMPENSATION):
+        raise DesignError(
+            f"[hold] coulomb_compensation must be 0 (off) or in (0, {MAX_COULOMB_COMPENSATION:g}], "
+            f"got {d.coulomb_compensation}"
         )
     if not (1.0 <= d.command_limit <= 10.0):
         raise DesignError(f"[controller] command_limit must be in [1, 10], got {d.command_limit}")

@@ -113,6 +113,7 @@ KNOBS = (
     _weight("hold", "theta_dot", (3.0, 0.3)),
     _weight("hold", "int_theta", (3.0, 0.3)),
     Knob("hold.r", *_r("hold"), (0.3, 3.0)),
+    Knob("hold.coulomb_compensation", *_field("coulomb_compensation"), (1.5, 0.67)),
     Knob("estimator.rate_noise", *_noise("rate_noise"), (3.0, 0.3)),
     Knob(
         "estimator.parameter_rate_noise",

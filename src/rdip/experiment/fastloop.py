@@ -20,7 +20,9 @@ tracking `L_c[j] @ innov`, `G[j] @ c` (cblas_dgemv) and `K @ full`, `K_c[j] @ c`
 of OpenBLAS, whose kernels (FMA, lane sums) depend on the CPU: the C calls numpy's own
 OpenBLAS through the same cblas entry points (`blas=True`, default), or, with `blas=False` or
 without that library, the order measured for OpenBLAS 0.3's Haswell/SkylakeX kernels
-(rdip_loop.c: dgemv of any size; ddot below 16 terms, so up to 15 parameter directions). The encoders' zero offsets and noise (noise_std > 0) are drawn in
+(rdip_loop.c: dgemv of any size; ddot below 16 terms, so up to 15 parameter directions);
+`rdip.experiment.kernel_order` checks whether the running numpy agrees with that order (the
+OpenBLAS 0.3.31 Haswell kernel sums short dots without FMA: it does not). The encoders' zero offsets and noise (noise_std > 0) are drawn in
 Python beforehand, from the same Generator in the same order as the plant and `read_encoders`
 (offsets at construction, then noise per sample). The profile's other imperfections (Coulomb
 friction in the parameter vector, actuator gain, the loop's delay ring buffer, pushes) are done
@@ -48,6 +50,7 @@ from rdip.core.model import NX
 from rdip.core.params import Params
 from rdip.experiment.loop import ExperimentLog, fault_record
 from rdip.export.c_controller import fault_sentence
+from rdip.feedback import friction as FR
 from rdip.feedback import latency as LAT
 from rdip.feedback import supervisor as S
 from rdip.feedback.controller import TransitionController
@@ -68,6 +71,8 @@ class _Phase(ctypes.Structure):  # rdip_sim.h's rdip_phase_t
         ("u_max", _D),
         ("theta_max", _D),
         *((n, _P) for n in ("x_ref", "u_ref", "K", "Ad", "Bd", "L", "adaptive")),
+        ("has_friction", _I),
+        ("friction", _D * 3),
     ]
 
 
@@ -182,6 +187,7 @@ def tables_header() -> str:
         "RDIP_ENCODER_GATE": repr(float(S.ENCODER_GATE)), "RDIP_BRAKE_TAU": repr(S.BRAKE_TAU),
         "RDIP_REST_RATE": repr(S.REST_RATE), "RDIP_MAX_DIR": MAX_DIR, "RDIP_LATENCY_MAX": 0, "RDIP_LATENCY_OFFSET": 0,
         "RDIP_LATENCY_FORGET": repr(LAT.LATENCY_FORGET), "RDIP_LATENCY_SWITCH": repr(LAT.LATENCY_SWITCH), "RDIP_LATENCY_EVIDENCE": repr(LAT.LATENCY_EVIDENCE),
+        "RDIP_FRICTION_GATE": repr(FR.FRICTION_GATE), "RDIP_FRICTION_FORGET": repr(FR.FRICTION_FORGET), "RDIP_FRICTION_WIDTH": repr(FR.FRICTION_WIDTH),
         **{f"RDIP_{n}": getattr(S, n) for n in ("GATE_SAMPLES", "GATE_WARMUP", "REST_SAMPLES", "RATE_WINDOW", "HISTORY", "FROZEN_SAMPLES", "DRIVE_WINDOW", "DRIVE_LATENCY", "NOISE_SAMPLES")},
         **{f"RDIP_{n}": repr(float(getattr(S, n))) for n in ("STOP_LATENCY", "FROZEN_RATE", "FROZEN_ANGLE", "FROZEN_DRIFT", "DRIVE_GATE", "RETRUST_RATE", "NOISE_MAX", "ENCODER_SIGMAS", "DRIVE_SIGMAS", "RATE_NOISE_GAIN")},
     }  # fmt: skip
@@ -251,7 +257,8 @@ def _phase_tables(schedule: Schedule):
             1 if ph.kind == "transition" else 0, ph.transition or 0, ph.equilibrium.index,
             ph.start, ph.n, ph.K.shape[0], ph.u_max, ph.theta_max,
             *(ptr(a) for a in (ph.x_ref, ph.u_ref, ph.K, ph.Ad, ph.Bd, ph.L)),
-            _adaptive(ph, keep),
+            _adaptive(ph, keep), int(ph.friction is not None),
+            (_D * 3)(*(ph.friction or (0.0, 0.0, 0.0))),
         )  # fmt: skip
     return arr, keep
 

@@ -111,6 +111,7 @@ def transition_schedules(design, hold_before: float = HOLD_BEFORE) -> dict[int, 
             drive_lag=choices.drive_lag,
             drive_limit=choices.drive_limit,
             latency_max=choices.latency_max,
+            coulomb_compensation=choices.coulomb_compensation,
         )
     return out
 

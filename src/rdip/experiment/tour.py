@@ -147,6 +147,7 @@ def design_tour(
         drive_lag=design.drive_lag,
         drive_limit=design.drive_limit,
         latency_max=design.latency_max,
+        coulomb_compensation=design.coulomb_compensation,
     )
     timings["gain_design_s"] = time.perf_counter() - t1
     progress(

@@ -59,6 +59,8 @@ class _Phase(ctypes.Structure):
         ("u_max", _F),
         ("theta_max", _F),
         *((n, ctypes.c_void_p) for n in ("x_ref", "u_ref", "K", "Ad", "Bd", "L", "adaptive")),
+        ("has_friction", _I),
+        ("friction", _F * 3),
     ]
 
 

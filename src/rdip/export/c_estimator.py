@@ -12,6 +12,7 @@ import numpy as np
 from rdip.core.hardware import ENCODER_CPR, ENCODER_RESOLUTION
 from rdip.export.estimator import EstimatorTables
 from rdip.export.tables import RunTables
+from rdip.feedback import friction as FR
 from rdip.feedback import latency as LAT
 from rdip.feedback import supervisor as S
 from rdip.feedback.schedule import NE
@@ -154,6 +155,9 @@ typedef struct {{
     const float (*Bd)[RDIP_NX];
     const float (*L)[RDIP_NE][3];
     const rdip_adaptive_t *adaptive; /* NULL: no parameter estimate (every hold) */
+    int32_t has_friction; /* 1: a hold that estimates and compensates joint 2's Coulomb
+                             friction with these terms (rdip.feedback.friction): */
+    float friction[3];    /* [N m s/rad] x 2 per rate correction, [rad/s^2 per N m] */
 }} rdip_phase_t;
 
 /* Phase i (0 .. RDIP_N_PHASES-1) of the tour, or NULL. */
@@ -209,6 +213,17 @@ def _defines(tables: RunTables, est: EstimatorTables) -> str:
         ("RDIP_LATENCY_FORGET", f32(LAT.LATENCY_FORGET), "its scores' forgetting per sample"),
         ("RDIP_LATENCY_SWITCH", f32(LAT.LATENCY_SWITCH), "it moves below this x the current ..."),
         ("RDIP_LATENCY_EVIDENCE", f32(LAT.LATENCY_EVIDENCE), "... and by more [(rad/s)^2]"),
+        (
+            "RDIP_FRICTION_GATE",
+            f32(FR.FRICTION_GATE),
+            "holds: joint 2 friction counted above [rad/s]",
+        ),
+        (
+            "RDIP_FRICTION_FORGET",
+            f32(FR.FRICTION_FORGET),
+            "... its estimate's forgetting per sample",
+        ),
+        ("RDIP_FRICTION_WIDTH", f32(FR.FRICTION_WIDTH), "... compensated in full above [rad/s]"),
         "The supervisor's constants (rdip.feedback.supervisor; docs/reliability.md).",
         ("RDIP_GATE_SAMPLES", S.GATE_SAMPLES, "samples running over the gate: a fault"),
         ("RDIP_GATE_WARMUP", S.GATE_WARMUP, "samples before checks (3)-(5) start"),
@@ -305,7 +320,7 @@ def source_part(tables: RunTables, est: EstimatorTables) -> str:
             u = f"{p}_uc" if _led(ph, tables) else f"{p}_u"
             rows.append(
                 head + f"{p}_x, {u}, {p}_K, RDIP_EST({p}_Ad), RDIP_EST({p}_Bd), "
-                f"RDIP_EST({p}_L), {ad}}}"
+                f"RDIP_EST({p}_L), {ad}, 0, {{0.0f, 0.0f, 0.0f}}}}"
             )
         else:
             parts.append(
@@ -315,7 +330,7 @@ def source_part(tables: RunTables, est: EstimatorTables) -> str:
             rows.append(
                 head + f"rdip_p{i:02d}_x, rdip_u_zero, &rdip_hold_K[{ep}], "
                 f"RDIP_EST(&rdip_hold_Ad[{ep}]), RDIP_EST(&rdip_hold_Bd[{ep}]), "
-                f"RDIP_EST(&rdip_hold_L[{ep}]), 0}}"
+                f"RDIP_EST(&rdip_hold_L[{ep}]), 0, {_friction_row(ph)}}}"
             )
     parts += [
         "",
@@ -323,6 +338,14 @@ def source_part(tables: RunTables, est: EstimatorTables) -> str:
         _PHASE_FUNCTIONS,
     ]
     return "\n".join(parts)
+
+
+def _friction_row(ph) -> str:
+    """A hold's rdip_phase_t friction fields: has_friction, {a_alpha, a_beta, gain}."""
+    f = ph.friction
+    if f is None:
+        return "0, {0.0f, 0.0f, 0.0f}"
+    return "1, {" + ", ".join(f32(v) for v in f) + "}"
 
 
 def _led(ph, tables: RunTables) -> bool:

@@ -129,6 +129,7 @@ def load_estimator(tables: RunTables) -> EstimatorTables:
         adaptive=adaptive_settings(design),
         drive_lag=design.drive_lag,
         latency_max=design.latency_max,
+        coulomb_compensation=design.coulomb_compensation,
     )
     _check(schedule, tables, trajectories, design.drive_lag)
     g_rows = _check_adaptive(schedule, design, run.path / SUMMARY)

@@ -45,6 +45,7 @@ import numpy as np
 
 from rdip.core.hardware import ENCODER_CPR, ENCODER_RESOLUTION, SAMPLE_PERIOD
 from rdip.core.model import NX
+from rdip.feedback.friction import friction_command, friction_update
 from rdip.feedback.latency import LatencyEstimate
 from rdip.feedback.schedule import NE, Schedule
 from rdip.feedback.supervisor import (
@@ -122,6 +123,7 @@ class TransitionController:
         self._full = np.zeros(NX)
         self._dx7 = 0.0
         self._c = None  # the parameter directions' estimate (adaptive transitions)
+        self.friction = 0.0  # joint 2's Coulomb friction [N m] as the holds estimate it
         n = self.latency_max
         self._latency = LatencyEstimate(n) if n else None
         self._sent = deque([0.0] * (n + 1), maxlen=n + 1)  # the commands of steps k-n-1 .. k-1
@@ -201,7 +203,8 @@ class TransitionController:
         i0, i1, i2 = d0 - pred[0], d1 - pred[1], d2 - pred[2]
         innov = np.array((i0, i1, i2))
         full = self._full
-        full[:NE] = pred + L @ innov
+        corr = L @ innov
+        full[:NE] = pred + corr
         full[NE] = self._dx7
         self.x_ref = x_ref
         self.x_est = x_ref + full
@@ -215,11 +218,17 @@ class TransitionController:
         if ad is not None:
             c = ad.project(self._c + ad.L_c[j] @ innov)
             self._c = c
+        if ph.friction is not None:
+            self.friction = friction_update(
+                self.friction, ph.friction, float(corr[4]), float(corr[5]), float(self.x_est[5])
+            )
         if self.delay_steps:
             return self._track_ahead(k, ph, j, full, u_ref, Ad, Bd, ad, c)
         u_fb = u_ref - float(K @ full)
         if c is not None:
             u_fb -= float(ad.K_c[j] @ c)
+        if ph.friction is not None:
+            u_fb += friction_command(self.friction, ph.friction, float(self.x_est[5]))
         u = _clip(u_fb, ph.u_max)
         nxt = Ad @ full + Bd * (u - u_ref)
         if c is not None:
@@ -262,6 +271,8 @@ class TransitionController:
         )
         if c is not None and pc is ph:
             u_fb -= float(ad.K_c[jc] @ c)
+        if pc.friction is not None:
+            u_fb += friction_command(self.friction, pc.friction, float(self.x_est[5]))
         u = _clip(u_fb, pc.u_max)
         sent.append(u)
         return u

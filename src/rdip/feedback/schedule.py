@@ -35,6 +35,7 @@ from rdip.feedback.adaptive import (
     tour_directions,
 )
 from rdip.feedback.discretize import zoh
+from rdip.feedback.friction import hold_friction_terms
 from rdip.feedback.hold import design_hold
 from rdip.feedback.tracking import discrete_tracking
 from rdip.feedforward.catalogue import Catalogue, Transition
@@ -81,7 +82,9 @@ class Phase:
     """One phase. Arrays have a leading axis of n (per step) or 1 (constant, holds).
     x_ref: (n+1 | 1, 7); u_ref: (n+1 | 1,); K: (n | 1, 7); Ad: (n | 1, 7, 7); Bd: (n | 1, 7);
     L: (n | 1, 6, 3) Kalman gains on the 6 estimated states; `adaptive`: the transition's
-    parameter-error tables (rdip.feedback.adaptive; None: not adaptive)."""
+    parameter-error tables (rdip.feedback.adaptive; None: not adaptive); `friction`: a hold's
+    Coulomb friction terms (rdip.feedback.friction.hold_friction_terms; None: no estimate, no
+    compensation)."""
 
     kind: str
     start: int
@@ -97,6 +100,7 @@ class Phase:
     u_max: float
     theta_max: float
     adaptive: AdaptiveTables | None = None
+    friction: tuple[float, float, float] | None = None
 
     @property
     def label(self) -> str:
@@ -147,7 +151,16 @@ class Schedule:
 
 
 def _hold_phase(
-    ep: Equilibrium, x_ref: np.ndarray, start: int, n: int, hold, V, W, u_max, theta_max
+    ep: Equilibrium,
+    x_ref: np.ndarray,
+    start: int,
+    n: int,
+    hold,
+    V,
+    W,
+    u_max,
+    theta_max,
+    friction=None,
 ) -> Phase:
     Ad, Bd = zoh(hold.A, hold.B, SAMPLE_PERIOD)
     L = steady_kalman(Ad[:NE, :NE], W, V)
@@ -165,6 +178,8 @@ def _hold_phase(
         L[None],
         u_max,
         theta_max,
+        None,
+        friction,
     )
 
 
@@ -212,6 +227,7 @@ def build_schedule(
     drive_lag: float = 0.0,
     drive_limit: float = 0.0,
     latency_max: float = 0.0,
+    coulomb_compensation: float = 0.0,
 ) -> Schedule:
     """Phases for the whole tour; `trajectories[number]` is each transition's knot trajectory
     (its transcription-consistent interpolant feeds the gain design). `designs`: precomputed
@@ -226,7 +242,9 @@ def build_schedule(
     `command_limit` asks (the supervisor brakes at the phase's limit and checks the drive
     against the commands, so a limit beyond the drive's would be a promise it cannot keep);
     `latency_max` [s] (> 0): the controller estimates a command latency beyond its known
-    delay, up to this, and predicts over it (rdip.feedback.latency)."""
+    delay, up to this, and predicts over it (rdip.feedback.latency); `coulomb_compensation`
+    (> 0): the holds estimate a Coulomb friction in joint 2 and compensate this multiple of
+    it (rdip.feedback.friction)."""
     V, W = measurement_noise(quantised, noise_std), process_noise(rate_noise)
     holds = dict(holds or {})
 
@@ -236,6 +254,11 @@ def build_schedule(
         return holds[ep.name]
 
     trs: list[Transition] = list(catalogue)
+
+    def friction_of(ep):
+        if not coulomb_compensation > 0:
+            return None
+        return hold_friction_terms(hold_of(ep), params, coulomb_compensation, dt)
 
     def u_limit(tr: Transition) -> float:
         return command_ceiling(tr.limits.u_max, command_limit, drive_limit)
@@ -267,7 +290,18 @@ def build_schedule(
     for i, tr in enumerate(trs):
         k_start = int(round((first_start + cycle * i) / dt))
         phases.append(
-            _hold_phase(ep, x_hold, k, k_start - k, hold_of(ep), V, W, u_max, tr.limits.theta_max)
+            _hold_phase(
+                ep,
+                x_hold,
+                k,
+                k_start - k,
+                hold_of(ep),
+                V,
+                W,
+                u_max,
+                tr.limits.theta_max,
+                friction_of(ep),
+            )
         )
         traj = trajectories[tr.number]
         check_reference(tr, traj, x_hold, phases[-1].label)
@@ -309,7 +343,18 @@ def build_schedule(
         k = k_start + n
         ep, x_hold, u_max = tr.end, tr.xT.copy(), u_limit(tr)
     phases.append(
-        _hold_phase(ep, x_hold, k, n_total - k, hold_of(ep), V, W, u_max, trs[-1].limits.theta_max)
+        _hold_phase(
+            ep,
+            x_hold,
+            k,
+            n_total - k,
+            hold_of(ep),
+            V,
+            W,
+            u_max,
+            trs[-1].limits.theta_max,
+            friction_of(ep),
+        )
     )
     index = np.empty(n_total, dtype=np.int32)
     for i, ph in enumerate(phases):

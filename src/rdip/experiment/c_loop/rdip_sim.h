@@ -32,6 +32,9 @@ typedef struct {
     const double (*Bd)[RDIP_NX];
     const double (*L)[RDIP_NE][3];
     const rdip_adaptive_t *adaptive; /* NULL: not adaptive (every hold) */
+    int32_t has_friction;  /* 1: a hold that estimates and compensates joint 2's Coulomb
+                              friction with ... */
+    double friction[3];    /* ... these terms (rdip.feedback.friction.hold_friction_terms) */
 } rdip_phase_t;
 
 const rdip_phase_t *rdip_phase_table(int i);

@@ -300,6 +300,7 @@ void rdip_ctrl_init(rdip_ctrl_t *c)
     for (i = 0; i < RDIP_LATENCY_RING; ++i) {
         c->lat_score[i] = c->sent[i] = 0.0f;
     }
+    c->friction = 0.0f;
     c->cur = -1;
     c->reckoning = c->rest = 0;
     c->retrust_from = -1;
@@ -708,6 +709,35 @@ static void model_step(const rdip_phase_t *ph, int32_t r, const rdip_real x[RDIP
 #endif
 }
 
+/* Joint 2's Coulomb friction after one hold sample (rdip.feedback.friction.friction_update):
+ * corr4, corr5 the filter's corrections of the pendulum rates, bd the joint's rate estimate. */
+static void friction_update(rdip_ctrl_t *c, const rdip_phase_t *ph, rdip_real corr4,
+                            rdip_real corr5, rdip_real bd)
+{
+    rdip_real inst, fc;
+    if (bd > RDIP_FRICTION_GATE) {
+        inst = ph->friction[0] * corr4 + ph->friction[1] * corr5;
+    } else if (bd < -RDIP_FRICTION_GATE) {
+        inst = -(ph->friction[0] * corr4 + ph->friction[1] * corr5);
+    } else {
+        return;
+    }
+    fc = (1.0f - RDIP_FRICTION_FORGET) * c->friction + RDIP_FRICTION_FORGET * inst;
+    c->friction = fc > 0.0f ? fc : 0.0f;
+}
+
+/* The compensation the hold adds to its law (rdip.feedback.friction.friction_command). */
+static rdip_real friction_command(const rdip_ctrl_t *c, const rdip_phase_t *ph, rdip_real bd)
+{
+    rdip_real s = bd / RDIP_FRICTION_WIDTH;
+    if (s > 1.0f) {
+        s = 1.0f;
+    } else if (s < -1.0f) {
+        s = -1.0f;
+    }
+    return ph->friction[2] * c->friction * s;
+}
+
 /* The law with the computation delay and L samples of latency beyond it (0 without a latency
  * estimate; TransitionController._track_ahead): the command of step k-1-L is applied over
  * [k, k+1); the estimate is predicted to k+1+L under the commands in flight (a phase change on
@@ -768,6 +798,9 @@ static rdip_real track_ahead(rdip_ctrl_t *c, int32_t k, int32_t p, const rdip_ph
     if (ad && pc == p) {
         u_fb = u_fb - adaptive_law(c, ad, rc);
     }
+    if (phc->has_friction) {
+        u_fb = u_fb + friction_command(c, phc, c->x_est[5]);
+    }
     u = clipf(u_fb, phc->u_max);
     c->sent_head = (c->sent_head + 1) % RDIP_LATENCY_RING;
     c->sent[c->sent_head] = u;
@@ -779,7 +812,7 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
     int32_t j, p = rdip_phase_at(k, &j), r, i;
     const rdip_phase_t *ph = rdip_phase_table(p);
     const rdip_real *x_ref, *K;
-    rdip_real u_ref, d[3], innov[3], full[RDIP_NX], nxt[RDIP_NX], u;
+    rdip_real u_ref, d[3], innov[3], full[RDIP_NX], nxt[RDIP_NX], corr[RDIP_NE], u;
     int32_t bad_since;
     int frozen;
     rdip_fault_t f = c->fault;
@@ -809,16 +842,16 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
         innov[i] = d[i] - c->dx_pred[i];
     }
 #ifdef RDIP_SIM
-    rdip_sim_gemv(RDIP_NE, 3, &ph->L[r][0][0], innov, nxt); /* numpy's L @ innov */
-    for (i = 0; i < RDIP_NE; ++i) {
-        full[i] = c->dx_pred[i] + nxt[i];
-    }
+    rdip_sim_gemv(RDIP_NE, 3, &ph->L[r][0][0], innov, corr); /* numpy's L @ innov */
 #else
     for (i = 0; i < RDIP_NE; ++i) {
         const rdip_real *Li = ph->L[r][i];
-        full[i] = c->dx_pred[i] + (Li[0] * innov[0] + Li[1] * innov[1] + Li[2] * innov[2]);
+        corr[i] = Li[0] * innov[0] + Li[1] * innov[1] + Li[2] * innov[2];
     }
 #endif
+    for (i = 0; i < RDIP_NE; ++i) {
+        full[i] = c->dx_pred[i] + corr[i];
+    }
     full[RDIP_NE] = c->dx7;
     for (i = 0; i < RDIP_NX; ++i) {
         c->x_ref[i] = x_ref[i];
@@ -832,6 +865,9 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
     }
     if (ad) {
         adaptive_update(c, ad, r, innov);
+    }
+    if (ph->has_friction) {
+        friction_update(c, ph, corr[4], corr[5], c->x_est[5]);
     }
     if (c->delay_steps != 0) {
         return track_ahead(c, k, p, ph, r, full, u_ref, ad);
@@ -848,6 +884,9 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
         u_fb = u_ref - kx;
         if (ad) {
             u_fb = u_fb - adaptive_law(c, ad, r);
+        }
+        if (ph->has_friction) {
+            u_fb = u_fb + friction_command(c, ph, c->x_est[5]);
         }
         u = clipf(u_fb, ph->u_max);
     }

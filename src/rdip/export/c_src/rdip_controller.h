@@ -21,6 +21,11 @@
  *             (rdip.feedback.latency)
  *   law       u = u_ref - K (x_hat - x_ref), alpha/beta errors wrapped into [-pi, pi),
  *             saturated at the phase's u_max
+ *   friction  in a hold with friction terms (rdip_phase_t.has_friction) the controller
+ *             estimates joint 2's Coulomb friction from the filter's corrections of the
+ *             pendulum rates while |beta_dot| > RDIP_FRICTION_GATE (forgetting average, factor
+ *             1 - RDIP_FRICTION_FORGET per sample, kept >= 0) and adds friction[2] x it x
+ *             clip(beta_dot / RDIP_FRICTION_WIDTH, -1, 1) to the law (rdip.feedback.friction)
  *   adaptive  in a transition with adaptive tables (rdip_phase_t.adaptive, not NULL) the
  *             filter also estimates c, the rig's parameter errors along n_dir directions:
  *             after the update c += L_c innov (then projected onto |c| <= bound when the
@@ -47,7 +52,7 @@
  *             running: mode RDIP_MODE_STOPPED, u = 0, drive_enabled = 0 (disable the drive).
  *
  * No allocation, no libm, no globals besides the read-only tables: the state is the caller's
- * rdip_ctrl_t (3,148 bytes on x86-64 plus 4 x RDIP_MAX_DIR for the parameter estimate; static
+ * rdip_ctrl_t (3,152 bytes on x86-64 plus 4 x RDIP_MAX_DIR for the parameter estimate; static
  * storage on a microcontroller, not the stack).
  * Call rdip_ctrl_step once per step, k = 0, 1, 2, ... without gaps (the supervisor's arm rate
  * is built from consecutive samples).
@@ -161,6 +166,7 @@ typedef struct {
     int32_t latency, sent_head;    /* the latency estimate [samples]; the newest in sent, the
                                       commands returned (the last one: applied next) */
     rdip_real lat_score[RDIP_LATENCY_RING], sent[RDIP_LATENCY_RING];
+    rdip_real friction;  /* joint 2's Coulomb friction [N m] as the holds estimate it */
     rdip_arm_t arm;
 } rdip_ctrl_t;
 
