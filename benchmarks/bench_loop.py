@@ -35,6 +35,7 @@ import numpy as np
 from rdip.core.params import Params
 from rdip.design import load_design
 from rdip.experiment.fastloop import replay_compiled, run_experiment_compiled
+from rdip.experiment.kernel_order import kernel_order_matches
 from rdip.experiment.loop import run_experiment
 from rdip.experiment.tour import design_tour
 from rdip.feedback.controller import TransitionController
@@ -123,12 +124,16 @@ def main() -> None:
         f"Python loop, adaptive design {t_ad:8.3f} s  {dur / t_ad:8.1f} x real time  "
         f"({t_ad / t_py:.2f} x the plain Python loop's time)"
     )
+    # Without numpy's BLAS the C sums in an emulated kernel order, which this numpy may not
+    # use (rdip.experiment.kernel_order): then that flight parts from the Python one.
+    other_order = "" if kernel_order_matches() else ", numpy sums in another order here"
     for blas, name in ((True, "numpy OpenBLAS"), (False, "kernel order")):
         t_c, log_c = median_time(compiled(blas), args.repeats)
         diff = log_difference(log_c, log_py)
         print(
             f"compiled ({name:14s}) {t_c:8.3f} s  {dur / t_c:8.1f} x real time  "
-            f"({t_py / t_c:.0f} x the Python loop; max |log difference| {diff:.3g})"
+            f"({t_py / t_c:.0f} x the Python loop; max |log difference| {diff:.3g}"
+            f"{'' if blas else other_order})"
         )
         if blas:
             t_plain = t_c
@@ -152,7 +157,7 @@ def main() -> None:
     )
     for blas, name in ((True, "numpy OpenBLAS"), (False, "kernel order")):
         u, ns_c = replay_compiled(sch, log_py.y, blas=blas)
-        assert np.array_equal(u, log_py.u)
+        assert np.array_equal(u, log_py.u) or not (blas or kernel_order_matches())
         print(
             f"controller step: compiled ({name}) {np.median(ns_c) / 1e3:.3f} us "
             f"(p99 {np.percentile(ns_c, 99) / 1e3:.2f}; incl. ~0.02 us of clock reads)"
