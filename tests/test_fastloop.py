@@ -141,16 +141,17 @@ def test_the_latency_estimate_compiled_gives_the_python_log(tmp_path_factory, ex
     assert py.fault is None
 
 
-def test_the_friction_estimate_compiled_gives_the_python_log(tmp_path_factory):
+@pytest.mark.parametrize("delay_steps", [1, 0], ids=["delay-1", "delay-0"])
+def test_the_friction_estimate_compiled_gives_the_python_log(tmp_path_factory, delay_steps):
     """The holds' Coulomb friction estimate and compensation (rdip.feedback.friction) in the C
-    step: 0.5 % of each pendulum's gravity torque in both joints, the same log as the Python
-    loop, and the estimate moved."""
+    step, for both computation delays: 0.5 % of each pendulum's gravity torque in both joints,
+    the same log as the Python loop, and the estimate moved."""
     from rdip.core.param_ranges import gravity_torque
 
     res = two_transition_result(tmp_path_factory, "adaptive")[0]
     assert any(ph.friction is not None for ph in res.schedule.phases)
     fc = tuple(0.005 * gravity_torque(res.params, j) for j in ("1", "2"))
-    profile = dataclasses.replace(res.profile, coulomb=fc)
+    profile = dataclasses.replace(res.profile, coulomb=fc, delay_steps=delay_steps)
     py, c = fly_both(res, profile)
     print(f"\nfriction: max |compiled - Python| = {assert_same_log(py, c):.3g}")
     ctl = TransitionController(res.schedule, delay_steps=profile.delay_steps)
