@@ -162,24 +162,24 @@ def main() -> None:
             f"controller step: compiled ({name}) {np.median(ns_c) / 1e3:.3f} us "
             f"(p99 {np.percentile(ns_c, 99) / 1e3:.2f}; incl. ~0.02 us of clock reads)"
         )
-    u, ns_c = replay_compiled(sch_adaptive, log_ad.y)
-    assert np.array_equal(u, log_ad.u)
-    print(
-        f"controller step: compiled, adaptive design (numpy OpenBLAS) "
-        f"{np.median(ns_c) / 1e3:.3f} us (p99 {np.percentile(ns_c, 99) / 1e3:.2f}; max "
-        f"{ns_c.max() / 1e3:.1f})"
-    )
+
+    def adaptive_step(what: str, log) -> None:
+        """Replay `log`'s readings through the compiled default design's controller alone."""
+        u, ns_c = replay_compiled(sch_adaptive, log.y)
+        assert np.array_equal(u, log.u)
+        print(
+            f"controller step: compiled, adaptive design{what} "
+            f"{np.median(ns_c) / 1e3:.3f} us (p99 {np.percentile(ns_c, 99) / 1e3:.2f}; max "
+            f"{ns_c.max() / 1e3:.1f})"
+        )
+
+    adaptive_step(" (numpy OpenBLAS)", log_ad)
     # Its longest step: 20 ms of latency the controller is not told of, which its estimate
     # finds, so that it predicts over 17 more samples every step.
     late = dataclasses.replace(profile, extra_delay_steps=20)
     pp, rng = rig()
-    log_late = run_experiment_compiled(sch_adaptive, pp, late, x0, rng)
-    u, ns_c = replay_compiled(sch_adaptive, log_late.y)
-    assert np.array_equal(u, log_late.u)
-    print(
-        f"controller step: compiled, adaptive design, 20 ms of unknown latency "
-        f"{np.median(ns_c) / 1e3:.3f} us (p99 {np.percentile(ns_c, 99) / 1e3:.2f}; max "
-        f"{ns_c.max() / 1e3:.1f})"
+    adaptive_step(
+        ", 20 ms of unknown latency", run_experiment_compiled(sch_adaptive, pp, late, x0, rng)
     )
 
 

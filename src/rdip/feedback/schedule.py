@@ -255,10 +255,15 @@ def build_schedule(
 
     trs: list[Transition] = list(catalogue)
 
+    frictions: dict[str, tuple[float, float, float]] = {}
+
     def friction_of(ep):
+        """The hold's friction terms at `ep` (once per equilibrium), or None when off."""
         if not coulomb_compensation > 0:
             return None
-        return hold_friction_terms(hold_of(ep), params, coulomb_compensation, dt)
+        if ep.name not in frictions:
+            frictions[ep.name] = hold_friction_terms(hold_of(ep), params, coulomb_compensation, dt)
+        return frictions[ep.name]
 
     def u_limit(tr: Transition) -> float:
         return command_ceiling(tr.limits.u_max, command_limit, drive_limit)
