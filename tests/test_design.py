@@ -91,6 +91,15 @@ def test_the_hash_follows_the_choices_not_the_name():
         ("[estimator]\nparameter_bound = 2", "parameter_bound"),
         ('[estimator]\nparameter_bound = "0.2"', "parameter_bound"),
         ("colour = 1", "'colour'"),
+        ('[feedforward]\ntransitions = { "x" = { theta_margin = 0.1 } }', "'x'"),
+        ('[feedforward]\ntransitions = { "0" = { theta_margin = 0.1 } }', "'0'"),
+        ('[feedforward]\ntransitions = { "12" = { theta = 0.1 } }', "transitions.12"),
+        ('[feedforward]\ntransitions = { "12" = { u_margin = 0.6 } }', "transitions.12.u_margin"),
+        ('[feedforward]\ntransitions = { "12" = {} }', "transitions.12"),
+        ("[feedforward]\ntransitions = 0.2", "transitions"),
+        ("[hold]\nrobust_level = 0.5", "robust_level"),
+        ("[hold]\nrobust_level = -0.1", "robust_level"),
+        ('[hold]\nrobust_level = "0.1"', "robust_level"),
     ],
 )
 def test_a_bad_design_file_is_refused_naming_the_key(edit, names, tmp_path):
@@ -123,6 +132,32 @@ def test_margins_tighten_the_three_limits_and_nothing_else():
     assert with_margins(CAT, load_design("paper").feedforward) is CAT
 
 
+def test_a_transition_s_own_margins_replace_the_design_wide_ones_there_only(tmp_path):
+    own = ((3, (("u_margin", 0.1),)), (12, (("theta_margin", 0.25), ("u_margin", 0.0))))
+    ff = replace(load_design("paper").feedforward, u_margin=0.2, transitions=own)
+    tight = with_margins(CAT, ff)
+    for a, b in zip(CAT, tight, strict=True):
+        m_theta = 0.25 if a.number == 12 else 0.0
+        m_u = {3: 0.1, 12: 0.0}.get(a.number, 0.2)
+        assert b.limits.theta_max == pytest.approx((1 - m_theta) * a.limits.theta_max)
+        assert b.limits.theta_dot_max == a.limits.theta_dot_max
+        assert b.limits.u_max == pytest.approx((1 - m_u) * a.limits.u_max)
+    d = replace(load_design("adaptive"), feedforward=ff)
+    path = tmp_path / "d.toml"
+    d.to_toml(path)
+    back = load_design(path)
+    assert back == d and back.feedforward.margins(12) == (0.25, 0.0, 0.0)
+    assert back.content_hash() != load_design("adaptive").content_hash()
+    robust = replace(d, robust_hold=0.12)
+    robust.to_toml(path)
+    assert load_design(path) == robust and "robust_level = 0.12" in path.read_text()
+    # Margins of one transition alone are margins: the price and the solve see them.
+    alone = replace(load_design("paper").feedforward, transitions=((12, (("theta_margin", 0.1),)),))
+    assert alone.has_margins
+    assert with_margins(CAT, alone).get(11).limits == CAT.get(11).limits
+    assert with_margins(CAT, alone).get(12).limits.theta_max == pytest.approx(0.9 * 1.5)
+
+
 # The tests below share two solves of transition 8 (~1 min): marked slow.
 
 
@@ -132,7 +167,7 @@ def transition_8():
     tr = CAT.get(8)
     ff = replace(load_design("paper").feedforward, u_margin=0.3, theta_dot_margin=0.2)
     tight = solve_transition(
-        TransitionProblem(tr.with_(limits=tightened(tr.limits, ff)), PARAMS), FAST
+        TransitionProblem(tr.with_(limits=tightened(tr.limits, ff, tr.number)), PARAMS), FAST
     )
     # The catalogue's limits, from the margin's solution (feasible there too): a local solve can
     # only descend from it, so the difference is the energy the margin costs at this optimum.

@@ -12,13 +12,15 @@ from rdip.design.design import Design, FeedforwardDesign
 from rdip.feedforward.catalogue import Catalogue, Limits
 
 
-def tightened(limits: Limits, ff: FeedforwardDesign) -> Limits:
-    """The catalogue's limits with the design's margins taken off theta, theta_dot and u."""
+def tightened(limits: Limits, ff: FeedforwardDesign, number: int) -> Limits:
+    """Transition `number`'s limits with the design's margins for it taken off theta,
+    theta_dot and u."""
+    m_theta, m_theta_dot, m_u = ff.margins(number)
     return replace(
         limits,
-        theta_max=limits.theta_max * (1.0 - ff.theta_margin),
-        theta_dot_max=limits.theta_dot_max * (1.0 - ff.theta_dot_margin),
-        u_max=limits.u_max * (1.0 - ff.u_margin),
+        theta_max=limits.theta_max * (1.0 - m_theta),
+        theta_dot_max=limits.theta_dot_max * (1.0 - m_theta_dot),
+        u_max=limits.u_max * (1.0 - m_u),
     )
 
 
@@ -26,8 +28,14 @@ def with_margins(catalogue: Catalogue, ff: FeedforwardDesign) -> Catalogue:
     """The catalogue the feedforward is solved for (the same catalogue without margins)."""
     if not ff.has_margins:
         return catalogue
-    trs = tuple(tr.with_(limits=tightened(tr.limits, ff)) for tr in catalogue)
+    trs = tuple(tr.with_(limits=tightened(tr.limits, ff, tr.number)) for tr in catalogue)
     return replace(catalogue, transitions=trs)
+
+
+def unmatched_margins(catalogue: Catalogue, ff: FeedforwardDesign) -> list[int]:
+    """The transition numbers the design gives margins of their own that `catalogue` lacks."""
+    have = {tr.number for tr in catalogue}
+    return [n for n, _ in ff.transitions if n not in have]
 
 
 @dataclass(frozen=True)

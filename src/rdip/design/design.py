@@ -10,6 +10,8 @@
     r = 1.0
     coulomb_compensation = 0.0  # > 0: the holds estimate a Coulomb friction in pendulum joint 2
                                 # and cancel this multiple of it (rdip.feedback.friction)
+    robust_level = 0.0          # > 0: each hold's gain is the LQR gain rescaled to keep the hold
+                                # stable with every parameter within +-this (rdip.feedback.robust_hold)
 
     [tracking]                  # time-varying LQ along each transition
     q = [1.0, 300.0, 500.0, 1.0, 1.0, 1.0, 1.0]
@@ -33,6 +35,8 @@
                                 # linearised closed loop strays least under parameter errors
     max_price = 1.0             # tube: among the solutions costing at most (1 + max_price) x
                                 # the cheapest verified one
+    transitions = {}            # margins of single transitions by catalogue number, e.g.
+                                # { "12" = { theta_margin = 0.2 } }: replace the ones above there
 
     [controller]
     command_limit = 1.0         # |u| clip as a multiple of the catalogue's u limit
@@ -90,6 +94,7 @@ MAX_DIRECTIONS = 18
 MAX_MARGIN = 0.5  # a margin takes at most half of a limit: the rest must still solve
 MAX_DRIVE_LAG = 0.05  # s: beyond it a first-order lead no longer describes the drive
 MAX_COULOMB_COMPENSATION = 10.0  # beyond it the compensation is a relay of its own
+MAX_ROBUST_LEVEL = 0.25  # the hold's linearisation is not a model of rigs further off
 
 
 class DesignError(RdipError, ValueError):
@@ -150,20 +155,40 @@ class EstimatorDesign:
         return d
 
 
+MARGIN_KEYS = ("theta_margin", "theta_dot_margin", "u_margin")
+
+
 @dataclass(frozen=True)
 class FeedforwardDesign:
     """Margins: the fractions of the catalogue's theta, theta_dot and u limits the feedforward
-    leaves free for feedback; `candidate`: the rule that picks the kept solution."""
+    leaves free for feedback; `candidate`: the rule that picks the kept solution.
+    `transitions`: margins of single transitions, ((number, ((key, value), ...)), ...) sorted,
+    each key one of MARGIN_KEYS; the keys given replace the design-wide ones there."""
 
     theta_margin: float = 0.0
     theta_dot_margin: float = 0.0
     u_margin: float = 0.0
     candidate: str = "energy"
     max_price: float = 1.0  # tube rule: only solutions within (1 + max_price) x the cheapest
+    transitions: tuple[tuple[int, tuple[tuple[str, float], ...]], ...] = ()
+
+    def margins(self, number: int) -> tuple[float, float, float]:
+        """(theta, theta_dot, u) margins of transition `number` (fractions of its limits)."""
+        own = dict(dict(self.transitions).get(number, ()))
+        return tuple(float(own.get(k, getattr(self, k))) for k in MARGIN_KEYS)
 
     @property
     def has_margins(self) -> bool:
-        return max(self.theta_margin, self.theta_dot_margin, self.u_margin) > 0
+        own = [v for _, kv in self.transitions for _, v in kv]
+        return max(self.theta_margin, self.theta_dot_margin, self.u_margin, *own) > 0
+
+    def as_dict(self) -> dict[str, Any]:
+        """The [feedforward] table; `transitions` only when set (so the hash of a design
+        without it is what it was before it existed)."""
+        d: dict[str, Any] = {k: getattr(self, k) for k in (*MARGIN_KEYS, "candidate", "max_price")}
+        if self.transitions:
+            d["transitions"] = {str(n): dict(kv) for n, kv in self.transitions}
+        return d
 
 
 @dataclass(frozen=True)
@@ -183,6 +208,7 @@ class Design:
     drive_limit: float = 0.0  # rad/s^2: > 0 caps every phase's command limit (0: no cap)
     latency_max: float = 0.0  # s: > 0 estimates an unknown command latency up to this
     coulomb_compensation: float = 0.0  # > 0: the holds estimate joint 2's Coulomb friction
+    robust_hold: float = 0.0  # > 0: hold gains stable for every parameter within +-this
 
     def __post_init__(self) -> None:
         _check(self, "design")
@@ -200,14 +226,15 @@ class Design:
                 {"coulomb_compensation": self.coulomb_compensation}
                 if self.coulomb_compensation
                 else {}
-            ),
+            )
+            | ({"robust_level": self.robust_hold} if self.robust_hold else {}),
             "tracking": {
                 "q": list(d["tracking"]["q"]),
                 "r": d["tracking"]["r"],
                 "terminal_scale": self.terminal_scale,
             },
             "estimator": self.estimator.as_dict(),
-            "feedforward": dict(d["feedforward"]),
+            "feedforward": self.feedforward.as_dict(),
             "controller": {"command_limit": self.command_limit}
             | ({"drive_lag": self.drive_lag} if self.drive_lag else {})
             | ({"drive_limit": self.drive_limit} if self.drive_limit else {})
@@ -263,7 +290,9 @@ class Design:
             if not isinstance(t, dict):
                 raise DesignError(f"{source}: [{name}] must be a table, got {t!r}")
             tables[name] = t
-        _expect_keys(tables["hold"], ("q", "r", "coulomb_compensation"), f"{source} [hold]")
+        _expect_keys(
+            tables["hold"], ("q", "r", "coulomb_compensation", "robust_level"), f"{source} [hold]"
+        )
         _expect_keys(tables["tracking"], ("q", "r", "terminal_scale"), f"{source} [tracking]")
         _expect_keys(
             tables["estimator"],
@@ -279,7 +308,7 @@ class Design:
         )
         _expect_keys(
             tables["feedforward"],
-            ("theta_margin", "theta_dot_margin", "u_margin", "candidate", "max_price"),
+            (*MARGIN_KEYS, "candidate", "max_price", "transitions"),
             f"{source} [feedforward]",
         )
         _expect_keys(
@@ -346,12 +375,14 @@ class Design:
                     num(ff, "u_margin", 0.0, "feedforward"),
                     str(ff.get("candidate", "energy")),
                     num(ff, "max_price", 1.0, "feedforward"),
+                    _per_transition(ff.get("transitions", {}), num),
                 ),
                 command_limit=num(ctl, "command_limit", base.command_limit, "controller"),
                 drive_lag=num(ctl, "drive_lag", 0.0, "controller"),
                 drive_limit=num(ctl, "drive_limit", 0.0, "controller"),
                 latency_max=num(ctl, "latency_max", 0.0, "controller"),
                 coulomb_compensation=num(h, "coulomb_compensation", 0.0, "hold"),
+                robust_hold=num(h, "robust_level", 0.0, "hold"),
             )
         except DesignError as err:
             raise DesignError(f"{source}: {err}") from None
@@ -407,10 +438,26 @@ def _check(d: Design, source: str) -> None:
             f"got {est.parameter_bound}"
         )
     ff = d.feedforward
-    for key in ("theta_margin", "theta_dot_margin", "u_margin"):
+    for key in MARGIN_KEYS:
         v = getattr(ff, key)
         if not (0.0 <= v <= MAX_MARGIN):
             raise DesignError(f"[feedforward] {key} must be in [0, {MAX_MARGIN}], got {v}")
+    for n, kv in ff.transitions:
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise DesignError(f"[feedforward] transitions: {n!r} is not a transition number >= 1")
+        for key, v in kv:
+            if key not in MARGIN_KEYS:
+                raise DesignError(
+                    f"[feedforward] transitions.{n}: unknown key {key!r} "
+                    f"(expected one of {', '.join(MARGIN_KEYS)})"
+                )
+            if not (0.0 <= v <= MAX_MARGIN):
+                raise DesignError(
+                    f"[feedforward] transitions.{n}.{key} must be in [0, {MAX_MARGIN}], got {v}"
+                )
+    numbers = [n for n, _ in ff.transitions]
+    if numbers != sorted(set(numbers)):
+        raise DesignError(f"[feedforward] transitions must be sorted and distinct, got {numbers}")
     if not (0.0 <= ff.max_price <= 10.0):
         raise DesignError(f"[feedforward] max_price must be in [0, 10], got {ff.max_price}")
     if ff.candidate not in CANDIDATE_RULES:
@@ -438,8 +485,33 @@ def _check(d: Design, source: str) -> None:
             f"[hold] coulomb_compensation must be 0 (off) or in (0, {MAX_COULOMB_COMPENSATION:g}], "
             f"got {d.coulomb_compensation}"
         )
+    if not (0.0 <= d.robust_hold <= MAX_ROBUST_LEVEL):
+        raise DesignError(
+            f"[hold] robust_level must be 0 (off) or in (0, {MAX_ROBUST_LEVEL:g}] (relative), "
+            f"got {d.robust_hold}"
+        )
     if not (1.0 <= d.command_limit <= 10.0):
         raise DesignError(f"[controller] command_limit must be in [1, 10], got {d.command_limit}")
+
+
+def _per_transition(table, num) -> tuple[tuple[int, tuple[tuple[str, float], ...]], ...]:
+    """[feedforward] transitions = {"N" = {theta_margin = ...}, ...} as FeedforwardDesign
+    holds it (sorted by number)."""
+    if not isinstance(table, dict):
+        raise DesignError(
+            f"[feedforward] transitions must be a table of transition numbers, e.g. "
+            f'{{ "12" = {{ theta_margin = 0.2 }} }}, got {table!r}'
+        )
+    out = {}
+    for key, kv in table.items():
+        if not str(key).isdigit() or int(key) < 1:
+            raise DesignError(f"[feedforward] transitions: {key!r} is not a transition number >= 1")
+        where = f"feedforward] transitions.{key}"
+        if not isinstance(kv, dict) or not kv:
+            raise DesignError(f"[{where} must be a table of margins, got {kv!r}")
+        _expect_keys(kv, MARGIN_KEYS, f"[{where}")
+        out[int(key)] = tuple(sorted((k, num(kv, k, 0.0, where)) for k in kv))
+    return tuple(sorted(out.items()))
 
 
 def _expect_keys(table: dict, allowed: tuple[str, ...], source: str) -> None:

@@ -112,6 +112,7 @@ def transition_schedules(design, hold_before: float = HOLD_BEFORE) -> dict[int, 
             drive_limit=choices.drive_limit,
             latency_max=choices.latency_max,
             coulomb_compensation=choices.coulomb_compensation,
+            robust_hold=choices.robust_hold,
         )
     return out
 

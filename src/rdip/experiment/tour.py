@@ -20,6 +20,7 @@ from rdip.design.apply import (
     candidate_rule,
     design_holds,
     tracking_designs,
+    unmatched_margins,
     with_margins,
 )
 from rdip.design.price import feedforward_price, needs_price, price_text
@@ -113,6 +114,11 @@ def design_tour(
     problems = catalogue.chain_problems()
     if problems:
         raise RdipError(f"{catalogue.source}: the flight order does not chain: {problems[0]}")
+    for n in unmatched_margins(catalogue, design.feedforward):
+        progress(
+            f"design '{design.name}': its margins for transition {n} do not apply "
+            f"({catalogue.source} has no transition {n})"
+        )
     timings = {}
     t0 = time.perf_counter()
     items = solve_transitions(
@@ -148,10 +154,13 @@ def design_tour(
         drive_limit=design.drive_limit,
         latency_max=design.latency_max,
         coulomb_compensation=design.coulomb_compensation,
+        robust_hold=design.robust_hold,
     )
     timings["gain_design_s"] = time.perf_counter() - t1
     progress(
-        f"designed hold LQR at {len(holds)} equilibria, TVLQR gains (discrete"
+        f"designed hold LQR at {len(holds)} equilibria"
+        + (f" (gains robust to +-{100 * design.robust_hold:g} %)" if design.robust_hold else "")
+        + ", TVLQR gains (discrete"
         f"{' and continuous' if continuous_gains else ''}) and Kalman tables for "
         f"{len(catalogue)} transitions in {timings['gain_design_s']:.2f} s"
     )

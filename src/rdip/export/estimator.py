@@ -130,6 +130,7 @@ def load_estimator(tables: RunTables) -> EstimatorTables:
         drive_lag=design.drive_lag,
         latency_max=design.latency_max,
         coulomb_compensation=design.coulomb_compensation,
+        robust_hold=design.robust_hold,
     )
     _check(schedule, tables, trajectories, design.drive_lag)
     g_rows = _check_adaptive(schedule, design, run.path / SUMMARY)

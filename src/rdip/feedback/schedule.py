@@ -27,6 +27,7 @@ from scipy.linalg import solve_discrete_are
 from rdip.core.equilibria import Equilibrium, wrap_angle
 from rdip.core.errors import RdipError
 from rdip.core.hardware import ENCODER_RESOLUTION, SAMPLE_PERIOD
+from rdip.core.model import NX
 from rdip.core.params import Params
 from rdip.feedback.adaptive import (
     AdaptiveSettings,
@@ -37,6 +38,7 @@ from rdip.feedback.adaptive import (
 from rdip.feedback.discretize import zoh
 from rdip.feedback.friction import hold_friction_terms
 from rdip.feedback.hold import design_hold
+from rdip.feedback.robust_hold import robust_hold_gain
 from rdip.feedback.tracking import discrete_tracking
 from rdip.feedforward.catalogue import Catalogue, Transition
 from rdip.feedforward.trajectory import Trajectory
@@ -161,9 +163,9 @@ def _hold_phase(
     u_max,
     theta_max,
     friction=None,
+    K=None,
 ) -> Phase:
-    Ad, Bd = zoh(hold.A, hold.B, SAMPLE_PERIOD)
-    L = steady_kalman(Ad[:NE, :NE], W, V)
+    Ad, Bd, L = hold_filter(hold, V, W)
     return Phase(
         "hold",
         start,
@@ -172,7 +174,7 @@ def _hold_phase(
         None,
         x_ref[None, :],
         np.zeros(1),
-        hold.K_d,
+        hold.K_d if K is None else K,
         Ad[None],
         Bd[:, 0][None],
         L[None],
@@ -181,6 +183,32 @@ def _hold_phase(
         None,
         friction,
     )
+
+
+def hold_schedule(
+    hold,
+    seconds: float,
+    u_max: float,
+    theta_max: float,
+    quantised: bool = True,
+    noise_std: float = 0.0,
+    rate_noise=W_RATES,
+    K: np.ndarray | None = None,
+) -> Schedule:
+    """A schedule that only holds `hold`'s equilibrium for `seconds` [s] (a hold flown alone):
+    limits u_max [rad/s^2] and theta_max [rad]; K (1, 7): a gain other than the LQR's."""
+    n = int(round(seconds / SAMPLE_PERIOD))
+    V, W = measurement_noise(quantised, noise_std), process_noise(rate_noise)
+    ep = hold.equilibrium
+    ph = _hold_phase(ep, ep.state[:NX].copy(), 0, n, hold, V, W, u_max, theta_max, None, K)
+    return Schedule((ph,), n, SAMPLE_PERIOD, np.zeros(n, dtype=np.int32))
+
+
+def hold_filter(hold, V: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A hold's model and filter as the controller runs them: Ad (7, 7), Bd (7, 1) and the
+    steady Kalman gain L (6, 3) for measurement noise V (3, 3) and process noise W (6, 6)."""
+    Ad, Bd = zoh(hold.A, hold.B, SAMPLE_PERIOD)
+    return Ad, Bd, steady_kalman(Ad[:NE, :NE], W, V)
 
 
 def steady_kalman(Ad: np.ndarray, W: np.ndarray, V: np.ndarray) -> np.ndarray:
@@ -228,6 +256,7 @@ def build_schedule(
     drive_limit: float = 0.0,
     latency_max: float = 0.0,
     coulomb_compensation: float = 0.0,
+    robust_hold: float = 0.0,
 ) -> Schedule:
     """Phases for the whole tour; `trajectories[number]` is each transition's knot trajectory
     (its transcription-consistent interpolant feeds the gain design). `designs`: precomputed
@@ -244,7 +273,9 @@ def build_schedule(
     `latency_max` [s] (> 0): the controller estimates a command latency beyond its known
     delay, up to this, and predicts over it (rdip.feedback.latency); `coulomb_compensation`
     (> 0): the holds estimate a Coulomb friction in joint 2 and compensate this multiple of
-    it (rdip.feedback.friction)."""
+    it (rdip.feedback.friction); `robust_hold` (> 0): each hold's gain is the LQR gain
+    rescaled so that its loop stays stable on rigs with every parameter within +-this
+    (relative; rdip.feedback.robust_hold), the drive lagging by `drive_lag`."""
     V, W = measurement_noise(quantised, noise_std), process_noise(rate_noise)
     holds = dict(holds or {})
 
@@ -264,6 +295,21 @@ def build_schedule(
         if ep.name not in frictions:
             frictions[ep.name] = hold_friction_terms(hold_of(ep), params, coulomb_compensation, dt)
         return frictions[ep.name]
+
+    hold_gains: dict[str, np.ndarray | None] = {}
+
+    def hold_gain_of(ep):
+        """The gain the hold at `ep` flies (once per equilibrium): None for its LQR gain."""
+        if not robust_hold > 0:
+            return None
+        if ep.name not in hold_gains:
+            hd = hold_of(ep)
+            Ad, Bd, L = hold_filter(hd, V, W)
+            r = robust_hold_gain(
+                ep.state[:NX], hd.K_d, Ad, Bd[:, 0], L, params, robust_hold, drive_lag, dt
+            )
+            hold_gains[ep.name] = r.K
+        return hold_gains[ep.name]
 
     def u_limit(tr: Transition) -> float:
         return command_ceiling(tr.limits.u_max, command_limit, drive_limit)
@@ -306,6 +352,7 @@ def build_schedule(
                 u_max,
                 tr.limits.theta_max,
                 friction_of(ep),
+                hold_gain_of(ep),
             )
         )
         traj = trajectories[tr.number]
@@ -359,6 +406,7 @@ def build_schedule(
             u_max,
             trs[-1].limits.theta_max,
             friction_of(ep),
+            hold_gain_of(ep),
         )
     )
     index = np.empty(n_total, dtype=np.int32)
