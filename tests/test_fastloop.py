@@ -158,8 +158,18 @@ def test_the_friction_estimate_compiled_gives_the_python_log(tmp_path_factory, d
     sch, x0 = res.schedule, res.schedule.phases[0].x_ref[0]
     rng = np.random.default_rng(res.seed)
     pp = perturbed_params(res.params, profile.mismatch, rng)
+    # The estimate along the flight (it fades in the last, stable EP0 hold): it must have moved
+    # for the parity above to cover the compensation.
+    trace, step = [], ctl.step
+
+    def recorded(k, y):
+        u = step(k, y)
+        trace.append(ctl.friction)
+        return u
+
+    ctl.step = recorded
     run_experiment(sch, make_plant("builtin", pp, profile, x0, rng), ctl, profile)
-    assert ctl.friction > 0.2 * fc[1]
+    assert max(trace) > 0.2 * fc[1]
 
 
 def test_the_tight_bound_acts_on_the_flight(tmp_path_factory):
