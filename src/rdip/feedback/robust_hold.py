@@ -77,17 +77,15 @@ def rig_step(A: np.ndarray, B: np.ndarray, lag: float, dt: float) -> tuple[np.nd
     lag [s] the drive's first-order lag (0: a is the command itself)."""
     M = np.zeros((NS + 2, NS + 2))
     M[:NS, :NS] = A[:NS, :NS]
-    M[:NS, NS] = B[:NS, 0]
     if lag > 0:
+        M[:NS, NS] = B[:NS, 0]
         M[NS, NS], M[NS, NS + 1] = -1.0 / lag, 1.0 / lag
         E = expm(M * dt)
         return E[: NS + 1, : NS + 1], E[: NS + 1, NS + 1]
-    M[:NS, NS + 1] = B[:NS, 0]  # the command acts directly; a just records it
-    M[:NS, NS] = 0.0
+    M[:NS, NS + 1] = B[:NS, 0]  # the command acts directly; a only records it
     E = expm(M * dt)
     F, G = E[: NS + 1, : NS + 1], E[: NS + 1, NS + 1].copy()
-    F[NS, :] = 0.0
-    G[NS] = 1.0
+    F[NS, :], G[NS] = 0.0, 1.0
     return F, G
 
 
