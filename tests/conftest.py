@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # no POSIX locks: workers may solve the same tour side by side
+    fcntl = None
 
 # The suite multiplies small matrices (7 x 7, stacks of them) in long loops. OpenBLAS worker
 # threads do not speed that up; on a loaded 2-core machine they contend and made single tests
@@ -16,9 +23,53 @@ import pytest  # noqa: E402
 
 @pytest.fixture(scope="session")
 def solve_cache(tmp_path_factory):
-    """A trajectory cache under pytest's basetemp, shared by the session's CLI runs (never the
-    user's ~/.cache/rdip): the first run solves, later ones load."""
-    return tmp_path_factory.mktemp("rdip-solve-cache")
+    """A trajectory cache under pytest's basetemp (never the user's ~/.cache/rdip; under
+    $RDIP_TEST_CACHE when set), shared by the session's runs and, under pytest-xdist, by every
+    worker: the default design's tour is
+    solved into it once, under a lock, and every later run loads it instead of solving it again
+    beside another worker (the cache's entries are swapped in atomically, so two writers of
+    other keys are safe)."""
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent  # the root every worker's basetemp lies in
+    if os.environ.get("RDIP_TEST_CACHE"):  # one cache for several sessions (.ci/run's two)
+        base = Path(os.environ["RDIP_TEST_CACHE"])
+    root = base / "rdip-solve-cache"
+    root.mkdir(exist_ok=True)
+    with _locked(base / "rdip-solve-cache.lock"):
+        done = root / ".default-tour-solved"
+        if not done.exists():
+            _solve_default_tour(root)
+            done.touch()
+    return root
+
+
+@contextlib.contextmanager
+def _locked(path):
+    with open(path, "w") as f:
+        if fcntl is not None:
+            fcntl.flock(f, fcntl.LOCK_EX)
+        yield
+
+
+def _solve_default_tour(cache):
+    """What `rdip run` solves for the default design on the paper's rig (rdip.experiment.tour
+    .design_tour's first step, with its price), stored in `cache`."""
+    from rdip.core.params import Params
+    from rdip.design import load_design
+    from rdip.design.apply import candidate_rule, with_margins
+    from rdip.design.price import feedforward_price, needs_price
+    from rdip.feedforward.batch import solve_transitions
+    from rdip.feedforward.catalogue import load_catalogue
+    from rdip.feedforward.pipeline import SolverSettings
+
+    params, design, cat, settings = Params(), load_design(None), load_catalogue(), SolverSettings()
+    items = solve_transitions(
+        list(with_margins(cat, design.feedforward)), params, settings, cache, 2,
+        progress=lambda m: None, choose=candidate_rule(design, params),
+    )  # fmt: skip
+    if needs_price(design):  # its price: the lowest-energy solves
+        feedforward_price(cat, items, params, settings, cache, 2, lambda m: None)
 
 
 def record_estimates(ctl) -> list:

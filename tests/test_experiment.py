@@ -45,7 +45,7 @@ def command_limit(tr) -> float:
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
+def run(tmp_path_factory, solve_cache):
     root = tmp_path_factory.mktemp("rdip-run")
     out_dir = root / "run"
     argv = [
@@ -58,7 +58,7 @@ def run(tmp_path_factory):
         "--workers",
         "2",
         "--cache",
-        str(root / "cache"),
+        str(solve_cache),
     ]
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -115,7 +115,7 @@ def test_run_folder_holds_every_documented_file(run):
     for png in ("figure10_gains.png", "figure11_tour.png"):
         assert (out_dir / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # Written atomically: no staging leftovers next to the folder.
-    assert sorted(p.name for p in out_dir.parent.iterdir()) == ["cache", "run"]
+    assert sorted(p.name for p in out_dir.parent.iterdir()) == ["run"]
 
 
 def test_summary_json_says_success_for_all_twelve(run):

@@ -92,7 +92,8 @@ def simulated(design):
     return run_experiment(design.schedule, plant, ctrl, RIG)
 
 
-@pytest.mark.parametrize("port", ["udp://127.0.0.1:0", "pty"])
+# Marked slow over UDP (~40 s): the default run flies the pty link, which shares the protocol.
+@pytest.mark.parametrize("port", [pytest.param("udp://127.0.0.1:0", marks=pytest.mark.slow), "pty"])
 def test_lockstep_tour_reproduces_the_simulation_bit_for_bit(design, simulated, port, tmp_path):
     thread, address, result = rig(port)
     run = run_hil(address, design, progress=quiet)

@@ -46,6 +46,7 @@ def test_the_tour_over_a_link_to_the_virtual_rig(port, tmp_path, solve_cache):
     assert "12/12 transitions succeeded" in stdout
 
 
+@pytest.mark.slow  # ~25 s: a virtual rig and the host's whole design
 def test_a_rig_with_the_wrong_cpr_is_refused_with_one_line(tmp_path, solve_cache):
     link, out = tmp_path / "rig.link", tmp_path / "hil"
     rig = _rdip(

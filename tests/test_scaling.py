@@ -239,6 +239,7 @@ def test_an_unreachable_scheduler_is_one_line(capsys, study, monkeypatch):
         _run(inputs, f"tcp://127.0.0.1:{port}")
 
 
+@pytest.mark.slow  # ~30 s: a local Dask cluster started by the CLI
 def test_the_cli_runs_a_study_on_a_scheduler(study, monkeypatch, capsys):
     """`rdip montecarlo --scheduler serial` end to end; a failing trial exits 2 in one line."""
     import rdip.feedforward.batch
