@@ -126,6 +126,10 @@ def test_summary_json_says_success_for_all_twelve(run):
     assert summary["profile"]["name"] == "ideal"
     # Ideal profile: no mismatch, so the rig runs the controller's own parameters.
     assert summary["plant_params_hash"] == summary["params_hash"]
+    # The compiled loop's build (or load) is timed apart from the flight it is not part of.
+    timings = summary["timings"]
+    assert timings["loop"] == "compiled" and timings["loop_build_s"] >= 0
+    assert timings["real_time_factor"] == pytest.approx(65.0 / timings["experiment_s"])
     trs = summary["transitions"]
     assert len(trs) == 12
     assert [t["number"] for t in trs] == [tr.number for tr in CAT]  # flight order

@@ -224,6 +224,12 @@ def _library(substeps: int, with_lag: bool) -> ctypes.CDLL:
     return lib
 
 
+def build_loop(profile: PlantProfile) -> None:
+    """Build (or load from the native-code cache) the loop for this profile's plant, so that a
+    flight timed after it leaves the compiler out."""
+    _library(profile.substeps, profile.lag > 0)
+
+
 @functools.cache
 def numpy_blas() -> tuple[int, int] | None:
     """(cblas_ddot, cblas_dgemv) addresses of the OpenBLAS numpy calls (its wheels' bundled

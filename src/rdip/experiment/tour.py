@@ -216,10 +216,14 @@ def run_tour(
     controller = TransitionController(schedule, delay_steps=profile.delay_steps)
     loop = choose_loop(loop, plant_kind, schedule)
     x0 = catalogue.transitions[0].x0
+    if loop == "compiled":
+        from rdip.experiment.fastloop import build_loop, run_experiment_compiled
+
+        t_build = time.perf_counter()
+        build_loop(profile)  # a first run compiles it: not part of the flight's time
+        timings["loop_build_s"] = time.perf_counter() - t_build
     t3 = time.perf_counter()
     if loop == "compiled":
-        from rdip.experiment.fastloop import run_experiment_compiled
-
         log = run_experiment_compiled(schedule, plant_params, profile, x0, rng, controller)
     else:
         plant = make_plant(plant_kind, plant_params, profile, x0, rng)
@@ -373,6 +377,8 @@ def summary_text(res: RunResult) -> str:
     )
     t = res.timings
     loop = f", {t['loop']} loop" if "loop" in t else ""
+    if t.get("loop_build_s", 0.0) >= 0.5:  # compiled by this run, not loaded
+        loop += f", built in {t['loop_build_s']:.1f} s"
     tail = (
         f"experiment: {t['experiment_s']:.2f} s for {res.tour_duration_s:g} s simulated "
         f"({t['real_time_factor']:.1f}x real time{loop}); gain design {t['gain_design_s']:.2f} s"
