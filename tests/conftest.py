@@ -25,10 +25,9 @@ import pytest  # noqa: E402
 def solve_cache(tmp_path_factory):
     """A trajectory cache under pytest's basetemp (never the user's ~/.cache/rdip; under
     $RDIP_TEST_CACHE when set), shared by the session's runs and, under pytest-xdist, by every
-    worker: the default design's tour is
-    solved into it once, under a lock, and every later run loads it instead of solving it again
-    beside another worker (the cache's entries are swapped in atomically, so two writers of
-    other keys are safe)."""
+    worker: the default design's tour is solved into it once, under a lock, and later runs load
+    it instead of solving it again beside another worker (the cache swaps its entries in
+    atomically, so two writers of other keys are safe)."""
     base = tmp_path_factory.getbasetemp()
     if os.environ.get("PYTEST_XDIST_WORKER"):
         base = base.parent  # the root every worker's basetemp lies in
@@ -53,23 +52,15 @@ def _locked(path):
 
 
 def _solve_default_tour(cache):
-    """What `rdip run` solves for the default design on the paper's rig (rdip.experiment.tour
-    .design_tour's first step, with its price), stored in `cache`."""
+    """What `rdip run` solves for the default design on the paper's rig, stored in `cache`."""
     from rdip.core.params import Params
     from rdip.design import load_design
-    from rdip.design.apply import candidate_rule, with_margins
-    from rdip.design.price import feedforward_price, needs_price
-    from rdip.feedforward.batch import solve_transitions
+    from rdip.experiment.tour import solve_feedforward
     from rdip.feedforward.catalogue import load_catalogue
     from rdip.feedforward.pipeline import SolverSettings
 
-    params, design, cat, settings = Params(), load_design(None), load_catalogue(), SolverSettings()
-    items = solve_transitions(
-        list(with_margins(cat, design.feedforward)), params, settings, cache, 2,
-        progress=lambda m: None, choose=candidate_rule(design, params),
-    )  # fmt: skip
-    if needs_price(design):  # its price: the lowest-energy solves
-        feedforward_price(cat, items, params, settings, cache, 2, lambda m: None)
+    quiet = lambda m: None  # noqa: E731
+    solve_feedforward(Params(), load_catalogue(), SolverSettings(), cache, 2, quiet, load_design())
 
 
 def record_estimates(ctl) -> list:

@@ -121,19 +121,9 @@ def design_tour(
         )
     timings = {}
     t0 = time.perf_counter()
-    items = solve_transitions(
-        list(with_margins(catalogue, design.feedforward)),
-        params,
-        settings,
-        cache_dir,
-        workers,
-        progress=progress,
-        choose=candidate_rule(design, params),
+    items, price = solve_feedforward(
+        params, catalogue, settings, cache_dir, workers, progress, design
     )
-    price = None
-    if needs_price(design):
-        price = feedforward_price(catalogue, items, params, settings, cache_dir, workers, progress)
-        progress(price_text(price))
     timings["feedforward_s"] = time.perf_counter() - t0
     trajs = {it.stored.number: it.stored.knots for it in items}
     t1 = time.perf_counter()
@@ -165,6 +155,34 @@ def design_tour(
         f"{len(catalogue)} transitions in {timings['gain_design_s']:.2f} s"
     )
     return TourDesign(params, catalogue, items, holds, designs, schedule, timings, design, price)
+
+
+def solve_feedforward(
+    params: Params,
+    catalogue: Catalogue,
+    settings: SolverSettings,
+    cache_dir: Path | None,
+    workers: int,
+    progress,
+    design: Design,
+) -> tuple[list[BatchItem], list[dict] | None]:
+    """The trajectories of `design` (solved inside its margins, by its candidate rule, or taken
+    from the cache) and, when the design asks for it, their price against the lowest-energy
+    solves (None otherwise): (batch items in catalogue order, price)."""
+    items = solve_transitions(
+        list(with_margins(catalogue, design.feedforward)),
+        params,
+        settings,
+        cache_dir,
+        workers,
+        progress=progress,
+        choose=candidate_rule(design, params),
+    )
+    price = None
+    if needs_price(design):
+        price = feedforward_price(catalogue, items, params, settings, cache_dir, workers, progress)
+        progress(price_text(price))
+    return items, price
 
 
 def flight_progress(progress, schedule: Schedule, controller: TransitionController):
@@ -216,14 +234,13 @@ def run_tour(
     controller = TransitionController(schedule, delay_steps=profile.delay_steps)
     loop = choose_loop(loop, plant_kind, schedule)
     x0 = catalogue.transitions[0].x0
+    t3 = time.perf_counter()
     if loop == "compiled":
         from rdip.experiment.fastloop import build_loop, run_experiment_compiled
 
-        t_build = time.perf_counter()
         build_loop(profile)  # a first run compiles it: not part of the flight's time
-        timings["loop_build_s"] = time.perf_counter() - t_build
-    t3 = time.perf_counter()
-    if loop == "compiled":
+        timings["loop_build_s"] = time.perf_counter() - t3
+        t3 = time.perf_counter()
         log = run_experiment_compiled(schedule, plant_params, profile, x0, rng, controller)
     else:
         plant = make_plant(plant_kind, plant_params, profile, x0, rng)
