@@ -5,7 +5,7 @@
               adaptive DOP853 integration of one transition (the baseline, same process)
   experiment  wall time of the 65 s 'rig' tour (solving excluded) as a multiple of real time
   controller  time per TransitionController.step call [us]
-  montecarlo  tours per minute with all cores (rdip.experiment.montecarlo)
+  montecarlo  tours per minute with all cores (rdip.experiment.studies.montecarlo)
 
 Needs the 12 trajectories: it solves them first (or takes them from the cache).
 
@@ -22,10 +22,10 @@ import time
 import numpy as np
 
 from rdip.core.params import Params
-from rdip.experiment.loop import run_experiment
-from rdip.experiment.montecarlo import run_montecarlo
+from rdip.experiment.flight.loop import run_experiment
+from rdip.experiment.studies.montecarlo import run_montecarlo
 from rdip.feedback.controller import TransitionController
-from rdip.feedback.hold import design_hold
+from rdip.feedback.hold import hold_gains
 from rdip.feedback.schedule import build_schedule
 from rdip.feedback.tracking import continuous_tracking
 from rdip.feedforward.batch import solve_transitions
@@ -61,13 +61,13 @@ def main() -> None:
 
     def all_continuous():
         for tr in cat:
-            hd = design_hold(tr.end, params)
+            hd = hold_gains(tr.end, params)
             t = np.minimum(np.arange(round(tr.T / 1e-3) + 1) * 1e-3, tr.T)
             continuous_tracking(trajs[tr.number], params, hd.P_c, t)
 
     t_cont = median_time(all_continuous, max(1, args.repeats // 2))
     tr11 = cat.get(11)
-    hd = design_hold(tr11.end, params)
+    hd = hold_gains(tr11.end, params)
     t11 = np.minimum(np.arange(2501) * 1e-3, 2.5)
     t_dop = median_time(
         lambda: continuous_tracking(trajs[11], params, hd.P_c, t11, method="dop853"), 1

@@ -2,9 +2,9 @@
 tour (seed 1, as `rdip run` flies it; solving excluded):
 
   loop        real-time factor (tour length / wall time) of the Python loop
-              (rdip.experiment.loop.run_experiment: SimulatedRig + TransitionController), of
+              (rdip.experiment.flight.loop.run_experiment: SimulatedRig + TransitionController), of
               the Python loop with the default design's adaptive tracking (its ratio to the
-              plain Python loop), of the compiled loop (rdip.experiment.fastloop.
+              plain Python loop), of the compiled loop (rdip.experiment.flight.compiled.
               run_experiment_compiled, with the matrix products through numpy's OpenBLAS and
               in the built-in kernel order) and their ratio, and of the compiled loop with
               adaptive tracking (its ratio to the plain compiled loop); each compiled log is
@@ -34,10 +34,10 @@ import numpy as np
 
 from rdip.core.params import Params
 from rdip.design import load_design
-from rdip.experiment.fastloop import replay_compiled, run_experiment_compiled
-from rdip.experiment.kernel_order import kernel_order_matches
-from rdip.experiment.loop import run_experiment
-from rdip.experiment.tour import design_tour
+from rdip.experiment.flight.compiled import replay_compiled, run_experiment_compiled
+from rdip.experiment.flight.kernel_order import kernel_order_matches
+from rdip.experiment.flight.loop import run_experiment
+from rdip.experiment.tour.run import plan_tour
 from rdip.feedback.controller import TransitionController
 from rdip.feedback.schedule import build_schedule
 from rdip.feedforward.batch import solve_transitions
@@ -98,9 +98,9 @@ def main() -> None:
         return run
 
     # The default design's own schedule, as `rdip run` builds it (its feedforward choice,
-    # gains, estimator, limits and latency estimate: the one owner, design_tour).
+    # gains, estimator, limits and latency estimate: the one owner, plan_tour).
     design = load_design("adaptive")
-    sch_adaptive = design_tour(
+    sch_adaptive = plan_tour(
         params, cat, SolverSettings(), cache, args.workers, quantised=True,
         continuous_gains=False, progress=lambda m: None, design=design,
     ).schedule  # fmt: skip
@@ -125,7 +125,7 @@ def main() -> None:
         f"({t_ad / t_py:.2f} x the plain Python loop's time)"
     )
     # Without numpy's BLAS the C sums in an emulated kernel order, which this numpy may not
-    # use (rdip.experiment.kernel_order): then that flight parts from the Python one.
+    # use (rdip.experiment.flight.kernel_order): then that flight parts from the Python one.
     other_order = "" if kernel_order_matches() else ", numpy sums in another order here"
     for blas, name in ((True, "numpy OpenBLAS"), (False, "kernel order")):
         t_c, log_c = median_time(compiled(blas), args.repeats)

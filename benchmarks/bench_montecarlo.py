@@ -1,4 +1,4 @@
-"""Benchmark of the Monte Carlo executors (rdip.experiment.executors; docs/scaling.md).
+"""Benchmark of the Monte Carlo executors (rdip.experiment.studies.executors; docs/scaling.md).
 
   throughput  tours per minute of `run_montecarlo` (+-5 %, the 65 s tour of --design, by default
               the default design, on the rig profile) on serial, the local process pool and a local Dask cluster, median of
@@ -26,9 +26,9 @@ from pathlib import Path
 
 from rdip.core.params import Params
 from rdip.design import DEFAULT_DESIGN, load_design
-from rdip.experiment import executors as ex
-from rdip.experiment import montecarlo as mc
-from rdip.experiment.tour import design_tour
+from rdip.experiment.studies import executors as ex
+from rdip.experiment.studies import montecarlo as mc
+from rdip.experiment.tour.run import plan_tour
 from rdip.feedforward.cache import default_cache_dir
 from rdip.feedforward.catalogue import load_catalogue
 from rdip.feedforward.pipeline import SolverSettings
@@ -41,7 +41,7 @@ EXECUTORS = ("serial", "local", "local-dask")
 def inputs(cache: Path, design: str) -> mc.TrialInputs:
     """The trials' inputs: the tour of `design` (a name or a file) on the paper's rig."""
     params, cat = Params(), load_catalogue()
-    d = design_tour(
+    d = plan_tour(
         params, cat, SolverSettings(), cache, 2, quantised=True, continuous_gains=False,
         progress=lambda m: None, design=load_design(design),
     )  # fmt: skip

@@ -19,7 +19,7 @@ from matplotlib.figure import Figure
 from rdip.core.equilibria import equilibrium_by_name, wrap_angle
 from rdip.core.hardware import SAMPLE_PERIOD
 from rdip.core.params import Params
-from rdip.feedback.hold import design_hold
+from rdip.feedback.hold import hold_gains
 from rdip.rig.plant import get_profile
 from rdip.rig.simulated import SimulatedRig
 from rdip.viz.feedforward import save_figure
@@ -33,7 +33,7 @@ def main() -> None:
 
     params = Params()
     ep = equilibrium_by_name("EP3")
-    hold = design_hold(ep, params)  # K_d: (1, 7), u = -K_d (x - x_ep)
+    hold = hold_gains(ep, params)  # K_d: (1, 7), u = -K_d (x - x_ep)
     print(f"{ep.name} ({ep.label}) hold gain K_d = {np.array2string(hold.K_d[0], precision=2)}")
     print(f"slowest discrete closed-loop pole |z| = {np.abs(hold.poles_d).max():.5f}")
 

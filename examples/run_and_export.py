@@ -16,8 +16,8 @@ import numpy as np
 
 from rdip.core.params import Params
 from rdip.design import load_design
-from rdip.experiment import tour as runner
-from rdip.experiment.report import write_report
+from rdip.experiment.tour import run as runner
+from rdip.experiment.report.page import write_report
 from rdip.export import export_run
 from rdip.feedforward.catalogue import Catalogue, load_catalogue
 from rdip.feedforward.pipeline import SolverSettings

@@ -34,7 +34,7 @@ def solve_cache(tmp_path_factory):
     if os.environ.get("RDIP_TEST_CACHE"):  # one cache for several sessions (.ci/run's two)
         base = Path(os.environ["RDIP_TEST_CACHE"])
     root = base / "rdip-solve-cache"
-    root.mkdir(exist_ok=True)
+    root.mkdir(parents=True, exist_ok=True)
     with _locked(base / "rdip-solve-cache.lock"):
         done = root / ".default-tour-solved"
         if not done.exists():
@@ -55,7 +55,7 @@ def _solve_default_tour(cache):
     """What `rdip run` solves for the default design on the paper's rig, stored in `cache`."""
     from rdip.core.params import Params
     from rdip.design import load_design
-    from rdip.experiment.tour import solve_feedforward
+    from rdip.experiment.tour.plan import solve_feedforward
     from rdip.feedforward.catalogue import load_catalogue
     from rdip.feedforward.pipeline import SolverSettings
 

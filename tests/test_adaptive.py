@@ -21,13 +21,13 @@ from rdip.feedback.adaptive import (
     compensation_gains,
     parameter_directions,
 )
-from rdip.feedback.hold import design_hold
-from rdip.feedback.schedule import (
+from rdip.feedback.estimator import (
     NE,
-    _steady_prior,
     measurement_noise,
     process_noise,
 )
+from rdip.feedback.estimator import steady_prior as _steady_prior
+from rdip.feedback.hold import hold_gains
 from rdip.feedback.sensitivity import parameter_jacobians
 from rdip.feedback.tracking import Q_TRACK, discrete_tracking
 from rdip.feedforward.trajectory import Trajectory
@@ -53,7 +53,7 @@ def swing():
             lambda z, f, ua=ua, ub=ub: dynamics(z, ua + f * (ub - ua), PARAMS), x[k], DT, 4
         )
     traj = Trajectory.from_knots("trapezoidal", t, x, u, PARAMS)
-    hd = design_hold(ep0, PARAMS)
+    hd = hold_gains(ep0, PARAMS)
     _, K, Ad, Bd, _ = discrete_tracking(traj, PARAMS, hd.P_d)
     return traj, K, Ad, Bd, hd
 
@@ -84,7 +84,7 @@ def test_the_filter_finds_a_parameter_error_it_can_see(swing):
     G = _G(traj, V, n)
     W, Vm = process_noise(np.array([3e-4, 3e-3, 3e-3])), measurement_noise(True)
     S0 = _steady_prior(Ad[0, :NE, :NE], W, Vm)
-    L, _ = adaptive_kalman(Ad, G, W, Vm, S0, level=0.05)
+    L = adaptive_kalman(Ad, G, W, Vm, S0, level=0.05)
     Kc = compensation_gains(Ad, Bd, G, Q_TRACK, 1.0, hd.P_d, DT)
     rng = np.random.default_rng(3)
     c_true = np.array([0.04, -0.03, 0.02])
@@ -133,37 +133,27 @@ def test_the_gain_on_c_is_the_lq_optimal_response_to_a_known_error(swing):
 
 
 def test_the_design_file_carries_adaptive_tracking_and_old_hashes_stay(tmp_path):
-    robust = load_design("robust")
-    assert not robust.estimator.adaptive
-    assert "parameter_directions" not in robust.as_dict()["estimator"]
-    path = tmp_path / "a.toml"
-    text = robust.to_toml_text().replace(
-        "[estimator]\n", "[estimator]\nparameter_directions = 6\nparameter_level = 0.04\n"
-    )
-    path.write_text(text)
-    d = load_design(path)
+    """Adaptive tracking's fields are written only with parameter_directions > 0 (and the bound
+    only when set), so the designs without them keep the hashes they had before they existed."""
+    tube = load_design("tube")
+    assert not tube.estimator.adaptive
+    assert "parameter_directions" not in tube.as_dict()["estimator"]
+    assert tube.content_hash() == "7a00e64a66739c69"  # as before adaptive tracking existed
+    d = tube.with_values({"estimator.parameter_directions": 6, "estimator.parameter_level": 0.04})
     assert d.estimator.parameter_directions == 6 and d.estimator.parameter_level == 0.04
-    assert d.content_hash() != robust.content_hash()
+    assert d.content_hash() != tube.content_hash()
     d.to_toml(tmp_path / "b.toml")
     assert load_design(tmp_path / "b.toml") == d
-    off = tmp_path / "off.toml"
-    off.write_text(
-        robust.to_toml_text().replace("[estimator]\n", "[estimator]\nparameter_directions = 0\n")
-    )
-    assert load_design(off).content_hash() == robust.content_hash()
-    # the bound: carried by the file, and a design without it keeps the hash it had
+    # off again: the level is kept but does not count
+    off = d.with_values({"estimator.parameter_directions": 0})
+    assert off.content_hash() == tube.content_hash()
     adaptive = load_design("adaptive")
-    unbounded = replace(adaptive, estimator=replace(adaptive.estimator, parameter_bound=0.0))
+    unbounded = adaptive.with_values({"estimator.parameter_bound": 0.0})
     assert "parameter_bound" not in unbounded.as_dict()["estimator"]
-    bounded = replace(adaptive, estimator=replace(adaptive.estimator, parameter_bound=0.07))
+    bounded = adaptive.with_values({"estimator.parameter_bound": 0.07})
     bounded.to_toml(tmp_path / "c.toml")
     assert load_design(tmp_path / "c.toml").estimator.parameter_bound == 0.07
     assert len({unbounded.content_hash(), bounded.content_hash()}) == 2
-    zero = tmp_path / "zero.toml"
-    zero.write_text(
-        unbounded.to_toml_text().replace("[estimator]\n", "[estimator]\nparameter_bound = 0\n")
-    )
-    assert load_design(zero).content_hash() == unbounded.content_hash()
 
 
 def test_the_projection_keeps_the_estimate_in_its_ball_and_its_direction():
@@ -172,7 +162,7 @@ def test_the_projection_keeps_the_estimate_in_its_ball_and_its_direction():
     def tables(bound):
         return AdaptiveTables(
             np.eye(18)[:, :nd], np.zeros((n, 7, nd)), np.zeros((n, nd)),
-            np.zeros((n, NE + nd, 3)), np.eye(nd), False, bound,
+            np.zeros((n, NE + nd, 3)), bound,
         )  # fmt: skip
 
     out = np.array([0.3, -0.4])  # |c| = 0.5
@@ -206,9 +196,9 @@ def test_the_feedforward_leads_the_drive_s_lag_by_its_derivative(swing):
         lagged[k + 1] = u[k] + (lagged[k] - u[k]) * decay
     inner = slice(100, -100)
     assert np.abs(a - u)[inner].max() < 0.25 * np.abs(lagged - u)[inner].max()
-    d = load_design("robust")
+    d = load_design("tube")
     assert "drive_lag" not in d.as_dict()["controller"]
-    led = replace(d, drive_lag=tau)
+    led = d.with_values({"controller.drive_lag": tau})
     assert led.as_dict()["controller"]["drive_lag"] == tau
     assert led.content_hash() != d.content_hash()
 
@@ -220,11 +210,11 @@ def test_the_bound_keeps_an_unknown_delay_from_running_the_estimate_off():
     pendulums several times further from their targets in the judged last second than with
     the estimate bounded at |c| <= 0.2, which stays inside the success band; without the
     delay the bound changes nothing that matters."""
-    from rdip.design.apply import adaptive_settings, design_holds
-    from rdip.experiment.loop import run_experiment, transition_metrics
-    from rdip.experiment.robustness_axes import base_profile
+    from rdip.design.apply import adaptive_settings, holds_for
+    from rdip.experiment.flight.loop import run_experiment, transition_metrics
+    from rdip.experiment.studies.robustness_axes import base_profile
     from rdip.feedback.controller import TransitionController
-    from rdip.feedback.schedule import build_schedule
+    from rdip.feedback.schedule import ScheduleOptions, build_schedule
     from rdip.feedforward.catalogue import Catalogue, load_catalogue
     from rdip.feedforward.pipeline import SolverSettings, solve_transition
     from rdip.feedforward.problem import TransitionProblem
@@ -238,11 +228,7 @@ def test_the_bound_keeps_an_unknown_delay_from_running_the_estimate_off():
     err, peak = {}, {}
     for bound in (0.0, 0.2):
         d = replace(adaptive, estimator=replace(adaptive.estimator, parameter_bound=bound))
-        sch = build_schedule(
-            one, {3: sol.trajectory}, PARAMS, holds=design_holds(d, PARAMS),
-            rate_noise=d.estimator.rate_noise, adaptive=adaptive_settings(d),
-            drive_lag=d.drive_lag, first_start=2.0,
-        )  # fmt: skip
+        sch = build_schedule(one, {3: sol.trajectory}, PARAMS, holds=holds_for(d, PARAMS), first_start=2.0, options=ScheduleOptions(rate_noise=d.estimator.rate_noise, adaptive=adaptive_settings(d), drive_lag=d.controller.drive_lag))  # fmt: skip
         for delay in (0, 10):
             profile = replace(base_profile(), extra_delay_steps=delay)
             ctl = TransitionController(sch, delay_steps=profile.delay_steps)

@@ -31,7 +31,7 @@ import pytest
 
 from rdip.core.cbuild import STRICT_C99, compiler
 from rdip.core.hardware import ENCODER_RESOLUTION
-from rdip.experiment.loop import MODES, run_experiment, transition_metrics
+from rdip.experiment.flight.loop import MODES, run_experiment, transition_metrics
 from rdip.export import export_run
 from rdip.export.c_controller import CController, header_define
 from rdip.feedback.controller import TransitionController
@@ -45,7 +45,7 @@ pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc or
 
 class _Adaptive(ctypes.Structure):  # rdip_tables.h's rdip_adaptive_t
     _fields_ = [
-        *((n, ctypes.c_int32) for n in ("n_dir", "carried", "g_rows")),
+        *((n, ctypes.c_int32) for n in ("n_dir", "g_rows")),
         ("g_row", ctypes.POINTER(ctypes.c_int32)),
         *((n, ctypes.c_void_p) for n in ("G", "K_c", "L_c")),
         ("bound", ctypes.c_float),
@@ -73,7 +73,7 @@ REST_SLACK = 3  # samples: the brake's at-rest step, C against Python
 class Flight:
     """A Python flight and the exported C folder of its run."""
 
-    res: object  # rdip.experiment.tour.RunResult
+    res: object  # rdip.experiment.tour.run.RunResult
     folder: object  # the C export
 
 
@@ -85,10 +85,10 @@ def small(tmp_path_factory) -> Flight:
     return Flight(res, out)
 
 
-@pytest.fixture(scope="module", params=["adaptive", "adaptive-carried", "adaptive-tight"])
+@pytest.fixture(scope="module", params=["adaptive", "adaptive-tight"])
 def adaptive(request, tmp_path_factory) -> Flight:
     """The two-transition run flown with adaptive tracking (the default design; the same with
-    parameter_carry = true; with the estimate projected onto a tight ball), exported."""
+    the estimate projected onto a tight ball), exported."""
     res, run_dir = two_transition_result(tmp_path_factory, request.param)
     out = tmp_path_factory.mktemp(f"c-{request.param}") / "c"
     export_run(run_dir, "c", out)
@@ -101,7 +101,7 @@ def tour(tmp_path_factory, solve_cache) -> Flight:
     from rdip.cli.common import solve_inputs
     from rdip.cli.main import build_parser
     from rdip.design import load_design
-    from rdip.experiment.tour import run_tour, write_run
+    from rdip.experiment.tour.run import run_tour, write_run
     from rdip.rig.plant import get_profile
 
     root = tmp_path_factory.mktemp("c-tour")
@@ -216,7 +216,7 @@ def test_the_c_controller_flies_the_tour_like_the_python_one(small):
 
 
 def test_the_export_carries_the_adaptive_tables(adaptive):
-    """Every transition's G (the non-zero rows), K_c, L_c, carried flag and bound, in float;
+    """Every transition's G (the non-zero rows), K_c, L_c and bound, in float;
     the holds none; the lead of the drive's lag in the controller's u_ref."""
     sch, folder = adaptive.res.schedule, adaptive.folder
     assert header_define(folder, "RDIP_ADAPTIVE") == "1"
@@ -238,7 +238,7 @@ def test_the_export_carries_the_adaptive_tables(adaptive):
             continue
         ad, n, nd = ph.adaptive, ph.n, ph.adaptive.n_dir
         c = ctypes.cast(p.adaptive, ctypes.POINTER(_Adaptive)).contents
-        assert (c.n_dir, c.carried) == (nd, int(ad.carried))
+        assert c.n_dir == nd
         assert c.bound == np.float32(ad.bound)
         rows = [c.g_row[r] for r in range(c.g_rows)]
         assert rows == [4, 5]  # the pendulums' accelerations: the others are zero
@@ -266,9 +266,9 @@ def test_the_adaptive_export_is_strict_c99(adaptive, tmp_path):
 
 def test_the_rebuilt_adaptive_tables_are_checked_against_the_design(tmp_path_factory):
     """A design whose adaptive tracking is not the rebuilt schedule's is refused in one line."""
-    from rdip.design.design import design_of_summary
-    from rdip.experiment.runfolder import RunFolderError
-    from rdip.experiment.runfolder_record import open_run
+    from rdip.design.file import design_of_summary
+    from rdip.experiment.records.layout import RunFolderError
+    from rdip.experiment.records.run import open_run
     from rdip.export.estimator import _check_adaptive, load_estimator
     from rdip.export.tables import load_run_folder
 
@@ -276,13 +276,12 @@ def test_the_rebuilt_adaptive_tables_are_checked_against_the_design(tmp_path_fac
     est = load_estimator(load_run_folder(run_dir))
     assert est.n_dir == 12 and est.g_rows == (4, 5)
     design = design_of_summary(open_run(run_dir).summary, "summary.json")
-    e = design.estimator
     for change, words in (
-        ({"parameter_directions": 6}, "transition 11: adaptive tables rebuilt with 12 directions, design 'adaptive' estimates 6"),
-        ({"parameter_carry": True}, "transition 12: the estimate is not carried, design 'adaptive' has parameter_carry = true"),
-        ({"parameter_directions": 0}, "transition 11 has adaptive tables design 'adaptive' has not"),
+        ({"estimator.parameter_directions": 6}, "transition 11: adaptive tables rebuilt with 12 directions, design 'adaptive' estimates 6"),
+        ({"estimator.parameter_bound": 0.3}, "transition 11: the estimate is bounded at 0.2, design 'adaptive' has parameter_bound = 0.3"),
+        ({"estimator.parameter_directions": 0}, "transition 11 has adaptive tables design 'adaptive' has not"),
     ):  # fmt: skip
-        bad = dataclasses.replace(design, estimator=dataclasses.replace(e, **change))
+        bad = design.with_values(change)
         with pytest.raises(RunFolderError, match=re.escape(words)):
             _check_adaptive(est.schedule, bad, "summary.json")
 

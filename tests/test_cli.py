@@ -282,19 +282,19 @@ def printed_hold(out: str) -> dict[str, tuple[np.ndarray, float]]:
 
 def test_hold_prints_the_design_s_gains_and_the_stiffer_default_keeps_margin(capsys):
     from rdip.design import load_design
-    from rdip.feedback.hold import design_hold
+    from rdip.feedback.hold import hold_gains
 
     rc, out, err = run(capsys, "hold", "--design", "paper")
     assert rc == 0 and err == "" and "design 'paper'" in out
     paper = printed_hold(out)
     for ep in equilibria(2):
-        np.testing.assert_allclose(paper[ep.name][0], design_hold(ep).K_d[0], atol=6e-4)
+        np.testing.assert_allclose(paper[ep.name][0], hold_gains(ep).K_d[0], atol=6e-4)
     rc, out, _ = run(capsys, "hold")
     d = load_design(None)
     assert rc == 0 and f"design '{d.name}'" in out
     stiff = printed_hold(out)
     for ep in equilibria(2):
-        K = design_hold(ep, Q=d.hold.Q, R=d.hold.R).K_d[0]
+        K = hold_gains(ep, Q=d.hold.Q, R=d.hold.R).K_d[0]
         np.testing.assert_allclose(stiff[ep.name][0], K, atol=6e-4)
         # A stiffer loop has less delay margin, but still far more than the rig's one sample
         # of computation delay and 3 ms of drive lag.

@@ -12,7 +12,7 @@ import pytest
 from rdip.core.equilibria import wrap_angle
 from rdip.core.errors import RdipError
 from rdip.core.params import Params
-from rdip.experiment.loop import (
+from rdip.experiment.flight.loop import (
     FAULT_MODES,
     MODES,
     ExperimentLog,

@@ -12,9 +12,10 @@ import pytest
 from conftest import record_estimates
 from rdip.core.params import Params
 from rdip.design import DesignError, load_design
-from rdip.design.apply import TubeRule, design_holds, tightened, with_margins
-from rdip.feedback.hold import Q_HOLD, R_HOLD, design_hold
-from rdip.feedback.schedule import W_RATES, build_schedule
+from rdip.design.apply import TubeRule, holds_for, tightened, with_margins
+from rdip.feedback.estimator import W_RATES
+from rdip.feedback.hold import Q_HOLD, R_HOLD, hold_gains
+from rdip.feedback.schedule import ScheduleOptions, build_schedule
 from rdip.feedback.sensitivity import closed_loop_sensitivity, state_sigma
 from rdip.feedback.tracking import Q_TRACK, R_TRACK, discrete_tracking
 from rdip.feedforward.catalogue import load_catalogue
@@ -36,11 +37,11 @@ def test_the_paper_design_is_the_code_s_paper_choices():
     np.testing.assert_array_equal(d.tracking.Q, Q_TRACK)
     np.testing.assert_array_equal(d.tracking.R, R_TRACK)
     np.testing.assert_array_equal(d.estimator.rate_noise, W_RATES)
-    assert d.terminal_scale == 1.0 and d.command_limit == 1.0
+    assert d.tracking.terminal_scale == 1.0 and d.controller.command_limit == 1.0
     assert not d.feedforward.has_margins and d.feedforward.candidate == "energy"
 
 
-@pytest.mark.parametrize("name", ["paper", "robust"])
+@pytest.mark.parametrize("name", ["paper", "tube"])
 def test_a_design_survives_its_file(name, tmp_path):
     d = load_design(name)
     path = tmp_path / "d.toml"
@@ -148,9 +149,6 @@ def test_a_transition_s_own_margins_replace_the_design_wide_ones_there_only(tmp_
     back = load_design(path)
     assert back == d and back.feedforward.margins(12) == (0.25, 0.0, 0.0)
     assert back.content_hash() != load_design("adaptive").content_hash()
-    robust = replace(d, robust_hold=0.12)
-    robust.to_toml(path)
-    assert load_design(path) == robust and "robust_level = 0.12" in path.read_text()
     # Margins of one transition alone are margins: the price and the solve see them.
     alone = replace(load_design("paper").feedforward, transitions=((12, (("theta_margin", 0.1),)),))
     assert alone.has_margins
@@ -202,25 +200,31 @@ def test_the_paper_design_builds_the_paper_schedule(transition_8):
     a = build_schedule(one, trajs, PARAMS)
     d = load_design("paper")
     b = build_schedule(
-        one, trajs, PARAMS, holds=design_holds(d, PARAMS), rate_noise=d.estimator.rate_noise
+        one,
+        trajs,
+        PARAMS,
+        holds=holds_for(d, PARAMS),
+        options=ScheduleOptions(rate_noise=d.estimator.rate_noise),
     )
     for pa, pb in zip(a.phases, b.phases, strict=True):
         for f in ("K", "Ad", "Bd", "L", "x_ref", "u_ref"):
             np.testing.assert_array_equal(getattr(pa, f), getattr(pb, f))
-    c = build_schedule(one, trajs, PARAMS, command_limit=1.5)
+    c = build_schedule(one, trajs, PARAMS, options=ScheduleOptions(command_limit=1.5))
     assert [p.u_max for p in c.phases] == [1.5 * p.u_max for p in a.phases]
     # Past the drive's limit the supervisor would count on braking the drive cannot deliver.
-    capped = build_schedule(one, trajs, PARAMS, command_limit=10.0, drive_limit=120.0)
+    capped = build_schedule(
+        one, trajs, PARAMS, options=ScheduleOptions(command_limit=10.0, drive_limit=120.0)
+    )
     assert tr.limits.u_max < 120.0 < 10 * tr.limits.u_max
     assert [p.u_max for p in capped.phases] == [120.0] * len(a.phases)
 
 
 def test_the_drive_limit_is_written_only_when_set_and_survives_its_file(tmp_path):
-    d = load_design("robust")
+    d = load_design("tube")
     assert "drive_limit" not in d.as_dict()["controller"]
-    capped = replace(d, command_limit=10.0, drive_limit=120.0)
+    capped = d.with_values({"controller.command_limit": 10.0, "controller.drive_limit": 120.0})
     assert capped.as_dict()["controller"]["drive_limit"] == 120.0
-    assert capped.content_hash() != replace(d, command_limit=10.0).content_hash()
+    assert capped.content_hash() != d.with_values({"controller.command_limit": 10.0}).content_hash()
     capped.to_toml(tmp_path / "c.toml")
     assert load_design(tmp_path / "c.toml") == capped
 
@@ -253,7 +257,7 @@ def _fly_full_state(traj, params, K, x0, dt=1e-3):
 def test_the_sensitivity_predicts_the_closed_loop_s_response_to_a_parameter_error(transition_8):
     tr, _, plain, _ = transition_8
     traj = plain.trajectory
-    hd = design_hold(tr.end, PARAMS)
+    hd = hold_gains(tr.end, PARAMS)
     _, K, Ad, Bd, _ = discrete_tracking(traj, PARAMS, hd.P_d)
     X = closed_loop_sensitivity(traj, PARAMS, K, Ad, Bd)
     x_nom, _ = _fly_full_state(traj, PARAMS, K, tr.x0)
@@ -316,7 +320,7 @@ def test_adaptive_tracking_estimates_and_compensates_a_rig_that_is_off():
     the reference than the same design without adaptation; on the nominal rig it stays within
     a quarter radian (it then chases the rig's unmodelled lag, friction and encoder offsets)."""
     from rdip.design.apply import adaptive_settings
-    from rdip.experiment.loop import run_experiment
+    from rdip.experiment.flight.loop import run_experiment
     from rdip.feedback.controller import TransitionController
     from rdip.feedforward.catalogue import Catalogue
     from rdip.rig.kinds import make_plant
@@ -333,10 +337,12 @@ def test_adaptive_tracking_estimates_and_compensates_a_rig_that_is_off():
             one,
             {7: plain.trajectory},
             PARAMS,
-            holds=design_holds(d, PARAMS),
-            rate_noise=d.estimator.rate_noise,
-            adaptive=adaptive_settings(d),
-            drive_lag=d.drive_lag,
+            holds=holds_for(d, PARAMS),
+            options=ScheduleOptions(
+                rate_noise=d.estimator.rate_noise,
+                adaptive=adaptive_settings(d),
+                drive_lag=d.controller.drive_lag,
+            ),
         )
         for name, d in (("plain", base), ("adaptive", adaptive))
     }
@@ -374,4 +380,4 @@ def test_the_default_design_asks_no_more_than_the_simulated_rig_s_drive():
     from rdip.rig.plant import get_profile
 
     d = load_design(None)
-    assert 0 < d.drive_limit <= get_profile("rig").accel_limit
+    assert 0 < d.controller.drive_limit <= get_profile("rig").accel_limit

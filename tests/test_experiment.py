@@ -1,5 +1,5 @@
 """`rdip run` end to end: the 65 s, 12-transition tour on the ideal simulated rig through
-`rdip.cli.main.main`, and the run folder it writes (rdip.experiment.tour's module docstring lists it)."""
+`rdip.cli.main.main`, and the run folder it writes (rdip.experiment.tour.run's module docstring lists it)."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from rdip.cli.main import main
 from rdip.core.equilibria import wrap_angle
 from rdip.core.params import Params
 from rdip.design import load_design
-from rdip.design.apply import design_holds
-from rdip.experiment.loop import MODES
+from rdip.design.apply import holds_for
+from rdip.experiment.flight.loop import MODES
 from rdip.feedback.discretize import zoh
 from rdip.feedback.schedule import command_ceiling
 from rdip.feedforward.catalogue import load_catalogue
@@ -36,12 +36,14 @@ GAINS_HEADER = "t,K1,K2,K3,K4,K5,K6,K7"
 DESIGN = load_design(None)  # what `rdip run` flies without --design
 
 
-HOLDS = design_holds(DESIGN, Params())  # its hold at every equilibrium, by name
+HOLDS = holds_for(DESIGN, Params())  # its hold at every equilibrium, by name
 
 
 def command_limit(tr) -> float:
     """The controller's |u| clip during `tr` [rad/s^2] under the default design."""
-    return command_ceiling(tr.limits.u_max, DESIGN.command_limit, DESIGN.drive_limit)
+    return command_ceiling(
+        tr.limits.u_max, DESIGN.controller.command_limit, DESIGN.controller.drive_limit
+    )
 
 
 @pytest.fixture(scope="module")
@@ -221,7 +223,7 @@ def test_gain_files(run):
         # the default design's tracking R is 3 x its hold's at scale 1, so its gain steps there.
         hd = HOLDS[tr.end.name]
         Ad, Bd = zoh(hd.A, hd.B, DT)
-        P = DESIGN.terminal_scale * hd.P_d
+        P = DESIGN.tracking.terminal_scale * hd.P_d
         K_end = np.linalg.solve(DESIGN.tracking.R * DT + Bd.T @ P @ Bd, Bd.T @ P @ Ad)[0]
         assert np.abs(g[-1, 1:] - K_end).max() < 1e-6 * np.abs(K_end).max()
         meta = json.loads(path.with_suffix(".json").read_text())

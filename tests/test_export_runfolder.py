@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from rdip.core.marker import MARKER, write_marker
 from rdip.core.model import NX, linearize
-from rdip.core.outputs import MARKER, write_marker
 from rdip.core.params import Params
 from rdip.design import load_design
-from rdip.experiment.runfolder import KIND
+from rdip.experiment.records.layout import KIND
 from rdip.export.tables import RunFolderError, load_run_folder
 from rdip.feedback.discretize import zoh
 
@@ -26,18 +26,18 @@ _RESULT: dict = {}
 TIGHT_BOUND = 0.002
 
 
-def two_transition_result(tmp_path_factory, design: str = "robust"):
+def two_transition_result(tmp_path_factory, design: str = "tube"):
     """(RunResult, folder): a real run folder written by `runner.write_run`, with the result the
     runner held in memory: transitions 11 and 12 of the paper's catalogue (a closed tour, so
     `run_tour` accepts it), one quick solve each (~10 s in all), flown with `design`: a named
-    design, 'adaptive-carried' (the adaptive design with parameter_carry = true) or
-    'adaptive-tight' (its estimate bounded at |c| <= TIGHT_BOUND, projected on most steps).
+    design or 'adaptive-tight' (the adaptive design with its estimate bounded at
+    |c| <= TIGHT_BOUND, projected on most steps).
     Built once per design and test session and shared through pytest's base temp folder."""
-    suffix = "" if design == "robust" else f"_{design}"
+    suffix = "" if design == "tube" else f"_{design}"
     root = tmp_path_factory.getbasetemp() / f"rdip_two_transition_run{suffix}"
     if design in _RESULT:
         return _RESULT[design], root
-    from rdip.experiment import tour as runner
+    from rdip.experiment.tour import run as runner
     from rdip.feedforward.catalogue import Catalogue, load_catalogue
     from rdip.feedforward.pipeline import SolverSettings
     from rdip.feedforward.verify import Tolerances
@@ -52,14 +52,8 @@ def two_transition_result(tmp_path_factory, design: str = "robust"):
     # tests compare fault steps against the Python controller within +-3 samples, measured
     # on this plant (with them, the two part by 4 samples at rest).
     rig = dataclasses.replace(get_profile("rig"), coulomb=(0.0, 0.0), encoder_offset=0.0)
-    if design in ("adaptive-carried", "adaptive-tight"):
-        d = load_design("adaptive")
-        change = (
-            {"parameter_carry": True}
-            if design == "adaptive-carried"
-            else {"parameter_bound": TIGHT_BOUND}
-        )
-        d = dataclasses.replace(d, estimator=dataclasses.replace(d.estimator, **change))
+    if design == "adaptive-tight":
+        d = load_design("adaptive").with_values({"estimator.parameter_bound": TIGHT_BOUND})
     else:
         d = load_design(design)
     # Flown in the Python loop: the reference the compiled loop's tests compare against.
@@ -166,7 +160,7 @@ def test_refuses_inconsistent_folders(run_dir, tmp_path):
 
 def test_refuses_a_folder_without_stored_hold_gains(run_dir, tmp_path):
     """An older rdip did not store the hold gains: the exporter says so instead of recomputing."""
-    from rdip.experiment.runfolder import HOLDS
+    from rdip.experiment.records.layout import HOLDS
 
     old = tmp_path / "old"
     shutil.copytree(run_dir, old)

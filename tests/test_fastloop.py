@@ -1,5 +1,5 @@
-"""The compiled loop (rdip.experiment.fastloop.run_experiment_compiled) against the Python
-reference (rdip.experiment.loop.run_experiment with SimulatedRig and TransitionController):
+"""The compiled loop (rdip.experiment.flight.compiled.run_experiment_compiled) against the Python
+reference (rdip.experiment.flight.loop.run_experiment with SimulatedRig and TransitionController):
 the same log, every field, to LOG_TOL (measured: bit for bit), and the same fault record.
 
 By default on the shared two-transition run (tests/test_export_runfolder.py, a 15 s tour):
@@ -21,9 +21,9 @@ import pytest
 from rdip.core.cbuild import compiler
 from rdip.core.hardware import ENCODER_RESOLUTION
 from rdip.design import load_design
-from rdip.experiment.fastloop import choose_loop, run_experiment_compiled
-from rdip.experiment.kernel_order import _fma, emulated_gemv, kernel_order_matches
-from rdip.experiment.loop import run_experiment
+from rdip.experiment.flight.compiled import choose_loop, run_experiment_compiled
+from rdip.experiment.flight.kernel_order import _fma, emulated_gemv, kernel_order_matches
+from rdip.experiment.flight.loop import run_experiment
 from rdip.feedback.controller import TransitionController
 from rdip.rig.kinds import make_plant
 from rdip.rig.plant import Push, perturbed_params
@@ -43,7 +43,7 @@ def fly_both(res, profile=None, blas=True, **settings):
     if not blas and not kernel_order_matches():
         pytest.skip(
             "numpy's OpenBLAS sums its small products in another order than rdip_loop.c's "
-            "fallback emulates (rdip.experiment.kernel_order); the loop calls numpy's own"
+            "fallback emulates (rdip.experiment.flight.kernel_order); the loop calls numpy's own"
         )
 
     def rig():
@@ -82,11 +82,11 @@ def small(tmp_path_factory):
     return two_transition_result(tmp_path_factory)[0]
 
 
-@pytest.fixture(scope="module", params=["adaptive", "adaptive-carried", "adaptive-tight"])
+@pytest.fixture(scope="module", params=["adaptive", "adaptive-tight"])
 def adaptive(request, tmp_path_factory):
     """The two-transition run flown with adaptive tracking: the default design (c restarts
-    at each transition), the same with parameter_carry = true (c carried on) and with the
-    estimate projected onto a tight ball (tests/test_export_runfolder.TIGHT_BOUND)."""
+    at each transition) and the same with the estimate projected onto a tight ball
+    (tests/test_export_runfolder.TIGHT_BOUND)."""
     return request.param, two_transition_result(tmp_path_factory, request.param)[0]
 
 
@@ -101,12 +101,11 @@ def test_the_compiled_loop_gives_the_python_log(small, blas):
 @pytest.mark.parametrize("delay_steps", [1, 0], ids=["delay-1", "delay-0"])
 @pytest.mark.parametrize("blas", [True, False], ids=["numpy-blas", "kernel-order"])
 def test_adaptive_tracking_compiled_gives_the_python_log(adaptive, blas, delay_steps):
-    """The parameter estimate c (update, law, prediction; restarted or carried) in the C step:
+    """The parameter estimate c (update, law, prediction; restarted) in the C step:
     the same log as the Python loop, for both computation delays."""
     design, res = adaptive
     ads = [ph.adaptive for ph in res.schedule.phases if ph.kind == "transition"]
     assert all(a is not None and a.n_dir == 12 for a in ads)
-    assert [a.carried for a in ads] == [False, design == "adaptive-carried"]
     assert choose_loop("auto", "builtin", res.schedule) == "compiled"
     profile = dataclasses.replace(res.profile, delay_steps=delay_steps)
     py, c = fly_both(res, profile, blas=blas)
@@ -198,29 +197,27 @@ def test_adaptive_tracking_with_noise_and_a_safe_stop(tmp_path_factory):
 
 
 def test_the_compiled_loop_refuses_tables_it_cannot_hold():
-    """One line each: more parameter directions than the C estimate holds, a carried estimate
-    of another size, a table not in numpy's layout."""
+    """One line each: more parameter directions than the C estimate holds, a table not in
+    numpy's layout."""
     from types import SimpleNamespace as NS
 
     from rdip.core.errors import RdipError
-    from rdip.experiment.fastloop import MAX_DIR, _adaptive, max_directions
+    from rdip.experiment.flight.compiled import MAX_DIR, _adaptive, max_directions
 
     def sch(*ads):
         return NS(phases=[NS(adaptive=a, label=f"transition {i}") for i, a in enumerate(ads)])
 
-    def ad(nd, carried=False):
-        return NS(n_dir=nd, carried=carried)
+    def ad(nd):
+        return NS(n_dir=nd)
 
-    assert max_directions(sch(None, ad(12), None, ad(12, True))) == 12
+    assert max_directions(sch(None, ad(12), None, ad(6))) == 12
     with pytest.raises(RdipError, match=f"holds 1 to {MAX_DIR}"):
         max_directions(sch(ad(MAX_DIR + 1)))
-    with pytest.raises(RdipError, match="carries an estimate of 12 parameter directions into 6"):
-        max_directions(sch(ad(12), None, ad(6, True)))
     with pytest.raises(RdipError, match="--loop compiled needs a schedule it holds"):
         choose_loop("compiled", "builtin", sch(ad(MAX_DIR + 1)))
     assert choose_loop("auto", "builtin", sch(ad(MAX_DIR + 1))) == "python"
     n, nd = 4, 3
-    bad = NS(n_dir=nd, carried=False, G=np.zeros((n, nd, 7)).transpose(0, 2, 1),
+    bad = NS(n_dir=nd, G=np.zeros((n, nd, 7)).transpose(0, 2, 1),
              K_c=np.zeros((n, nd)), L_c=np.zeros((n, nd, 3)))  # fmt: skip
     ph = NS(adaptive=bad, K=np.zeros((n, 7)), label="transition 3")
     with pytest.raises(RdipError, match=r"transition 3: adaptive table G .* not C-contiguous"):
@@ -313,7 +310,7 @@ def tour(tmp_path_factory, solve_cache):
     from rdip.cli.common import solve_inputs
     from rdip.cli.main import build_parser
     from rdip.design import load_design
-    from rdip.experiment.tour import run_tour
+    from rdip.experiment.tour.run import run_tour
     from rdip.rig.plant import get_profile
 
     root = tmp_path_factory.mktemp("fastloop-tour")

@@ -15,7 +15,8 @@ from rdip.core.hardware import SAMPLE_PERIOD
 from rdip.core.model import COULOMB_RATE, dynamics
 from rdip.core.param_ranges import gravity_torque
 from rdip.core.params import Params
-from rdip.design.design import Design, DesignError, load_design
+from rdip.design.file import Design, load_design
+from rdip.design.schema import DesignError
 from rdip.feedback.friction import (
     FRICTION_FORGET,
     FRICTION_GATE,
@@ -24,13 +25,13 @@ from rdip.feedback.friction import (
     friction_update,
     hold_friction_terms,
 )
-from rdip.feedback.hold import design_hold
+from rdip.feedback.hold import hold_gains
 
 
 @pytest.fixture(scope="module")
 def ep3_hold():
     d = load_design("adaptive")
-    return design_hold(equilibrium_by_name("EP3"), Params(), d.hold.Q, d.hold.R)
+    return hold_gains(equilibrium_by_name("EP3"), Params(), d.hold.Q, d.hold.R)
 
 
 def test_the_terms_are_the_models_friction_torque(ep3_hold):
@@ -79,7 +80,7 @@ def test_the_estimate_counts_moving_samples_with_the_rates_sign_and_stays_at_or_
 
 
 def _fly(res, schedule, profile):
-    from rdip.experiment.loop import run_experiment, transition_metrics
+    from rdip.experiment.flight.loop import run_experiment, transition_metrics
     from rdip.feedback.controller import TransitionController
     from rdip.rig.kinds import make_plant
     from rdip.rig.plant import perturbed_params
@@ -152,16 +153,16 @@ def test_without_friction_the_estimate_stays_small_and_the_flight_unchanged(tmp_
 def test_the_design_key_round_trips_is_written_only_when_set_and_refuses_bad_values(tmp_path):
     paper = load_design("paper")
     assert "coulomb_compensation" not in paper.as_dict()["hold"]
-    d = dataclasses.replace(paper, coulomb_compensation=2.5)
+    d = paper.with_values({"hold.coulomb_compensation": 2.5})
     assert d.as_dict()["hold"]["coulomb_compensation"] == 2.5
     assert d.content_hash() != paper.content_hash()
     path = tmp_path / "d.toml"
     d.to_toml(path)
     assert Design.from_toml(path) == d
-    assert load_design("adaptive").coulomb_compensation == 3.0
+    assert load_design("adaptive").hold.coulomb_compensation == 3.0
     for bad in (-1.0, 11.0, float("nan")):
         with pytest.raises(DesignError, match=r"\[hold\] coulomb_compensation"):
-            dataclasses.replace(paper, coulomb_compensation=bad)
+            paper.with_values({"hold.coulomb_compensation": bad})
 
 
 def test_no_static_feedback_holds_ep3_both_with_joint_2_free_and_stuck():
@@ -210,6 +211,6 @@ def test_no_static_feedback_holds_ep3_both_with_joint_2_free_and_stuck():
     assert lp.status == 2  # infeasible
     for name in ("paper", "adaptive"):
         d = load_design(name)
-        K = design_hold(ep, p0, d.hold.Q, d.hold.R).K_c
+        K = hold_gains(ep, p0, d.hold.Q, d.hold.R).K_c
         assert np.linalg.eigvals(A - B @ K).real.max() < 0
         assert np.linalg.eigvals(As - Bs.reshape(-1, 1) @ K[:, keep]).real.max() > 10.0

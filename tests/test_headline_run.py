@@ -15,7 +15,7 @@ import pytest
 
 from rdip.cli.main import main
 from rdip.core.equilibria import wrap_angle
-from rdip.experiment.loop import MODES, SUCCESS_TOL
+from rdip.experiment.flight.loop import MODES, SUCCESS_TOL
 from rdip.feedforward.catalogue import load_catalogue
 
 pytestmark = pytest.mark.slow

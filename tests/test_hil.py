@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from rdip.core.params import Params
-from rdip.experiment import runfolder as rf
-from rdip.experiment.hil_run import design_for_hil, run_hil, write_hil
-from rdip.experiment.loop import MODES, run_experiment
-from rdip.experiment.runfolder_record import open_run
+from rdip.experiment.flight.loop import MODES, run_experiment
+from rdip.experiment.records import layout as rf
+from rdip.experiment.records.run import open_run
+from rdip.experiment.tour.hil import plan_for_hil, run_hil, write_hil
 from rdip.feedback.controller import TransitionController
 from rdip.feedforward.catalogue import load_catalogue
 from rdip.feedforward.pipeline import SolverSettings
@@ -65,7 +65,7 @@ def loopback_only(monkeypatch):
 
 @pytest.fixture(scope="module")
 def design(solve_cache):
-    return design_for_hil(PARAMS, CAT, SolverSettings(), solve_cache, 2, progress=quiet)
+    return plan_for_hil(PARAMS, CAT, SolverSettings(), solve_cache, 2, progress=quiet)
 
 
 def rig(port="udp://127.0.0.1:0", **kw):

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from rdip.experiment import runfolder as rf
-from rdip.experiment.runfolder_record import open_run
+from rdip.experiment.records import layout as rf
+from rdip.experiment.records.run import open_run
 from test_virtual_rig_cli import _rdip, _wait_for
 
 

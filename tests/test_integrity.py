@@ -30,11 +30,12 @@ from hypothesis import strategies as st
 import rdip.feedforward.batch as batch
 from rdip.cli.main import main
 from rdip.core.errors import RdipError
-from rdip.core.outputs import MARKER, folder_problems, read_marker, write_marker
+from rdip.core.marker import MARKER, folder_problems, read_marker, write_marker
 from rdip.core.params import Params
-from rdip.experiment import runfolder as rf
-from rdip.experiment.report import build_report
-from rdip.experiment.runfolder_checks import check_run_file
+from rdip.experiment.records import gains as rg
+from rdip.experiment.records import layout as rf
+from rdip.experiment.records.run import check_run_file
+from rdip.experiment.report.page import build_report
 from rdip.export.tables import RunFolderError, load_run_folder
 from rdip.feedforward.batch import solve_transitions
 from rdip.feedforward.cache import KIND, SolveCache, cache_key, default_cache_dir, open_cache
@@ -558,7 +559,7 @@ def test_a_marker_of_another_kind_or_unreadable_is_refused(folder):
 
 def test_a_file_added_under_a_run_file_name_is_refused(folder):
     """A file rdip did not write (not in the manifest) is never read as the run's."""
-    (folder / rf.gains_continuous_name(12)).write_text(rf.GAINS_HEADER + "\n0,1,2,3,4,5,6,7\n")
+    (folder / rf.gains_continuous_name(12)).write_text(rg.GAINS_HEADER + "\n0,1,2,3,4,5,6,7\n")
     refused(folder, r"transition_12_gains_continuous\.csv: not in the run folder's checksum")
 
 

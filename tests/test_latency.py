@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rdip.core.hardware import ENCODER_RESOLUTION, SAMPLE_PERIOD
-from rdip.design.design import Design, load_design
+from rdip.design.file import Design, load_design
 from rdip.feedback.latency import MAX_LATENCY, LatencyEstimate
 from rdip.feedback.supervisor import ArmMonitor
 
@@ -74,7 +74,7 @@ def test_with_the_estimate_the_controller_flies_a_latency_it_loses_without(tmp_p
     (transitions 11, 12: without the estimate, 11 is lost from 14 ms and 12 from 13 ms in the
     benchmark). The same gains and tables with the estimate switched off lose it; with it,
     both transitions end in the success band, the estimate at the latency plus the lag's."""
-    from rdip.experiment.loop import run_experiment, transition_metrics
+    from rdip.experiment.flight.loop import run_experiment, transition_metrics
     from rdip.feedback.controller import TransitionController
     from rdip.rig.kinds import make_plant
     from rdip.rig.plant import perturbed_params
@@ -104,10 +104,10 @@ def test_with_the_estimate_the_controller_flies_a_latency_it_loses_without(tmp_p
 def test_the_design_key_round_trips_and_is_written_only_when_set(tmp_path):
     paper = load_design("paper")
     assert "latency_max" not in paper.as_dict()["controller"]
-    d = dataclasses.replace(paper, latency_max=0.012)
+    d = paper.with_values({"controller.latency_max": 0.012})
     assert d.as_dict()["controller"]["latency_max"] == 0.012
     assert d.content_hash() != paper.content_hash()
     path = tmp_path / "d.toml"
     d.to_toml(path)
     assert Design.from_toml(path) == d
-    assert load_design("adaptive").latency_max == 0.02
+    assert load_design("adaptive").controller.latency_max == 0.02

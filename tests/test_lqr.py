@@ -23,13 +23,13 @@ from rdip.core.hardware import SAMPLE_PERIOD
 from rdip.core.model import NX, linearize
 from rdip.core.params import Params
 from rdip.feedback.discretize import zoh
-from rdip.feedback.hold import Q_HOLD, R_HOLD, design_hold, loop_margins
+from rdip.feedback.hold import Q_HOLD, R_HOLD, hold_gains, loop_margins
 from rdip.feedback.tracking import (
     Q_TRACK,
     R_TRACK,
     continuous_tracking,
-    design_tracking,
     discrete_tracking,
+    tracking_gains,
 )
 from rdip.feedforward.catalogue import load_catalogue
 from rdip.feedforward.pipeline import SolverSettings, solve_transition
@@ -88,7 +88,7 @@ def rel(a: np.ndarray, b: np.ndarray) -> float:
 
 @pytest.fixture(scope="module", params=EPS, ids=EP_IDS)
 def hold(request):
-    return design_hold(request.param, PARAMS)
+    return hold_gains(request.param, PARAMS)
 
 
 # ---- ZOH --------------------------------------------------------------------------------------
@@ -194,8 +194,8 @@ def test_continuous_hold_riccati_is_the_stabilising_care_solution(hold):
 @pytest.mark.parametrize("ep", EPS, ids=EP_IDS)
 def test_discrete_hold_converges_to_continuous_at_first_order(ep):
     """The sampled cost Q dt, R dt makes K_d -> K_c as dt -> 0, the gap halving with dt."""
-    K_c = design_hold(ep, PARAMS).K_c
-    gaps = [rel(design_hold(ep, PARAMS, dt=dt).K_d, K_c) for dt in (4e-3, 2e-3, 1e-3)]
+    K_c = hold_gains(ep, PARAMS).K_c
+    gaps = [rel(hold_gains(ep, PARAMS, dt=dt).K_d, K_c) for dt in (4e-3, 2e-3, 1e-3)]
     assert gaps[2] < 0.03  # measured 0.83 % (EP2) to 1.7 % (EP0) at 1 ms
     for coarse, fine in itertools.pairwise(gaps):
         assert 1.7 < coarse / fine < 2.3
@@ -257,7 +257,7 @@ def _terminal(kind: str) -> np.ndarray:
 def test_finite_horizon_recursions_converge_to_the_algebraic_solution(ep, terminal):
     traj = constant_trajectory(ep.state, HORIZON)
     H = _terminal(terminal)
-    algebraic = design_hold(ep, PARAMS, Q=Q_TRACK, R=R_TRACK, dt=DT_COARSE)
+    algebraic = hold_gains(ep, PARAMS, Q=Q_TRACK, R=R_TRACK, dt=DT_COARSE)
     t, K_d, Ad, Bd, eig_d = discrete_tracking(traj, PARAMS, H, dt=DT_COARSE)
     K_c, eig_c = continuous_tracking(traj, PARAMS, H, t)
     M = round(HORIZON / DT_COARSE)
@@ -292,7 +292,7 @@ def swing_up():
 
 
 def _gain_gap(traj, tr, dt):
-    hd = design_hold(tr.end, PARAMS, dt=dt)
+    hd = hold_gains(tr.end, PARAMS, dt=dt)
     t, K_d, _, _, _ = discrete_tracking(traj, PARAMS, hd.P_d, dt)
     K_c, _ = continuous_tracking(traj, PARAMS, hd.P_c, t)
     gap = np.linalg.norm(K_d - K_c[:-1], axis=1) / np.linalg.norm(K_c[:-1], axis=1)
@@ -318,7 +318,7 @@ def test_discrete_and_continuous_tvlqr_agree_to_first_order_in_dt(swing_up):
 
 def test_rk4_riccati_agrees_with_dop853(swing_up):
     tr, traj = swing_up
-    hd = design_hold(tr.end, PARAMS)
+    hd = hold_gains(tr.end, PARAMS)
     t = np.minimum(np.arange(round(traj.T / SAMPLE_PERIOD) + 1) * SAMPLE_PERIOD, traj.T)
     K_rk4, eig_rk4 = continuous_tracking(traj, PARAMS, hd.P_c, t, method="rk4")
     K_ref, eig_ref = continuous_tracking(traj, PARAMS, hd.P_c, t, method="dop853", rtol=1e-10)
@@ -331,8 +331,8 @@ def test_rk4_riccati_agrees_with_dop853(swing_up):
 
 def test_design_tracking_bundles_both_designs(swing_up):
     tr, traj = swing_up
-    hd = design_hold(tr.end, PARAMS)
-    d = design_tracking(traj, PARAMS, hd.P_c, hd.P_d)
+    hd = hold_gains(tr.end, PARAMS)
+    d = tracking_gains(traj, PARAMS, hd.P_c, hd.P_d)
     t, K_d, Ad, Bd, eig_d = discrete_tracking(traj, PARAMS, hd.P_d)
     K_c, eig_c = continuous_tracking(traj, PARAMS, hd.P_c, t)
     np.testing.assert_array_equal(d.t, t)
@@ -349,6 +349,6 @@ def test_design_tracking_bundles_both_designs(swing_up):
     assert sp["t_max_abs_K_d"] == t[kd.argmax()]
     assert sp["max_eig_P_d"] == eig_d.max()
     assert sp["max_abs_K_c"] == np.abs(K_c).max()
-    d_only = design_tracking(traj, PARAMS, hd.P_c, hd.P_d, continuous=False)
+    d_only = tracking_gains(traj, PARAMS, hd.P_c, hd.P_d, continuous=False)
     assert d_only.K_c is None and d_only.P_c_max_eig is None
     assert "max_abs_K_c" not in d_only.spikes()

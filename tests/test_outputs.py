@@ -20,20 +20,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import rdip.experiment.tour
+import rdip.experiment.tour.plan
 import rdip.feedforward.batch
 from rdip.cli.main import main
+from rdip.core.errors import OutputError
 from rdip.core.fileio import atomic_write_bytes, atomic_write_text
-from rdip.core.outputs import (
-    MARKER,
-    OutputError,
-    check_output_file,
-    check_output_folder,
-    folder_problems,
-    output_folder,
-    read_marker,
-    write_marker,
-)
+from rdip.core.guards import check_output_file, check_output_folder
+from rdip.core.marker import MARKER, folder_problems, read_marker, write_marker
+from rdip.core.outputs import output_folder
 from rdip.core.params import Params
 
 ROOT = os.geteuid() == 0
@@ -61,7 +55,7 @@ def place(tmp_path, monkeypatch):
         raise Solving
 
     monkeypatch.setattr(rdip.feedforward.batch, "solve_transitions", solver)
-    monkeypatch.setattr(rdip.experiment.tour, "solve_transitions", solver)
+    monkeypatch.setattr(rdip.experiment.tour.plan, "solve_transitions", solver)
     return tmp_path
 
 
@@ -247,8 +241,9 @@ def test_montecarlo_into_a_run_folder_is_checked_before_the_trials(place, capsys
 def test_montecarlo_never_signs_a_users_file_in_the_run_folder(tmp_path_factory, tmp_path):
     """The study added to a run folder is listed in its marker; a file the user put there is
     not, so a later `rdip run --out` of that folder still refuses to delete it."""
-    from rdip.experiment import runfolder as rf
-    from rdip.experiment.montecarlo import MonteCarloStudy, TrialResult, write_montecarlo
+    from rdip.experiment.records import layout as rf
+    from rdip.experiment.records import montecarlo as rmc
+    from rdip.experiment.studies.montecarlo import MonteCarloStudy, TrialResult, write_montecarlo
     from rdip.rig.plant import get_profile
     from test_export_runfolder import two_transition_result
 
@@ -260,7 +255,7 @@ def test_montecarlo_never_signs_a_users_file_in_the_run_folder(tmp_path_factory,
     study = MonteCarloStudy(2, [5.0], [11, 12], np.array([[1.0, 1.0]]), np.array([1.0]), 0)
     write_montecarlo(folder, study, trials, res.params, get_profile("rig"))
     listed = read_marker(folder)["files"]
-    assert set(rf.MONTECARLO_FILES) <= set(listed) and "notes.txt" not in listed
+    assert set(rmc.FILES) <= set(listed) and "notes.txt" not in listed
     assert folder_problems(folder, rf.KIND) == []
     with pytest.raises(OutputError, match=r"notes\.txt: was added after rdip wrote"):
         check_output_folder(folder, rf.KIND)

@@ -18,7 +18,7 @@ from rdip.core.errors import RdipError
 from rdip.core.hardware import ENCODER_CPR, ENCODER_RESOLUTION, SAMPLE_PERIOD
 from rdip.core.model import NX, energy, mass_matrix_form
 from rdip.core.params import Params
-from rdip.experiment.loop import run_experiment
+from rdip.experiment.flight.loop import run_experiment
 from rdip.rig.plant import (
     MAX_EXTRA_DELAY,
     RIG_COULOMB,

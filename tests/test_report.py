@@ -1,4 +1,4 @@
-"""`report.html` (rdip.experiment.report): one self-contained page with every figure embedded as a PNG
+"""`report.html` (rdip.experiment.report.page): one self-contained page with every figure embedded as a PNG
 and every table, built from a run folder's files only, written atomically."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from rdip.core.outputs import output_folder
-from rdip.experiment.report import PNG_SIGNATURE, write_report
+from rdip.experiment.report.page import PNG_SIGNATURE, write_report
 from test_export_runfolder import two_transition_run
 
 

@@ -1,4 +1,4 @@
-"""The robustness benchmark (rdip.experiment.robustness*, docs/robustness.md): its axes give
+"""The robustness benchmark (rdip.experiment.studies.robustness*, docs/robustness.md): its axes give
 the documented levels and change one thing each; the one-transition schedules fly the tour's
 gains; the nominal rig succeeds and a level that must break the controller fails; the score and
 tolerance are what their definitions say; the same seed gives the same results on every
@@ -20,9 +20,9 @@ from rdip.core.errors import ParamsError
 from rdip.core.hardware import ENCODER_RESOLUTION
 from rdip.core.param_ranges import gravity_torque
 from rdip.core.params import Params
-from rdip.experiment import robustness as R
-from rdip.experiment import robustness_axes as A
-from rdip.experiment.robustness_score import Sweep, summarise, tolerance
+from rdip.experiment.studies import robustness as R
+from rdip.experiment.studies import robustness_axes as A
+from rdip.experiment.studies.robustness_score import Sweep, summarise, tolerance
 from rdip.rig.plant import PlantProfile, Push
 
 _DESIGN: dict = {}
@@ -33,10 +33,10 @@ def quiet(_msg: str) -> None:
 
 
 def two_transition_design(solve_cache):
-    """The tour design (rdip.experiment.tour.TourDesign) of transitions 11, 12: one quick solve
+    """The tour design (rdip.experiment.tour.run.TourPlan) of transitions 11, 12: one quick solve
     each (as test_scaling), shared by the session."""
     if "d" not in _DESIGN:
-        from rdip.experiment.tour import design_tour
+        from rdip.experiment.tour.run import plan_tour
         from rdip.feedforward.catalogue import Catalogue, load_catalogue
         from rdip.feedforward.pipeline import SolverSettings
         from rdip.feedforward.verify import Tolerances
@@ -48,9 +48,9 @@ def two_transition_design(solve_cache):
         from rdip.design import load_design
 
         # A quicker design than the adaptive default (its loops: tests/test_fastloop.py).
-        _DESIGN["d"] = design_tour(
+        _DESIGN["d"] = plan_tour(
             Params(), tour, settings, solve_cache, 1, quantised=True, continuous_gains=False,
-            progress=quiet, design=load_design("robust"),
+            progress=quiet, design=load_design("tube"),
         )  # fmt: skip
     return _DESIGN["d"]
 

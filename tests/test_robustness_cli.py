@@ -17,23 +17,23 @@ import numpy as np
 import pytest
 
 from rdip.cli.main import main
-from rdip.core.outputs import MARKER, folder_problems, read_marker
+from rdip.core.marker import MARKER, folder_problems, read_marker
 from rdip.core.params import Params
-from rdip.experiment import runfolder as rf
-from rdip.experiment.runfolder_checks import read_robustness
+from rdip.experiment.records import layout as rf
+from rdip.experiment.records import robustness as rrb
+from rdip.experiment.records.robustness import read_robustness
 from test_export_runfolder import two_transition_run
 from test_robustness import two_transition_design
-from test_runfolder import string_constants
 from test_scaling import TWO  # the tour EP0-EP3-EP0 (transitions 11, 12) as a catalogue
 
 
 @pytest.fixture
 def catalogue(tmp_path, solve_cache, monkeypatch) -> Path:
     """The catalogue file of transitions 11, 12, their quick solves served to the command."""
-    import rdip.experiment.tour
+    import rdip.experiment.tour.plan
 
     items = two_transition_design(solve_cache).items
-    monkeypatch.setattr(rdip.experiment.tour, "solve_transitions", lambda *a, **k: items)
+    monkeypatch.setattr(rdip.experiment.tour.plan, "solve_transitions", lambda *a, **k: items)
     path = tmp_path / "two.toml"
     path.write_text(TWO)
     return path
@@ -58,15 +58,15 @@ def test_a_quick_benchmark_end_to_end(catalogue, tmp_path, capsys):
     argv += ["--axes", "lag,parameters,gain,pushes", "--out", str(out), "--no-cache"]
     assert main(argv) == 0
     cap = capsys.readouterr()
-    assert sorted(p.name for p in out.iterdir()) == sorted([*rf.ROBUSTNESS_FILES, MARKER])
-    assert folder_problems(out, rf.ROBUSTNESS_KIND) == []
+    assert sorted(p.name for p in out.iterdir()) == sorted([*rrb.FILES, MARKER])
+    assert folder_problems(out, rrb.KIND) == []
     doc = read_robustness(out)
     assert doc["axes_run"] == ["parameters", "lag", "gain", "pushes"]  # the benchmark's order
     assert doc["transitions"] == [11, 12] and doc["quick"] and doc["trials"] == 1
     assert doc["params_hash"] == Params().content_hash()
     assert doc["profile"]["mismatch"] == 0.0
     # the scores, independently from the per-job CSV
-    scores = _csv_scores(out / rf.ROBUSTNESS_CSV)
+    scores = _csv_scores(out / rrb.ROBUSTNESS_CSV)
     for a in doc["axes"]:
         assert a["score"] == pytest.approx(scores[a["name"]], abs=1e-12), a["name"]
     assert doc["score"] == pytest.approx(np.mean(list(scores.values())), abs=1e-12)
@@ -76,15 +76,15 @@ def test_a_quick_benchmark_end_to_end(catalogue, tmp_path, capsys):
         assert a["success_rate"][i] == [1.0, 1.0], a["name"]
     lag = next(a for a in doc["axes"] if a["name"] == "lag")
     assert lag["levels"] == [0.0, 3.0, 20.0] and lag["profile_field"] == "lag"
-    text = (out / rf.ROBUSTNESS_TEXT).read_text()
+    text = (out / rrb.ROBUSTNESS_TEXT).read_text()
     assert (
         text in cap.out and f"overall score (mean over 4 of the 7 axes): {doc['score']:.3f}" in text
     )
     assert "wrote robustness.txt" in cap.out and "robustness: 2 transitions x 4 axes" in cap.err
-    with (out / rf.ROBUSTNESS_CSV).open() as f:
-        assert f.readline().strip() == rf.ROBUSTNESS_HEADER
+    with (out / rrb.ROBUSTNESS_CSV).open() as f:
+        assert f.readline().strip() == rrb.HEADER
     # strict JSON (no NaN): a level not flown is null; Iyy1 cannot grow (pendulum 1 is planar)
-    strict = json.loads((out / rf.ROBUSTNESS).read_text(), parse_constant=pytest.fail)
+    strict = json.loads((out / rrb.ROBUSTNESS).read_text(), parse_constant=pytest.fail)
     par = strict["axes"][0]["parameters"]
     assert par["Iyy1"]["unphysical_levels"] == [25.0]
     assert par["Iyy1"]["success_rate"][2] == [None, None]
@@ -98,15 +98,15 @@ def test_the_benchmark_joins_a_run_folder_and_its_report(catalogue, tmp_path, tm
     assert main([*argv, "--workers", "1", "--out", str(run), "--no-cache"]) == 0
     after = {p.name: p.read_bytes() for p in run.iterdir()}
     assert all(after[k] == v for k, v in before.items())  # the run's own files untouched
-    assert set(after) == set(before) | set(rf.ROBUSTNESS_FILES) | {rf.REPORT, MARKER}
+    assert set(after) == set(before) | set(rrb.FILES) | {rf.REPORT, MARKER}
     assert folder_problems(run, rf.KIND) == []  # the manifest vouches for the new files too
-    assert set(rf.ROBUSTNESS_FILES) <= set(read_marker(run)["files"])
+    assert set(rrb.FILES) <= set(read_marker(run)["files"])
     page = (run / rf.REPORT).read_text()
     for ident in ("sec-robustness-benchmark", "robustness-axes", "robustness-score"):
         assert f'id="{ident}"' in page
-    assert page.count("data:image/png;base64,") >= 4 + len(rf.ROBUSTNESS_FIGURES)
+    assert page.count("data:image/png;base64,") >= 4 + len(rrb.FIGURES)
 
-    from rdip.experiment.runfolder_write import check_robustness_out
+    from rdip.experiment.records.robustness import check_robustness_out
 
     with pytest.raises(rf.RunFolderError, match="folder of its own"):
         check_robustness_out(run, Params().replace(M1=0.2))
@@ -124,25 +124,3 @@ def test_bad_input_is_one_line(tmp_path, capsys):
         with pytest.raises(rf.RunFolderError, match=r"robustness\.json: "):
             read_robustness(tmp_path)
     assert read_robustness(tmp_path / "none") is None
-
-
-_MODULES = (
-    "cli/robustness.py",
-    "experiment/robustness.py",
-    "experiment/robustness_axes.py",
-    "experiment/robustness_score.py",
-    "experiment/report.py",
-    "experiment/report_sections.py",
-    "viz/robustness.py",
-)
-
-
-def test_only_the_run_folder_modules_spell_the_benchmarks_file_names():
-    import rdip
-
-    names = [*rf.ROBUSTNESS_FILES, rf.ROBUSTNESS_HEADER, "robustness.json", "figure_robustness"]
-    src = Path(rdip.__file__).parent
-    for rel in _MODULES:
-        for line, text in string_constants(src / rel):
-            hits = [n for n in names if n in text]
-            assert not hits, f"{rel}:{line} spells {hits}: {text!r}"

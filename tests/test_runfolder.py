@@ -1,4 +1,4 @@
-"""The run-folder format (rdip.experiment.runfolder): a real short run written and read back.
+"""The run-folder format (rdip.experiment.records): a real short run written and read back.
 
 What the runner held in memory (the `RunResult`) must come back from the folder: the 1 kHz log
 to the written precision, the gains exactly, the hold gains the controller ran, the summary;
@@ -9,6 +9,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import json
+import re
 import shutil
 from pathlib import Path
 
@@ -16,13 +17,16 @@ import numpy as np
 import pytest
 
 from rdip.core.equilibria import equilibria
-from rdip.core.outputs import MARKER, folder_problems, read_marker
-from rdip.experiment import runfolder as rf
-from rdip.experiment.loop import MODES
-from rdip.experiment.montecarlo import MonteCarloStudy, TrialResult, write_montecarlo
-from rdip.experiment.runfolder_record import open_run
+from rdip.core.marker import MARKER, folder_problems, read_marker
+from rdip.experiment.flight.loop import MODES
+from rdip.experiment.records import gains as rg
+from rdip.experiment.records import layout as rf
+from rdip.experiment.records import log as rlog
+from rdip.experiment.records import montecarlo as rmc
+from rdip.experiment.records.run import open_run
+from rdip.experiment.studies.montecarlo import MonteCarloStudy, TrialResult, write_montecarlo
 from rdip.export.tables import load_run_folder
-from rdip.feedback.hold import Q_HOLD, R_HOLD, design_hold
+from rdip.feedback.hold import Q_HOLD, R_HOLD, hold_gains
 from rdip.feedforward.catalogue import load_catalogue
 from rdip.rig.plant import get_profile
 from test_export_runfolder import two_transition_result
@@ -35,7 +39,7 @@ def run(tmp_path_factory):
 
 def _written(a: np.ndarray) -> np.ndarray:
     """`a` as experiment.csv writes it (EXPERIMENT_FMT), parsed back."""
-    return np.char.mod(rf.EXPERIMENT_FMT, np.asarray(a, dtype=float)).astype(float)
+    return np.char.mod(rlog.EXPERIMENT_FMT, np.asarray(a, dtype=float)).astype(float)
 
 
 def test_the_folder_holds_exactly_the_layout(run):
@@ -65,7 +69,7 @@ def test_the_folder_holds_exactly_the_layout(run):
     assert rf.trajectory_name(11) == "transition_11.csv"
     assert rf.gains_continuous_name(3) == "transition_03_gains_continuous.csv"
     with open(run_dir / rf.EXPERIMENT) as fh:
-        assert fh.readline().rstrip("\n") == rf.EXPERIMENT_HEADER
+        assert fh.readline().rstrip("\n") == rlog.EXPERIMENT_HEADER
     modes = json.loads((run_dir / rf.MODES_JSON).read_text())
     assert modes == {"mode": list(MODES)}  # the mode column's values, by index
     assert modes["mode"][:3] == ["hold", "transition", "fault"]
@@ -73,7 +77,7 @@ def test_the_folder_holds_exactly_the_layout(run):
 
 def test_experiment_log_round_trip(run):
     res, run_dir = run
-    log = rf.read_experiment_log(run_dir)
+    log = rlog.read_experiment_log(run_dir)
     mem = res.log
     assert log.t.shape == mem.t.shape == (res.schedule.n_steps,)
     for name in ("t", "y", "x_true", "x_est", "x_ref", "u", "u_actual"):
@@ -85,39 +89,39 @@ def test_experiment_log_round_trip(run):
     np.testing.assert_array_equal(log.transition, mem.transition)
     assert log.mode.dtype == mem.mode.dtype and log.transition.dtype == mem.transition.dtype
     assert log.fault_reason == mem.fault_reason
-    cols = rf.read_experiment_columns(run_dir, ("transition", "alpha_true"))
+    cols = rlog.read_experiment_columns(run_dir, ("transition", "alpha_true"))
     np.testing.assert_array_equal(cols["alpha_true"], log.x_true[:, 1])
     with pytest.raises(rf.RunFolderError, match="missing column"):
-        rf.read_experiment_columns(run_dir, ("no_such_column",))
+        rlog.read_experiment_columns(run_dir, ("no_such_column",))
 
 
 def test_gains_round_trip_exactly(run):
     res, run_dir = run
-    for number, d in res.designs.items():
-        g = rf.read_gains(run_dir, number)
+    for number, d in res.tracking.items():
+        g = rg.read_gains(run_dir, number)
         np.testing.assert_array_equal(g.t, d.t[:-1])
         np.testing.assert_array_equal(g.K, d.K_d)
         assert g.K_c is None and g.t_c is None
         assert g.meta["transition"] == number
-        assert g.meta["sign_convention"] == rf.SIGN_CONVENTION
+        assert g.meta["sign_convention"] == rg.SIGN_CONVENTION
         assert g.meta["dt_s"] == d.dt
         assert g.meta["spikes"] == json.loads(json.dumps(d.spikes()))
 
 
 def test_continuous_gains_round_trip(run, tmp_path):
     """With the continuous gains computed, they are written and read back exactly."""
-    from rdip.experiment.tour import write_run
+    from rdip.experiment.tour.run import write_run
 
     res, _ = run
     rng = np.random.default_rng(0)
     designs = {
         n: dataclasses.replace(d, K_c=rng.normal(size=(d.t.size, 7)), P_c_max_eig=d.P_d_max_eig)
-        for n, d in res.designs.items()
+        for n, d in res.tracking.items()
     }
     out = tmp_path / "run"
-    write_run(out, dataclasses.replace(res, designs=designs))
+    write_run(out, dataclasses.replace(res, tracking=designs))
     for n, d in designs.items():
-        g = rf.read_gains(out, n)
+        g = rg.read_gains(out, n)
         np.testing.assert_array_equal(g.t_c, d.t)
         np.testing.assert_array_equal(g.K_c, d.K_c)
         assert (out / rf.gains_continuous_name(n)).is_file()
@@ -125,12 +129,12 @@ def test_continuous_gains_round_trip(run, tmp_path):
 
 def test_stored_hold_gains_are_the_ones_the_controller_ran(run):
     res, run_dir = run
-    holds = rf.read_holds(run_dir, res.params)
+    holds = rg.read_holds(run_dir, res.params)
     assert [h.name for h in holds] == [ep.name for ep in equilibria(2)]
     ran = {ph.equilibrium.name: ph.K[0] for ph in res.schedule.phases if ph.kind == "hold"}
     assert {h.name for h in holds if h.in_schedule} == set(ran) == {"EP0", "EP3"}
     for h, ep in zip(holds, equilibria(2), strict=True):
-        d = design_hold(ep, res.params)
+        d = hold_gains(ep, res.params)
         scale = np.abs(d.K_d).max()
         assert np.abs(h.K_d - d.K_d[0]).max() <= 1e-12 * scale, h.name
         assert np.abs(h.K_c - d.K_c[0]).max() <= 1e-12 * np.abs(d.K_c).max(), h.name
@@ -142,7 +146,7 @@ def test_stored_hold_gains_are_the_ones_the_controller_ran(run):
         assert h.label == ep.label and h.index == ep.index
         assert h.dt == res.schedule.dt == d.dt
     with pytest.raises(rf.RunFolderError, match="designed for parameters"):
-        rf.read_holds(run_dir, res.params.replace(M1=0.2))
+        rg.read_holds(run_dir, res.params.replace(M1=0.2))
 
 
 def test_summary_round_trip(run):
@@ -196,7 +200,7 @@ def test_exporter_tables_equal_what_the_runner_held(run):
     phases = [ph for ph in res.schedule.phases if ph.kind == "transition"]
     assert tables.order == [ph.transition for ph in phases]
     for tr, ph in zip(tables.transitions, phases, strict=True):
-        d = res.designs[tr.number]
+        d = res.tracking[tr.number]
         n = d.K_d.shape[0]
         assert tr.n_steps == n == ph.n
         assert tr.start_s == ph.start * res.schedule.dt
@@ -235,13 +239,13 @@ def test_montecarlo_into_its_own_folder_and_into_the_run_folder(run, tmp_path):
     study, results = _study(res)
     own = tmp_path / "mc"
     written = write_montecarlo(own, study, results, res.params, get_profile("rig"))
-    assert sorted(written) == sorted(rf.MONTECARLO_FILES)
-    assert sorted(p.name for p in own.iterdir()) == sorted([*rf.MONTECARLO_FILES, MARKER])
-    assert folder_problems(own, rf.MONTECARLO_KIND) == []
-    doc = rf.read_montecarlo(own)
+    assert sorted(written) == sorted(rmc.FILES)
+    assert sorted(p.name for p in own.iterdir()) == sorted([*rmc.FILES, MARKER])
+    assert folder_problems(own, rmc.KIND) == []
+    doc = rmc.read_montecarlo(own)
     assert doc["success_rate"] == [[1.0, 0.5]] and doc["transitions"] == [11, 12]
     assert doc["params_hash"] == res.params.content_hash()
-    assert (own / rf.TRIALS).read_text().splitlines()[0] == "level,trial,fault,ok_11,ok_12"
+    assert (own / rmc.TRIALS).read_text().splitlines()[0] == "level,trial,fault,ok_11,ok_12"
 
     # into a copy of the run folder: the run's files stay, the report shows the study
     folder = tmp_path / "run"
@@ -252,10 +256,10 @@ def test_montecarlo_into_its_own_folder_and_into_the_run_folder(run, tmp_path):
     assert rf.REPORT in written
     after = {p.name: p.read_bytes() for p in folder.iterdir()}
     assert all(after[k] == v for k, v in before.items())
-    assert set(after) == set(before) | set(rf.MONTECARLO_FILES) | {rf.REPORT, MARKER}
+    assert set(after) == set(before) | set(rmc.FILES) | {rf.REPORT, MARKER}
     # the run folder's manifest now vouches for the study's files too
     assert folder_problems(folder, rf.KIND) == []
-    assert set(rf.MONTECARLO_FILES) <= set(read_marker(folder)["files"])
+    assert set(rmc.FILES) <= set(read_marker(folder)["files"])
     page = (folder / rf.REPORT).read_text()
     assert 'id="montecarlo"' in page and "robustness-absent" not in page
 
@@ -263,38 +267,14 @@ def test_montecarlo_into_its_own_folder_and_into_the_run_folder(run, tmp_path):
         write_montecarlo(folder, study, results, res.params.replace(M1=0.2), get_profile("rig"))
 
 
-_CONSUMERS = (
-    "experiment/tour.py",
-    "experiment/montecarlo.py",
-    "experiment/report.py",
-    "experiment/report_html.py",
-    "experiment/report_sections.py",
-    "export/tables.py",
-    "export/__init__.py",
-    "viz/animation.py",
-    "cli/tour.py",
-    "cli/export.py",
-    "cli/animate.py",
-)
-_NAMES = (
-    "params.toml",
-    "plant_params.toml",
-    "experiment.csv",
-    "modes.json",
-    "summary.json",
-    "summary.txt",
-    "holds.json",
-    "figure10_gains.png",
-    "figure11_tour.png",
-    "report.html",
-    "montecarlo.json",
-    "montecarlo.txt",
-    "trials.csv",
-    "figure_montecarlo.png",
-    "_gains.csv",
-    "_gains.json",
-    "_gains_continuous.csv",
-    "transition_",
+# Every file name of a run folder, its studies' included: only rdip.experiment.records spells
+# them (a full name; the per-transition gain files by their numbered suffix).
+_NAMES = re.compile(
+    r"(?<![\w.])(params\.toml|plant_params\.toml|design\.toml|experiment\.csv|modes\.json|"
+    r"summary\.json|summary\.txt|holds\.json|figure10_gains\.png|figure11_tour\.png|"
+    r"report\.html|montecarlo\.json|montecarlo\.txt|trials\.csv|figure_montecarlo\.png|"
+    r"robustness\.(json|csv|txt)|figure_robustness\w*\.png|link_timing\.json|"
+    r"figure_link_latency\.png)|(\d|\})_gains(_continuous)?\.(csv|json)"
 )
 
 
@@ -316,11 +296,13 @@ def string_constants(path: Path):
 
 
 def test_no_reader_or_writer_spells_a_run_folder_file_name():
-    """Outside rdip.experiment.runfolder(_write), the code uses its names (docstrings aside)."""
+    """Outside rdip.experiment.records, the package uses its names (docstrings aside)."""
     import rdip
 
     src = Path(rdip.__file__).parent
-    for rel in _CONSUMERS:
-        for line, text in string_constants(src / rel):
-            hits = [n for n in _NAMES if n in text]
-            assert not hits, f"{rel}:{line} spells {hits}: {text!r}"
+    modules = [p for p in sorted(src.rglob("*.py")) if "records" not in p.relative_to(src).parts]
+    assert len(modules) > 100
+    for path in modules:
+        for line, text in string_constants(path):
+            hit = _NAMES.search(text)
+            assert hit is None, f"{path.relative_to(src)}:{line} spells {hit[0]!r}: {text!r}"

@@ -17,8 +17,8 @@ import pytest
 from rdip.cli.main import main
 from rdip.core.hardware import ENCODER_RESOLUTION
 from rdip.core.params import Params
-from rdip.experiment import fault_cases as FC
-from rdip.experiment.loop import FAULT_MODES, MODES, run_experiment, transition_metrics
+from rdip.experiment.flight.loop import FAULT_MODES, MODES, run_experiment, transition_metrics
+from rdip.experiment.studies import faults as FC
 from rdip.feedback import controller as C
 from rdip.feedback import supervisor as S
 from rdip.feedback.controller import TransitionController
@@ -308,8 +308,8 @@ def test_plant_fault_wrappers_are_plants_and_act_from_their_step():
 
 
 def test_summary_records_the_safe_stop_and_the_run_folder_keeps_it(tour, tmp_path):
-    from rdip.experiment import runfolder as rf
-    from rdip.experiment.tour import summary_dict, summary_text, write_run
+    from rdip.experiment.records import layout as rf
+    from rdip.experiment.tour.run import summary_dict, summary_text, write_run
 
     res, _ = tour
     s = res.schedule

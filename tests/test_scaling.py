@@ -1,4 +1,4 @@
-"""Monte Carlo executors (rdip.experiment.executors, docs/scaling.md): the same seeds give
+"""Monte Carlo executors (rdip.experiment.studies.executors, docs/scaling.md): the same seeds give
 bit-identical trials on serial, the local process pool and a local Dask cluster; a malformed
 --scheduler is refused at parse time; a trial that raises is named in one line.
 
@@ -18,8 +18,8 @@ import pytest
 from rdip.cli.main import main
 from rdip.core.errors import RdipError
 from rdip.core.params import Params
-from rdip.experiment import montecarlo as mc
-from rdip.experiment.executors import Scheduler, parse_scheduler, run_jobs
+from rdip.experiment.studies import montecarlo as mc
+from rdip.experiment.studies.executors import Scheduler, parse_scheduler, run_jobs
 
 LEVEL, TRIALS = 5.0, 4
 TWO = """schema = 1
@@ -228,7 +228,7 @@ def test_an_unreachable_scheduler_is_one_line(capsys, study, monkeypatch):
     """A well-formed address nobody listens at: one line after the connect timeout."""
     import socket
 
-    import rdip.experiment.executors as ex
+    import rdip.experiment.studies.executors as ex
 
     with socket.socket() as s:  # a free port, closed again: nothing listens there
         s.bind(("127.0.0.1", 0))
@@ -265,7 +265,7 @@ def test_the_cli_runs_a_study_on_a_scheduler(study, monkeypatch, capsys):
 
 def test_workers_of_other_versions_are_refused():
     """Another NumPy or rdip on a worker may change a seeded trial's figures: refused."""
-    import rdip.experiment.executors as ex
+    import rdip.experiment.studies.executors as ex
 
     class Client:
         def __init__(self, versions):

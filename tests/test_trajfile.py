@@ -15,7 +15,7 @@ import pytest
 
 import rdip.feedforward.batch
 from rdip.cli.main import main
-from rdip.core.outputs import MARKER, folder_problems, read_marker
+from rdip.core.marker import MARKER, folder_problems, read_marker
 from rdip.core.params import Params
 from rdip.feedforward.cache import KIND, cache_key
 from rdip.feedforward.catalogue import load_catalogue

@@ -12,7 +12,7 @@ from dataclasses import replace
 import pytest
 
 from rdip.cli.main import main
-from rdip.design.design import Design, load_design
+from rdip.design.file import Design, load_design
 from rdip.design.tune import KNOB_NAMES, KNOBS, SHORT, knobs_named, tune, tuning_score
 from test_robustness_cli import catalogue  # noqa: F401 (the two-transition tour's fixture)
 
@@ -88,7 +88,7 @@ def test_candidates_the_file_refuses_or_beyond_a_cap_are_not_flown():
         caps={"controller.drive_limit": 120.0},
         progress=notes.append,
     )
-    values = [(d.command_limit, d.drive_limit) for d in flown]
+    values = [(d.controller.command_limit, d.controller.drive_limit) for d in flown]
     # command_limit x 2 = 20 is refused; drive_limit x 1.25 is capped at 120: no change
     assert values == [(10.0, 120.0), (5.0, 120.0), (10.0, 96.0)]
     assert any("controller.command_limit x 2: not a design" in n for n in notes)
@@ -102,7 +102,7 @@ def test_candidates_the_file_refuses_or_beyond_a_cap_are_not_flown():
         caps={"controller.drive_limit": 130.0},
         progress=notes.append,
     )
-    assert [d.drive_limit for d in flown] == [120.0, 130.0, 96.0]
+    assert [d.controller.drive_limit for d in flown] == [120.0, 130.0, 96.0]
     assert any("controller.drive_limit x 1.25 (capped at 130)" in n for n in notes)
 
 

@@ -15,7 +15,7 @@ import pytest
 
 from rdip.core.hardware import ENCODER_CPR, ENCODER_RESOLUTION
 from rdip.core.params import Params
-from rdip.experiment.loop import run_experiment
+from rdip.experiment.flight.loop import run_experiment
 from rdip.feedback.controller import TransitionController
 from rdip.feedback.schedule import build_schedule
 from rdip.feedback.supervisor import REST_RATE

@@ -1,5 +1,6 @@
 """rdip: transition control of a rotary double inverted pendulum."""
 
+from rdip._version import __version__
 from rdip.core.errors import CatalogueError, ParamsError, RdipError
 from rdip.core.model import (
     STATE_NAMES,
@@ -11,8 +12,6 @@ from rdip.core.model import (
     mass_matrix_form,
 )
 from rdip.core.params import Params
-
-__version__ = "0.1.0"
 
 __all__ = [
     "STATE_NAMES",

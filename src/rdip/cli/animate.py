@@ -116,7 +116,7 @@ def cmd_animate(args) -> int:
     showcase transition (the swing-up from all links down to all up when its catalogue has
     one, transition 11 of the paper).
     """
-    from rdip.core.outputs import check_output_file
+    from rdip.core.guards import check_output_file
     from rdip.viz.animation import FORMATS, frame_angles, load_run, window, write_frames
 
     out = Path(args.out)

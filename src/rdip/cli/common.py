@@ -151,7 +151,7 @@ def check_out_file(path, args, inputs=()) -> Path:
     """Refuse, with one line and before any computing, a single-file output `path` this command
     must not write (rdip.core.outputs.check_output_file with args.force; `inputs`: the files
     it reads, None entries ignored; the caches are protected). Returns `path` as a Path."""
-    from rdip.core.outputs import check_output_file
+    from rdip.core.guards import check_output_file
 
     path = Path(path)
     check_output_file(path, getattr(args, "force", False), inputs, protected_caches(args))
@@ -171,8 +171,8 @@ def add_params(p: argparse.ArgumentParser) -> None:
 
 
 def add_scheduler(p: argparse.ArgumentParser, what: str = "tours") -> None:
-    """--scheduler: where the `what` of a study run (rdip.experiment.executors)."""
-    from rdip.experiment.executors import scheduler_arg
+    """--scheduler: where the `what` of a study run (rdip.experiment.studies.executors)."""
+    from rdip.experiment.studies.executors import scheduler_arg
 
     p.add_argument(
         "--scheduler",
@@ -193,16 +193,25 @@ def add_design(p: argparse.ArgumentParser) -> None:
         "--design",
         metavar="NAME|FILE",
         help=f"design: a named design ({', '.join(design_names())}) or a design TOML file: "
-        f"weights, margins, estimator noise, candidate rule (default: {DEFAULT_DESIGN}; "
-        "docs/design.md)",
+        f"weights, margins, estimator, candidate rule, controller limits (default: "
+        f"{DEFAULT_DESIGN}; docs/design.md)",
+    )
+    p.add_argument(
+        "--set",
+        metavar="SECTION.KEY=VALUE",
+        action="append",
+        default=[],
+        dest="design_sets",
+        help="change one field of the design, e.g. controller.latency_max=0 (repeatable; "
+        "checked as the file is; `rdip design --fields` lists them)",
     )
 
 
 def load_design_arg(args):
-    """The design --design names (the default design without it)."""
-    from rdip.design import load_design
+    """The design --design names (the default design without it), with every --set applied."""
+    from rdip.design import load_design, with_sets
 
-    return load_design(getattr(args, "design", None))
+    return with_sets(load_design(getattr(args, "design", None)), getattr(args, "design_sets", []))
 
 
 def add_catalogue(p: argparse.ArgumentParser) -> None:

@@ -37,9 +37,9 @@ def cmd_tune(args) -> int:
     Writes the tuned design to --out with its provenance (base, seeds, levels, score, every
     evaluation).
     """
-    from rdip.cli.tour import tour_design_for
+    from rdip.cli.tour import tour_plan_for
     from rdip.design.tune import KNOBS, tune
-    from rdip.experiment.montecarlo import default_workers, run_montecarlo, summarise
+    from rdip.experiment.studies.montecarlo import default_workers, run_montecarlo, summarise
     from rdip.rig.plant import get_profile
 
     if args.seed == 0:
@@ -56,7 +56,7 @@ def cmd_tune(args) -> int:
     def evaluate(design):
         # One design of the tour for both: the benchmark's schedules are the tour's (quantised
         # encoders, no noise: the rig profile's sensors).
-        tour = tour_design_for(inp, design, profile, progress=quiet)
+        tour = tour_plan_for(inp, design, profile, progress=quiet)
         results = run_montecarlo(
             tour.schedule,
             inp.params,
@@ -72,13 +72,13 @@ def cmd_tune(args) -> int:
         return tuple(study.tour_rates), (benchmark(tour) if args.benchmark else None)
 
     def benchmark(tour) -> float:
-        from rdip.experiment.robustness import (
+        from rdip.experiment.studies.robustness import (
             RobustnessInputs,
             run_robustness,
             transition_schedules,
         )
-        from rdip.experiment.robustness_axes import AXES, base_profile
-        from rdip.experiment.robustness_score import summarise as score_benchmark
+        from rdip.experiment.studies.robustness_axes import AXES, base_profile
+        from rdip.experiment.studies.robustness_score import summarise as score_benchmark
 
         schedules = transition_schedules(tour)
         inputs = RobustnessInputs(schedules, inp.params, base_profile(), args.seed)
@@ -138,7 +138,16 @@ def cmd_tune(args) -> int:
 
 
 def cmd_design(args) -> int:
-    """show a design (a name or a file), or write it as a design file to edit (--out)"""
+    """show a design (a name or a file), or write it as a design file to edit (--out)
+
+    The file lists every field with its meaning, unit and accepted values; --fields prints the
+    schema itself as a table (the reference of docs/design.md).
+    """
+    if args.fields:
+        from rdip.design.schema import fields_table
+
+        print(fields_table(), end="")
+        return 0
     design = load_design_arg(args)
     if args.out:
         out = check_out_file(args.out, args, (args.design,))
@@ -153,7 +162,7 @@ def knob_list(text: str):
     """--knobs: comma-separated names of rdip.design.tune.KNOB_NAMES -> the knobs."""
     import argparse
 
-    from rdip.design.design import DesignError
+    from rdip.design.schema import DesignError
     from rdip.design.tune import knobs_named
 
     names = [n.strip() for n in text.split(",") if n.strip()]
@@ -224,4 +233,7 @@ def register(sub) -> None:
     p = command(sub, "design", cmd_design)
     add_design(p)
     p.add_argument("--out", metavar="FILE", help="write the design as a file instead of showing it")
+    p.add_argument(
+        "--fields", action="store_true", help="print every field of the design schema as a table"
+    )
     add_force(p, "file")

@@ -27,15 +27,15 @@ def cmd_faults(args) -> int:
     """fault injection: how the supervisor reacts, and the safe stop, fault by fault
 
     Fly one transition of the catalogue (default: the showcase swing-up) on the paper's rig
-    (profile rig, seeded) once per fault case of rdip.experiment.fault_cases: encoder jumps, frozen
+    (profile rig, seeded) once per fault case of rdip.experiment.studies.faults: encoder jumps, frozen
     encoders, a dropped sample and command, a weaker drive, a parameter file 20 % off, another
     transition's trajectory. Print a Markdown table: when the fault was injected, how soon the
     supervisor found it and why, the peak |theta| after it against the limit + margin, how
     soon the arm was braked to rest, and the verdict. --out also writes the table and the
     records (JSON). Trajectories come from the solve cache. Exit code 1 if a case fails.
     """
-    from rdip.core.outputs import check_output_folder
-    from rdip.experiment.fault_cases import (
+    from rdip.core.guards import check_output_folder
+    from rdip.experiment.studies.faults import (
         FAULT_CASES,
         fault_case,
         fly_fault_case,
@@ -187,7 +187,7 @@ def write_faults(out: Path, table: str, results, force: bool, caches) -> None:
 
 
 def register(sub) -> None:
-    from rdip.experiment.fault_cases import FAULT_CASES
+    from rdip.experiment.studies.faults import FAULT_CASES
 
     p = command(sub, "faults", cmd_faults)
     add_params(p)

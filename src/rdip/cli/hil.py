@@ -32,9 +32,9 @@ def cmd_hil(args) -> int:
     run folder of `rdip run` (from measured data) plus link_timing.json and the latency figure.
     Exit code 1 if a transition fails or the run stopped. docs/protocol.md has the protocol.
     """
-    from rdip.core.outputs import check_output_folder
-    from rdip.experiment import runfolder as rf
-    from rdip.experiment.hil_run import design_for_hil, hil_summary_text, run_hil, write_hil
+    from rdip.core.guards import check_output_folder
+    from rdip.experiment.records import layout as rf
+    from rdip.experiment.tour.hil import hil_summary_text, plan_for_hil, run_hil, write_hil
     from rdip.link.host import HostTimeouts
     from rdip.link.transport import parse_address
 
@@ -51,7 +51,7 @@ def cmd_hil(args) -> int:
             stop_s=base.stop_s,
         )
     say(f"rdip hil: {len(inp.catalogue)} transitions over {args.port}")
-    design = design_for_hil(
+    design = plan_for_hil(
         inp.params,
         inp.catalogue,
         inp.settings,

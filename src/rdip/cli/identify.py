@@ -57,7 +57,7 @@ def cmd_identify(args) -> int:
         check_out_file(args.figure, args, inputs)
     k = args.pendulum
     if args.params:  # RUN/params.toml: checked against its run folder's manifest first
-        from rdip.experiment.runfolder_checks import check_run_file
+        from rdip.experiment.records.run import check_run_file
 
         check_run_file(args.params)
     prior = load_params(args.params)

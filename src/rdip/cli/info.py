@@ -28,8 +28,8 @@ def cmd_params(args) -> int:
     Print the active parameters with units and the lumped h-terms, or write them as an editable
     TOML template (--write-template).
     """
+    from rdip.core.guards import check_output_file
     from rdip.core.model import h_terms
-    from rdip.core.outputs import check_output_file
     from rdip.core.params import Params
     from rdip.core.textable import format_table
 
@@ -105,7 +105,7 @@ def cmd_hold(args) -> int:
     equilibrium: closed-loop poles, damping, return difference, phase and delay margins,
     discrete gains.
     """
-    from rdip.design.apply import design_holds
+    from rdip.design.apply import holds_for
     from rdip.feedback.hold import loop_margins
 
     params = load_params(args.params)
@@ -115,7 +115,7 @@ def cmd_hold(args) -> int:
         f"LQ hold of design '{design.name}', Q = diag{tuple(float(q) for q in np.diag(Q))}, "
         f"R = {R[0, 0]:g}, dt = {1e3 * SAMPLE_PERIOD:g} ms (parameters {params.content_hash()})"
     )
-    for d in design_holds(design, params).values():
+    for d in holds_for(design, params).values():
         ep = d.equilibrium
         m = loop_margins(d)
         pc = d.poles_c

@@ -36,16 +36,17 @@ def cmd_robustness(args) -> int:
     --out, a new folder or a run folder of the same parameters (the benchmark is added and its
     report.html rebuilt).
     """
-    from rdip.experiment.montecarlo import default_workers
-    from rdip.experiment.robustness import (
+    from rdip.experiment.records.robustness import check_robustness_out
+    from rdip.experiment.studies.montecarlo import default_workers
+    from rdip.experiment.studies.robustness import (
         RobustnessInputs,
         benchmark_settings,
         run_robustness,
         transition_schedules,
+        write_benchmark,
     )
-    from rdip.experiment.robustness_axes import base_profile, quick_axis
-    from rdip.experiment.robustness_score import robustness_table, summarise
-    from rdip.experiment.runfolder_write import check_robustness_out, write_robustness
+    from rdip.experiment.studies.robustness_axes import base_profile, quick_axis
+    from rdip.experiment.studies.robustness_score import robustness_table, summarise
 
     axes = [quick_axis(a) for a in args.axes] if args.quick else list(args.axes)
     trials = args.trials or (1 if args.quick else DEFAULT_TRIALS)
@@ -53,13 +54,13 @@ def cmd_robustness(args) -> int:
     out = Path(args.out) if args.out else None
     if out is not None:  # before any flight: a bad --out fails now, not after the benchmark
         check_robustness_out(out, inp.params, args.force, protected_caches(args), _inputs(args))
-    design = tour_design(args, inp)
-    schedules = transition_schedules(design)
+    plan = tour_plan(args, inp)
+    schedules = transition_schedules(plan)
     profile = base_profile()
     say(
         f"robustness: {len(schedules)} transitions x {len(axes)} axes "
         f"({', '.join(a.name for a in axes)}), {trials} trial(s) per level on the random axes, "
-        f"seed {args.seed}, design '{design.design.name}', "
+        f"seed {args.seed}, design '{plan.design.name}', "
         f"{args.scheduler.describe(inp.workers)}"
     )
     inputs = RobustnessInputs(schedules, inp.params, profile, args.seed)
@@ -70,14 +71,13 @@ def cmd_robustness(args) -> int:
     text = robustness_table(study)
     print(text, end="")
     if out is not None:
-        written = write_robustness(
+        written = write_benchmark(
             out,
             study,
             results,
             inp.params,
             profile,
-            text,
-            benchmark_settings(schedules, design.design),
+            benchmark_settings(schedules, plan.design),
             args.force,
             protected_caches(args),
         )
@@ -85,12 +85,12 @@ def cmd_robustness(args) -> int:
     return 0
 
 
-def tour_design(args, inp):
-    """The tour's design (rdip.experiment.tour.TourDesign) whose gains the benchmark flies, one
+def tour_plan(args, inp):
+    """The tour's plan (rdip.experiment.tour.plan.TourPlan) whose gains the benchmark flies, one
     transition at a time: the one place its trajectories and gains come from."""
-    from rdip.experiment.tour import design_tour
+    from rdip.experiment.tour.plan import plan_tour
 
-    return design_tour(
+    return plan_tour(
         inp.params,
         inp.catalogue,
         inp.settings,
@@ -111,7 +111,7 @@ def _inputs(args) -> tuple:
 def axes_arg(text: str) -> list:
     """argparse `type=` of --axes: comma-separated axis names, each once."""
     from rdip.core.errors import RdipError
-    from rdip.experiment.robustness_axes import AXES, get_axis
+    from rdip.experiment.studies.robustness_axes import AXES, get_axis
 
     names = [n.strip() for n in text.split(",")]
     try:
@@ -122,7 +122,7 @@ def axes_arg(text: str) -> list:
 
 
 def register(sub) -> None:
-    from rdip.experiment.robustness_axes import AXES, AXIS_NAMES
+    from rdip.experiment.studies.robustness_axes import AXES, AXIS_NAMES
 
     p = command(sub, "robustness", cmd_robustness)
     add_params(p)

@@ -36,7 +36,8 @@ def cmd_solve(args) -> int:
     Solutions are cached by provenance.
     """
     from rdip.core.fileio import atomic_write_text
-    from rdip.core.outputs import check_output_folder, output_folder
+    from rdip.core.guards import check_output_folder
+    from rdip.core.outputs import output_folder
     from rdip.feedforward.batch import solve_transitions, write_items
     from rdip.feedforward.table import solve_table
     from rdip.viz.feedforward import figure_inputs, figure_states, save_figure

@@ -32,9 +32,9 @@ def cmd_run(args) -> int:
     record to --out (the 1 kHz experiment log, summary, figures 10 and 11, trajectories,
     gains, hold gains, parameters, the HTML report). Exit code 1 if a transition fails.
     """
-    from rdip.core.outputs import check_output_folder
-    from rdip.experiment import runfolder as rf
-    from rdip.experiment.tour import run_tour, summary_text, write_run
+    from rdip.core.guards import check_output_folder
+    from rdip.experiment.records import layout as rf
+    from rdip.experiment.tour.run import run_tour, summary_text, write_run
     from rdip.rig.plant import get_profile
 
     profile = get_profile(args.profile)
@@ -76,14 +76,14 @@ def cmd_montecarlo(args) -> int:
     per transition (table, JSON, per-trial CSV, heat map). --out may be a run folder of the
     same parameters: the study is added to it and its HTML report rebuilt.
     """
-    from rdip.experiment.montecarlo import (
+    from rdip.experiment.records.montecarlo import check_montecarlo_out
+    from rdip.experiment.studies.montecarlo import (
         default_workers,
         montecarlo_table,
         run_montecarlo,
         summarise,
         write_montecarlo,
     )
-    from rdip.experiment.runfolder_write import check_montecarlo_out
     from rdip.rig.plant import get_profile
 
     profile = get_profile("rig")
@@ -94,7 +94,7 @@ def cmd_montecarlo(args) -> int:
         check_montecarlo_out(
             Path(args.out), params, args.force, protected_caches(args), _inputs(args)
         )
-    schedule = tour_schedule(inp, design, profile)
+    schedule = tour_plan_for(inp, design, profile).schedule
     levels = sorted(set(args.perturb))
     say(
         f"Monte Carlo: {args.trials} tours x {len(levels)} level(s) (+-{levels} %), rig "
@@ -121,22 +121,20 @@ def cmd_montecarlo(args) -> int:
     print(table)
     print(study.verdict())
     if args.out:
-        written = write_montecarlo(Path(args.out), study, results, params, profile, args.force)
+        written = write_montecarlo(
+            Path(args.out), study, results, params, profile, args.force, protected_caches(args)
+        )
         print(f"wrote {', '.join(written)} to {args.out}")
     return 0
 
 
-def tour_schedule(inp, design, profile, progress=say):
-    """The tour's 1 kHz schedule as `design` makes it for a rig of `profile`'s sensors: the one
-    way `montecarlo` and `robustness` build what they fly (`rdip run` through run_tour)."""
-    return tour_design_for(inp, design, profile, progress).schedule
+def tour_plan_for(inp, design, profile, progress=say):
+    """The tour's plan (TourPlan: trajectories, gains, 1 kHz schedule) as `design` makes it
+    for a rig of `profile`'s sensors: the one way `montecarlo` and `tune` build what they fly
+    (`rdip run` through run_tour)."""
+    from rdip.experiment.tour.plan import plan_tour
 
-
-def tour_design_for(inp, design, profile, progress=say):
-    """The whole TourDesign behind `tour_schedule` (its trajectories, gains and schedule)."""
-    from rdip.experiment.tour import design_tour
-
-    return design_tour(
+    return plan_tour(
         inp.params,
         inp.catalogue,
         inp.settings,
@@ -156,7 +154,7 @@ def _inputs(args) -> tuple:
 
 
 def _add_loop(p) -> None:
-    from rdip.experiment.fastloop import LOOPS
+    from rdip.experiment.flight.compiled import LOOPS
 
     p.add_argument(
         "--loop",

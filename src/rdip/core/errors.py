@@ -15,6 +15,11 @@ class CatalogueError(RdipError, ValueError):
     """A transition catalogue is invalid; the message names the transition and field."""
 
 
+class OutputError(RdipError):
+    """An output location rdip must not write to, or a folder whose files are not what rdip
+    wrote (missing, changed, unexpected)."""
+
+
 class ChoiceError(RdipError, ValueError):
     """A name that is not one of the choices (a profile, a transcription, a format...)."""
 

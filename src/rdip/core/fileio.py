@@ -2,16 +2,19 @@
 
 The target is replaced by a rename, never written into; a symbolic link, a folder or anything
 else that is not a regular file (a FIFO, a device) is never replaced: the last line of defence
-behind the one-line guards of `rdip.core.outputs.check_output_file`. Folders are staged and
+behind the one-line guards of `rdip.core.guards.check_output_file`. Folders are staged and
 swapped in by `rdip.core.outputs.output_folder`."""
 
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import stat
 import tempfile
 from pathlib import Path
+
+from rdip.core.errors import OutputError
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -27,8 +30,6 @@ def _refuse_non_regular(path: Path) -> None:
         return
     if stat.S_ISREG(mode):
         return
-    from rdip.core.outputs import OutputError
-
     what = "a symbolic link" if stat.S_ISLNK(mode) else "not a regular file"
     raise OutputError(f"{path}: is {what}; rdip replaces only regular files")
 
@@ -45,7 +46,7 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual mode
+        os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp makes 0600; outputs get the usual mode
         _refuse_non_regular(path)  # again: it may have appeared while we wrote
         os.replace(tmp, path)
     except BaseException:
@@ -54,7 +55,10 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
         raise
 
 
-def _umask() -> int:
-    mask = os.umask(0)
+@functools.cache
+def current_umask() -> int:
+    """The process umask, read once (reading it sets it for an instant: not per file, where
+    another thread may be creating files)."""
+    mask = os.umask(0o022)
     os.umask(mask)
     return mask

@@ -1,5 +1,7 @@
-"""What a `Design` does to the pipeline: the limits the feedforward is solved within, and the
-rule that keeps one of several verified solutions."""
+"""What a `Design` does to the pipeline, in one place: the limits the feedforward is solved
+within, the rule that keeps one of several verified solutions, the LQ gains of the holds and
+of the tracking, and the controller's options of the schedule (`schedule_options`, which the
+tour, the benchmark, the exports and the fault cases all build their schedules with)."""
 
 from __future__ import annotations
 
@@ -8,11 +10,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from rdip.core.params import Params
-from rdip.design.design import Design, FeedforwardDesign
+from rdip.design.file import Design
+from rdip.design.schema import Feedforward
 from rdip.feedforward.catalogue import Catalogue, Limits
 
 
-def tightened(limits: Limits, ff: FeedforwardDesign, number: int) -> Limits:
+def tightened(limits: Limits, ff: Feedforward, number: int) -> Limits:
     """Transition `number`'s limits with the design's margins for it taken off theta,
     theta_dot and u."""
     m_theta, m_theta_dot, m_u = ff.margins(number)
@@ -24,7 +27,7 @@ def tightened(limits: Limits, ff: FeedforwardDesign, number: int) -> Limits:
     )
 
 
-def with_margins(catalogue: Catalogue, ff: FeedforwardDesign) -> Catalogue:
+def with_margins(catalogue: Catalogue, ff: Feedforward) -> Catalogue:
     """The catalogue the feedforward is solved for (the same catalogue without margins)."""
     if not ff.has_margins:
         return catalogue
@@ -32,7 +35,7 @@ def with_margins(catalogue: Catalogue, ff: FeedforwardDesign) -> Catalogue:
     return replace(catalogue, transitions=trs)
 
 
-def unmatched_margins(catalogue: Catalogue, ff: FeedforwardDesign) -> list[int]:
+def unmatched_margins(catalogue: Catalogue, ff: Feedforward) -> list[int]:
     """The transition numbers the design gives margins of their own that `catalogue` lacks."""
     have = {tr.number for tr in catalogue}
     return [n for n, _ in ff.transitions if n not in have]
@@ -66,11 +69,11 @@ class TubeRule:
 
     def score(self, transition, trajectory) -> dict:
         """The tube of `trajectory` flown for `transition` (smaller `measure` is better)."""
-        from rdip.feedback.hold import design_hold
+        from rdip.feedback.hold import hold_gains
         from rdip.feedback.sensitivity import closed_loop_sensitivity, tube_measure
         from rdip.feedback.tracking import discrete_tracking
 
-        hd = design_hold(
+        hd = hold_gains(
             transition.end, self.params, Q=np.diag(self.q_hold), R=np.array([[self.r_hold]])
         )
         Q, R = np.diag(self.q_track), np.array([[self.r_track]])
@@ -91,7 +94,7 @@ def candidate_rule(design: Design, params: Params) -> TubeRule | None:
         design.hold.r,
         tuple(design.tracking.q),
         design.tracking.r,
-        design.terminal_scale,
+        design.tracking.terminal_scale,
         design.feedforward.max_price,
     )
 
@@ -109,33 +112,79 @@ def adaptive_settings(design: Design):
         tuple(est.parameter_rate_noise),
         design.tracking.Q,
         float(design.tracking.r),
-        design.terminal_scale,
-        est.parameter_carry,
+        design.tracking.terminal_scale,
         est.parameter_bound,
     )
 
 
-def design_holds(design: Design, params: Params, dt: float | None = None) -> dict:
+def schedule_options(design: Design):
+    """The controller's options of `design` beyond its gains (rdip.feedback.schedule)."""
+    from rdip.feedback.schedule import ScheduleOptions
+
+    ctl = design.controller
+    return ScheduleOptions(
+        rate_noise=tuple(design.estimator.rate_noise),
+        command_limit=ctl.command_limit,
+        drive_limit=ctl.drive_limit,
+        drive_lag=ctl.drive_lag,
+        latency_max=ctl.latency_max,
+        coulomb_compensation=design.hold.coulomb_compensation,
+        adaptive=adaptive_settings(design),
+    )
+
+
+def holds_for(design: Design, params: Params, dt: float | None = None) -> dict:
     """The LQ hold of `design` at every equilibrium, by name."""
     from rdip.core.equilibria import equilibria
     from rdip.core.hardware import SAMPLE_PERIOD
-    from rdip.feedback.hold import design_hold
+    from rdip.feedback.hold import hold_gains
 
     dt = SAMPLE_PERIOD if dt is None else dt
-    return {
-        ep.name: design_hold(ep, params, Q=design.hold.Q, R=design.hold.R, dt=dt)
-        for ep in equilibria(2)
-    }
+    out = {}
+    for ep in equilibria(2):
+        try:
+            out[ep.name] = hold_gains(ep, params, Q=design.hold.Q, R=design.hold.R, dt=dt)
+        except (np.linalg.LinAlgError, ValueError) as e:
+            raise _gain_error(design, "hold", f"the hold at {ep.name}", e) from None
+    return out
+
+
+def _gain_error(design: Design, section: str, where: str, e: Exception):
+    """A gain design that failed, in one line: where, with which weights, what to try."""
+    from rdip.design.schema import DesignError
+
+    w = getattr(design, section)
+    return DesignError(
+        f"design '{design.name}': the LQ design of {where} failed ({str(e).splitlines()[0]}) "
+        f"with [{section}] q = {list(w.q)}, r = {w.r:g}: try weights nearer the paper's "
+        f"(`rdip design --design paper` shows them) or a larger r"
+    )
 
 
 def _tracking(args):
-    from rdip.feedback.tracking import design_tracking
+    from rdip.feedback.tracking import tracking_gains
 
     traj, params, H_c, H_d, continuous, Q, R, dt = args
-    return design_tracking(traj, params, H_c, H_d, dt=dt, continuous=continuous, Q=Q, R=R)
+    return tracking_gains(traj, params, H_c, H_d, dt=dt, continuous=continuous, Q=Q, R=R)
 
 
-def tracking_designs(
+def _all_tracking(jobs, numbers, continuous, workers, design):
+    from concurrent.futures import ProcessPoolExecutor
+
+    try:
+        if continuous and workers > 1:  # the DRE takes seconds per transition; the rest is cheap
+            with ProcessPoolExecutor(max_workers=workers) as pool:
+                return dict(zip(numbers, pool.map(_tracking, jobs), strict=True))
+        out = {}
+        for n, job in zip(numbers, jobs, strict=True):
+            out[n] = _tracking(job)
+        return out
+    except (np.linalg.LinAlgError, ValueError) as e:
+        where = "a transition" if continuous and workers > 1 else f"transition {n}"
+        raise _gain_error(design, "tracking", where, e) from None
+
+
+def tracking_for(
     catalogue: Catalogue,
     trajectories: dict,
     params: Params,
@@ -145,14 +194,12 @@ def tracking_designs(
     workers: int = 1,
     dt: float | None = None,
 ) -> dict:
-    """The time-varying LQ design of `design` along every transition's trajectory (terminal
+    """The time-varying LQ gains of `design` along every transition's trajectory (terminal
     weight: terminal_scale x the end equilibrium's hold Riccati matrix), by number."""
-    from concurrent.futures import ProcessPoolExecutor
-
     from rdip.core.hardware import SAMPLE_PERIOD
 
     dt = SAMPLE_PERIOD if dt is None else dt
-    w, s = design.tracking, design.terminal_scale
+    w, s = design.tracking, design.tracking.terminal_scale
     jobs = []
     for tr in catalogue:
         hd = holds[tr.end.name]
@@ -160,7 +207,4 @@ def tracking_designs(
             (trajectories[tr.number], params, s * hd.P_c, s * hd.P_d, continuous, w.Q, w.R, dt)
         )
     numbers = [tr.number for tr in catalogue]
-    if continuous and workers > 1:  # the DRE takes seconds per transition; the rest is cheap
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            return dict(zip(numbers, pool.map(_tracking, jobs), strict=True))
-    return {n: _tracking(job) for n, job in zip(numbers, jobs, strict=True)}
+    return _all_tracking(jobs, numbers, continuous, workers, design)

@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from rdip.core.params import Params
-from rdip.design.design import Design
+from rdip.design.file import Design
 from rdip.feedforward.catalogue import Catalogue
 
 

@@ -4,7 +4,7 @@ A greedy coordinate search: from a base design, each knob in `KNOBS` is scaled b
 factors in turn; a change is kept when it raises the score by more than `min_gain`. The score
 is the mean whole-tour success rate over the tuning levels (`trials` seeded tours per level),
 or, with the benchmark, the mean of that and the robustness benchmark's overall score on the
-same tuning seed (rdip.experiment.robustness). Rounds repeat until one changes nothing or
+same tuning seed (rdip.experiment.studies.robustness). Rounds repeat until one changes nothing or
 `rounds` are done. Every candidate is flown on the same tuning seeds (default 1000: disjoint
 from the evaluation seed 0 that `rdip montecarlo`, `rdip robustness` and the docs quote), so
 candidates are compared on common random numbers. A candidate the design file refuses (e.g. a
@@ -21,12 +21,13 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
 from rdip.core.model import STATE_NAMES
-from rdip.design.design import Design, DesignError
+from rdip.design.file import Design
+from rdip.design.schema import DesignError
 
 Getter = Callable[[Design], float]
 Setter = Callable[[Design, float], Design]
@@ -34,55 +35,30 @@ SHORT = ("theta", "alpha", "beta", "theta_dot", "alpha_dot", "beta_dot", "int_th
 assert len(SHORT) == len(STATE_NAMES)
 
 
-def _q(section: str, i: int) -> tuple[Getter, Setter]:
-    def get(d: Design) -> float:
-        return getattr(d, section).q[i]
+def _field(key: str) -> tuple[Getter, Setter]:
+    """A scalar field of the design ("section.name")."""
+    return (lambda d: d.get(key)), (lambda d, v: d.with_values({key: v}))
+
+
+def _entry(key: str, i: int) -> tuple[Getter, Setter]:
+    """Entry i of a vector field."""
 
     def put(d: Design, v: float) -> Design:
-        w = getattr(d, section)
-        q = list(w.q)
-        q[i] = v
-        return replace(d, **{section: replace(w, q=tuple(q))})
+        w = list(d.get(key))
+        w[i] = v
+        return d.with_values({key: w})
 
-    return get, put
-
-
-def _r(section: str) -> tuple[Getter, Setter]:
-    def get(d: Design) -> float:
-        return getattr(d, section).r
-
-    def put(d: Design, v: float) -> Design:
-        return replace(d, **{section: replace(getattr(d, section), r=v)})
-
-    return get, put
+    return (lambda d: d.get(key)[i]), put
 
 
-def _field(name: str) -> tuple[Getter, Setter]:
-    return (lambda d: getattr(d, name)), (lambda d, v: replace(d, **{name: v}))
-
-
-def _estimator_scalar(name: str) -> tuple[Getter, Setter]:
-    def get(d: Design) -> float:
-        return getattr(d.estimator, name)
-
-    def put(d: Design, v: float) -> Design:
-        return replace(d, estimator=replace(d.estimator, **{name: v}))
-
-    return get, put
-
-
-def _noise(name: str) -> tuple[Getter, Setter]:
+def _noise(key: str) -> tuple[Getter, Setter]:
     """A 3-vector of rate noises, scaled as one (read and set by its pendulum-1 entry)."""
 
-    def get(d: Design) -> float:
-        return getattr(d.estimator, name)[1]
-
     def put(d: Design, v: float) -> Design:
-        old = getattr(d.estimator, name)
-        scale = v / old[1]
-        return replace(d, estimator=replace(d.estimator, **{name: tuple(w * scale for w in old)}))
+        old = d.get(key)
+        return d.with_values({key: [w * (v / old[1]) for w in old]})
 
-    return get, put
+    return (lambda d: d.get(key)[1]), put
 
 
 @dataclass(frozen=True)
@@ -95,40 +71,39 @@ class Knob:
 
 
 def _weight(section: str, state: str, factors: tuple[float, ...]) -> Knob:
-    return Knob(f"{section}.q_{state}", *_q(section, SHORT.index(state)), factors)
+    return Knob(f"{section}.q_{state}", *_entry(f"{section}.q", SHORT.index(state)), factors)
+
+
+def _scalar(key: str, factors: tuple[float, ...], applies=lambda d: True) -> Knob:
+    return Knob(key, *_field(key), factors, applies)
 
 
 # Named as the design file's keys (docs/design.md); a knob at 0 (off) is not searched.
 KNOBS = (
     _weight("tracking", "theta", (10.0, 0.1)),
     _weight("tracking", "int_theta", (10.0, 0.1)),
-    Knob("tracking.r", *_r("tracking"), (0.3, 3.0)),
+    _scalar("tracking.r", (0.3, 3.0)),
     _weight("tracking", "alpha", (3.0, 0.3)),
     _weight("tracking", "beta", (3.0, 0.3)),
     _weight("tracking", "theta_dot", (10.0, 0.3)),
     _weight("tracking", "alpha_dot", (3.0, 0.3)),
     _weight("tracking", "beta_dot", (3.0, 0.3)),
-    Knob("tracking.terminal_scale", *_field("terminal_scale"), (3.0, 0.3)),
+    _scalar("tracking.terminal_scale", (3.0, 0.3)),
     _weight("hold", "theta", (3.0, 0.3)),
     _weight("hold", "theta_dot", (3.0, 0.3)),
     _weight("hold", "int_theta", (3.0, 0.3)),
-    Knob("hold.r", *_r("hold"), (0.3, 3.0)),
-    Knob("hold.coulomb_compensation", *_field("coulomb_compensation"), (1.5, 0.67)),
-    Knob("estimator.rate_noise", *_noise("rate_noise"), (3.0, 0.3)),
+    _scalar("hold.r", (0.3, 3.0)),
+    _scalar("hold.coulomb_compensation", (1.5, 0.67)),
+    Knob("estimator.rate_noise", *_noise("estimator.rate_noise"), (3.0, 0.3)),
     Knob(
         "estimator.parameter_rate_noise",
-        *_noise("parameter_rate_noise"),
+        *_noise("estimator.parameter_rate_noise"),
         (2.0, 0.5),
         lambda d: d.estimator.adaptive,
     ),
-    Knob(
-        "estimator.parameter_bound",
-        *_estimator_scalar("parameter_bound"),
-        (1.25, 0.75),
-        lambda d: d.estimator.adaptive,
-    ),
-    Knob("controller.command_limit", *_field("command_limit"), (2.0, 0.5)),
-    Knob("controller.drive_limit", *_field("drive_limit"), (1.25, 0.8)),
+    _scalar("estimator.parameter_bound", (1.25, 0.75), lambda d: d.estimator.adaptive),
+    _scalar("controller.command_limit", (2.0, 0.5)),
+    _scalar("controller.drive_limit", (1.25, 0.8)),
 )
 KNOB_NAMES = tuple(k.name for k in KNOBS)
 

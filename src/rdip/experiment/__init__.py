@@ -1,2 +1,3 @@
-"""Closed-loop experiments: the 1 kHz loop, the tour of a catalogue, Monte Carlo studies,
-the run folder (its one reader and writer) and the HTML report built from it."""
+"""Closed-loop experiments, by job: the 1 kHz loop (`flight`), the tour of a catalogue
+(`tour`), studies over many flights (`studies`), the folders they are recorded in (`records`)
+and the HTML report built from a run folder (`report`)."""

@@ -3,7 +3,7 @@ rate (x*, u*, K(t) per transition, the hold LQR gain of each equilibrium, the sc
 limits, the sign convention `u = u* - K (x - x*)` and the parameter hash).
 
 One module per format, each with `write(tables, out)`; `tables.load_run_folder` reads the run
-folder once (through rdip.experiment.runfolder, the owner of its layout) into `RunTables`.
+folder once (through rdip.experiment.records, the owner of its layout) into `RunTables`.
 Every output is complete or absent: single files go through an atomic rename, folders (csv, c)
 are staged and renamed into place (`rdip.core.outputs.output_folder`); what `out` may replace
 is checked before the run folder is read (`check_output`; the rules: rdip.core.outputs).
@@ -21,7 +21,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from rdip.core.errors import choose
-from rdip.core.outputs import check_output_file, check_output_folder
+from rdip.core.guards import check_output_file, check_output_folder
 from rdip.export import c, csv, mat, npz
 from rdip.export.tables import RunFolderError, RunTables, load_run_folder
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rdip import __version__
+from rdip._version import __version__
 from rdip.core.fileio import atomic_write_text
 from rdip.core.model import STATE_NAMES, STATE_UNITS
 from rdip.core.outputs import output_folder

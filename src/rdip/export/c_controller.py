@@ -1,6 +1,6 @@
 """The exported C controller from Python: `CController(folder)` builds the folder of
 `rdip export --format c` (rdip_tables.c + rdip_controller.c, strict C99, rdip.core.cbuild) and
-wraps `rdip_ctrl_step` with the interface rdip.experiment.loop.run_experiment flies
+wraps `rdip_ctrl_step` with the interface rdip.experiment.flight.loop.run_experiment flies
 (`step(k, y) -> u`, `mode`, `x_est`, `x_ref`, `drive_enabled`, `fault_reason`, `fault`), so
 `run_experiment(schedule, plant, CController(folder), profile)` flies the tour with the C code.
 The fault reasons are the Python supervisor's sentences, formatted from the C fault record.
@@ -19,7 +19,7 @@ from rdip.core.cbuild import build_library
 from rdip.core.hardware import ENCODER_CPR
 from rdip.feedback.supervisor import ENCODER_NAMES, FaultRecord, drive_sentence
 
-MODES = ("hold", "transition", "fault", "brake", "stopped")  # = rdip.experiment.loop.MODES
+MODES = ("hold", "transition", "fault", "brake", "stopped")  # = rdip.experiment.flight.loop.MODES
 NX = 7
 _F = ctypes.c_float
 _I = ctypes.c_int32

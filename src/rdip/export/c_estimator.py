@@ -15,7 +15,7 @@ from rdip.export.tables import RunTables
 from rdip.feedback import friction as FR
 from rdip.feedback import latency as LAT
 from rdip.feedback import supervisor as S
-from rdip.feedback.schedule import NE
+from rdip.feedback.estimator import NE
 from rdip.feedback.supervisor import ENCODER_NAMES
 
 FLOAT = 4  # bytes
@@ -132,7 +132,6 @@ def header_part(tables: RunTables, est: EstimatorTables) -> str:
 /* A transition's adaptive tables, rows n = the phase's n (row-major, flat): */
 typedef struct {{
     int32_t n_dir;        /* parameter directions estimated (<= RDIP_MAX_DIR) */
-    int32_t carried;      /* 1: c starts where the transition before left it; 0: at zero */
     int32_t g_rows;       /* rows of G stored per step ... */
     const int32_t *g_row; /* ... the states they are (the other rows of G are zero) */
     const float *G;       /* (n, g_rows, n_dir) [state units per unit c] */
@@ -368,7 +367,7 @@ def _adaptive_tables(p: str, ph, rows_g: list[int]) -> list[str]:
     out += [
         f"static const float {p}_Kc[{n}][{nd}] = {{\n{_rows(ad.K_c)}\n}};",
         f"static const float {p}_Lc[{n}][{nd}][3] = {{\n{_rows(ad.L_c)}\n}};",
-        f"static const rdip_adaptive_t {p}_ad = {{{nd}, {int(bool(ad.carried))}, {g}, "
+        f"static const rdip_adaptive_t {p}_ad = {{{nd}, {g}, "
         + (f"rdip_g_row, &{p}_G[0][0][0], " if g else "0, 0, ")
         + f"&{p}_Kc[0][0], &{p}_Lc[0][0][0], {_literals(np.array([ad.bound]))[0]}}};",
     ]
@@ -380,8 +379,7 @@ _ADAPTIVE_DOC = """\
  *                                  then c *= bound / |c| where |c| > bound > 0
  *                         law      u = u_ref - K (x_hat - x_ref) - K_c . c
  *                         predict  dx+ = Ad dx + Bd (u - u_ref) + G c
- *                       c restarts at zero in each transition (carried: from the one before);
- *                       holds leave it alone. With RDIP_DELAY_STEPS = 1 the law is the next
+ *                       c restarts at zero in each transition; holds leave it alone. With RDIP_DELAY_STEPS = 1 the law is the next
  *                       step's (K_c of step j + 1 while in the same transition, none in the
  *                       next phase)."""
 

@@ -11,8 +11,8 @@ the stored TVLQR gains and hold gains to 1e-9 relative (the same recursion on th
 gives them bit for bit; a folder whose gains were edited or designed otherwise is refused) and
 the stored references to 1e-9. A design with adaptive tracking (rdip.feedback.adaptive) gets
 its tables rebuilt the same way (the run folder stores none) and checked against the design:
-every transition and no hold has them, with the design's n_dir directions, carried as its
-`parameter_carry` says, bounded as its `parameter_bound` says, G (n, 7, n_dir), K_c (n, n_dir),
+every transition and no hold has them, with the design's n_dir directions, bounded as its
+`parameter_bound` says, G (n, 7, n_dir), K_c (n, n_dir),
 L_c (n, n_dir, 3) finite; `g_rows` records the state rows of G that are not zero at some step
 (the export stores only those).
 The controller's settings (delay, margins, brake) are those `rdip run` flies with: the
@@ -26,10 +26,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from rdip.design.apply import adaptive_settings, design_holds, tracking_designs
-from rdip.design.design import design_of_summary
-from rdip.experiment.runfolder import SUMMARY, RunFolderError
-from rdip.experiment.runfolder_record import open_run
+from rdip.design.apply import holds_for, schedule_options, tracking_for
+from rdip.design.file import design_of_summary
+from rdip.experiment.records.layout import SUMMARY, RunFolderError
+from rdip.experiment.records.run import open_run
 from rdip.export.tables import RunTables
 from rdip.feedback.controller import TransitionController
 from rdip.feedback.schedule import Phase, Schedule, build_schedule
@@ -113,26 +113,24 @@ def load_estimator(tables: RunTables) -> EstimatorTables:
     ]
     catalogue = Catalogue("run", tuple(trs), str(run.path))
     trajectories = {n: s.knots for n, s in stored.items()}
-    holds = design_holds(design, run.params, tables.dt)
+    holds = holds_for(design, run.params, tables.dt)
+    # The catalogue above carries the limits flown (the clip the design's command and drive
+    # limits made of the catalogue's), so those two options must not apply a second time.
+    options = replace(schedule_options(design), command_limit=1.0, drive_limit=0.0)
     schedule = build_schedule(
         catalogue,
         trajectories,
         run.params,
+        tracking=tracking_for(catalogue, trajectories, run.params, design, holds, dt=tables.dt),
+        holds=holds,
+        options=options,
         quantised=quantised,
         noise_std=noise,
         first_start=starts[0],
         cycle=cycle,
         dt=tables.dt,
-        designs=tracking_designs(catalogue, trajectories, run.params, design, holds, dt=tables.dt),
-        holds=holds,
-        rate_noise=design.estimator.rate_noise,
-        adaptive=adaptive_settings(design),
-        drive_lag=design.drive_lag,
-        latency_max=design.latency_max,
-        coulomb_compensation=design.coulomb_compensation,
-        robust_hold=design.robust_hold,
     )
-    _check(schedule, tables, trajectories, design.drive_lag)
+    _check(schedule, tables, trajectories, design.controller.drive_lag)
     g_rows = _check_adaptive(schedule, design, run.path / SUMMARY)
     delay = int(profile["delay_steps"])
     c = TransitionController(schedule, delay_steps=delay)  # rdip run's settings
@@ -157,7 +155,6 @@ def _check_adaptive(schedule: Schedule, design, where) -> tuple[int, ...]:
     not zero at some step."""
     est = design.estimator
     nd = est.parameter_directions if est.adaptive else 0
-    first = True
     nonzero = np.zeros(7, dtype=bool)
     for ph in schedule.phases:
         ad = ph.adaptive
@@ -173,12 +170,6 @@ def _check_adaptive(schedule: Schedule, design, where) -> tuple[int, ...]:
                 f"{where}: {ph.label}: adaptive tables rebuilt with {got}, design "
                 f"'{design.name}' estimates {nd}"
             )
-        carried = bool(est.parameter_carry) and not first
-        if bool(ad.carried) != carried:
-            raise RunFolderError(
-                f"{where}: {ph.label}: the estimate is {'' if ad.carried else 'not '}carried, "
-                f"design '{design.name}' has parameter_carry = {str(est.parameter_carry).lower()}"
-            )
         if ad.bound != est.parameter_bound:
             raise RunFolderError(
                 f"{where}: {ph.label}: the estimate is bounded at {ad.bound:g}, design "
@@ -193,7 +184,6 @@ def _check_adaptive(schedule: Schedule, design, where) -> tuple[int, ...]:
                     f"finite {shape}"
                 )
         nonzero |= np.any(ad.G != 0, axis=(0, 2))
-        first = False
     return tuple(int(i) for i in np.flatnonzero(nonzero))
 
 

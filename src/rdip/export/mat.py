@@ -22,7 +22,7 @@ import numpy as np
 from scipy.io import savemat
 
 from rdip.core.fileio import atomic_write_bytes
-from rdip.core.outputs import check_output_file
+from rdip.core.guards import check_output_file
 from rdip.export.tables import RunTables, TransitionTable
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from rdip.core.fileio import atomic_write_bytes
-from rdip.core.outputs import check_output_file
+from rdip.core.guards import check_output_file
 from rdip.export.tables import RunTables
 
 

@@ -1,12 +1,12 @@
 """Read a finished run folder (written by `rdip run --out DIR`) into the tables a real-time
 controller runs; every export format writes these same tables.
 
-Sources, read through rdip.experiment.runfolder (which owns the layout): the controller's
+Sources, read through rdip.experiment.records (which owns the layout): the controller's
 parameters, each transition's feedforward x*, u* and discrete 1 kHz TVLQR gains, the hold LQR
 gains the run designed and ran (a folder of an older rdip without them is refused: re-run), and
 the summary (flight order and start times). Every file is checked against the run folder's
 checksum manifest and for consistency before it is used (the `RunRecord` of
-rdip.experiment.runfolder_record): a swapped sidecar, an edited trajectory row or gain row is
+rdip.experiment.records.run): a swapped sidecar, an edited trajectory row or gain row is
 refused with the file named.
 
 Sampling (what the controller of `rdip.feedback.controller` does): transition step k = 0..n-1 runs over
@@ -26,16 +26,18 @@ from pathlib import Path
 
 import numpy as np
 
-from rdip import __version__
+from rdip._version import __version__
 from rdip.core.equilibria import equilibrium_by_name
 from rdip.core.hardware import SAMPLE_PERIOD
 from rdip.core.model import STATE_NAMES, STATE_UNITS
 from rdip.core.params import Params
-from rdip.design.design import design_of_summary
-from rdip.experiment import runfolder as rf
-from rdip.experiment.runfolder import GAINS_HEADER, SIGN_CONVENTION, RunFolderError
-from rdip.experiment.runfolder_record import open_run
-from rdip.feedback.schedule import command_ceiling
+from rdip.design.apply import schedule_options
+from rdip.design.file import design_of_summary
+from rdip.experiment.records import gains as rg
+from rdip.experiment.records import layout as rf
+from rdip.experiment.records.gains import GAINS_HEADER, SIGN_CONVENTION
+from rdip.experiment.records.layout import RunFolderError
+from rdip.experiment.records.run import open_run
 
 __all__ = ["GAINS_HEADER", "SIGN_CONVENTION", "RunFolderError", "RunTables", "load_run_folder"]
 
@@ -51,7 +53,7 @@ class TransitionTable:
     rows equal them to the solver's boundary tolerance). `limits`: theta_max [rad],
     theta_dot_max [rad/s] (the catalogue's), u_max [rad/s^2]: the controller's |u| clip the run
     flew (the catalogue's u limit scaled and capped by the run's design:
-    `rdip.feedback.schedule.command_ceiling`; the feedforward keeps the catalogue's own)
+    `rdip.feedback.schedule.ScheduleOptions.u_limit`; the feedforward keeps the catalogue's own)
     (+ optional alpha/beta bounds, None when unset);
     `energy` the feedforward's integral of u^2 dt [rad^2/s^3]."""
 
@@ -164,12 +166,13 @@ def load_run_folder(run_dir: Path, warn: Callable[[str], None] | None = None) ->
     """Read and cross-check a run folder; raises RunFolderError (an RdipError) on any gap.
     Every file is checked against the folder's checksum manifest before it is read (a folder
     of an older rdip without one: a warning line on `warn`, default stderr) and for
-    consistency (rdip.experiment.runfolder); the flight order must chain (each transition
+    consistency (rdip.experiment.records); the flight order must chain (each transition
     starts at the equilibrium the previous one ended at, the last returns to the first) with
     the summary's start times after each other."""
     run = open_run(Path(run_dir), warn)
     params = run.params
     design = design_of_summary(run.summary, str(run.path / rf.SUMMARY))
+    options = schedule_options(design)
     transitions = []
     tracking_Q = tracking_R = None
     dt = SAMPLE_PERIOD
@@ -196,11 +199,7 @@ def load_run_folder(run_dir: Path, warn: Callable[[str], None] | None = None) ->
                 x_end=np.array(tr["xT"], dtype=float),
                 x_start=np.array(tr["x0"], dtype=float),
                 limits=dict(tr["limits"])
-                | {
-                    "u_max": command_ceiling(
-                        float(tr["limits"]["u_max"]), design.command_limit, design.drive_limit
-                    )
-                },
+                | {"u_max": options.u_limit(float(tr["limits"]["u_max"]))},
                 energy=stored.energy,
             )
         )
@@ -248,7 +247,7 @@ def _check_chain(trs: list[TransitionTable], run_dir: Path, end_s: float) -> Non
             )
 
 
-def _hold_table(h: rf.StoredHold, dt: float, run_dir: Path) -> HoldTable:
+def _hold_table(h: rg.StoredHold, dt: float, run_dir: Path) -> HoldTable:
     if abs(h.dt - dt) > 1e-12:
         raise RunFolderError(
             f"{run_dir / rf.HOLDS}: {h.name} designed for dt = {h.dt} s, the gains run at {dt} s"

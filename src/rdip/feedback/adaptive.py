@@ -19,9 +19,7 @@ the gain on dx is the tracking gain unchanged):
 Everything is a precomputed table per step, as for the rest of the schedule: G_k V (7, n_dir),
 K_c (n_dir,) and the filter's update gain (6 + n_dir, 3). The holds at an equilibrium do not
 depend on the parameters (G = 0 there): the estimate restarts from the prior at every
-transition, or, with `carry`, one set of directions serves the whole tour (the top singular
-vectors over every transition) and each transition starts from the estimate, and the filter
-from the covariance, the transition before left.
+transition.
 
 With `bound` > 0 the estimate is projected onto the ball |c| <= bound after every update (the
 standard projection of adaptive control): c then stays where parameter errors of the size the
@@ -41,16 +39,16 @@ import numpy as np
 
 from rdip.core.model import NX
 from rdip.core.params import Params
+from rdip.feedback.estimator import NE
 from rdip.feedback.sensitivity import closed_loop_sensitivity, parameter_jacobians
 from rdip.feedforward.trajectory import Trajectory
 
-NE = 6  # the filter's physical states (rdip.feedback.schedule.NE): angles and rates
 C_WALK = 1e-5  # per sample: the parameter directions' random walk (std), a drift of ~1e-5 / ms
 
 
 @dataclass(frozen=True)
 class AdaptiveSettings:
-    """What the design says (rdip.design.EstimatorDesign): `n_dir` parameter directions, the
+    """What the design says (the design's [estimator] section): `n_dir` parameter directions, the
     prior `level` (relative, +-), the filter's `rate_noise` (3,) [rad/s] on the rates along
     the transitions; the tracking weights `Q` (7, 7), `R` and `terminal_scale` the law's gain
     on c is designed with (those of the tracking gains)."""
@@ -61,7 +59,6 @@ class AdaptiveSettings:
     Q: np.ndarray
     R: float
     terminal_scale: float
-    carry: bool = False  # one set of directions for the whole tour, the estimate carried on
     bound: float = 0.0  # > 0: c is projected onto |c| <= bound after each update (0: no bound)
 
 
@@ -76,8 +73,6 @@ class AdaptiveTables:
     G: np.ndarray
     K_c: np.ndarray
     L: np.ndarray
-    S_c_end: np.ndarray  # (n_dir, n_dir): the covariance of c after the transition
-    carried: bool = False  # True: the estimate comes from the transition before (same V)
     bound: float = 0.0
 
     def __post_init__(self) -> None:
@@ -103,20 +98,7 @@ def parameter_directions(
 ) -> np.ndarray:
     """V (n_p, n_dir): the parameter-error directions that move the measured angles most in the
     closed loop along `traj` (orthonormal columns)."""
-    return tour_directions([(traj, K, Ad, Bd)], params, n_dir)
-
-
-def tour_directions(flights: list[tuple], params: Params, n_dir: int) -> np.ndarray:
-    """V (n_p, n_dir) as `parameter_directions`, over several transitions at once: `flights`
-    [(traj, K, Ad, Bd), ...]."""
-    X = np.concatenate(
-        [
-            closed_loop_sensitivity(traj, params, K, Ad, Bd)[:, :3, :].reshape(
-                -1, params.vector().size
-            )
-            for traj, K, Ad, Bd in flights
-        ]
-    )
+    X = closed_loop_sensitivity(traj, params, K, Ad, Bd)[:, :3, :].reshape(-1, params.vector().size)
     _, _, Vt = np.linalg.svd(X, full_matrices=False)
     return Vt[:n_dir].T.copy()
 
@@ -159,12 +141,10 @@ def adaptive_kalman(
     V: np.ndarray,
     S0: np.ndarray,
     level: float,
-    S_c0: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(update gains (n, 6 + n_dir, 3), the covariance of c at the end (n_dir, n_dir)) of the
-    filter on [dx; c] along Ad (n, 7, 7), G (n, 7, n_dir), with the process noise W (6, 6) on
-    dx, measurement noise V (3, 3), the prior S0 (6, 6) on dx and S_c0 on c (None: c ~ +-level
-    uniform); the same ordering as rdip.feedback.schedule.tracking_kalman (gain j updates the
+) -> np.ndarray:
+    """The update gains (n, 6 + n_dir, 3) of the filter on [dx; c] along Ad (n, 7, 7),
+    G (n, 7, n_dir), with the process noise W (6, 6) on dx, measurement noise V (3, 3), the
+    prior S0 (6, 6) on dx and c ~ +-level uniform; the same ordering as rdip.feedback.estimator.tracking_kalman (gain j updates the
     prediction made with Ad[j-1])."""
     n, nd = G.shape[0], G.shape[2]
     nz = NE + nd
@@ -172,7 +152,7 @@ def adaptive_kalman(
     C[0, 0] = C[1, 1] = C[2, 2] = 1.0
     S = np.zeros((nz, nz))
     S[:NE, :NE] = S0
-    S[NE:, NE:] = np.eye(nd) * level**2 / 3 if S_c0 is None else S_c0
+    S[NE:, NE:] = np.eye(nd) * level**2 / 3
     Wz = np.zeros((nz, nz))
     Wz[:NE, :NE] = W
     Wz[NE:, NE:] = np.eye(nd) * C_WALK**2
@@ -186,7 +166,7 @@ def adaptive_kalman(
         F[:NE, :NE], F[:NE, NE:] = Ad[j, :NE, :NE], G[j, :NE]
         S = F @ S @ F.T + Wz
         S = 0.5 * (S + S.T)
-    return L, S[NE:, NE:].copy()
+    return L
 
 
 def adaptive_tables(
@@ -204,20 +184,14 @@ def adaptive_tables(
     n_dir: int,
     level: float,
     dt: float,
-    V: np.ndarray | None = None,
-    S_c0: np.ndarray | None = None,
     bound: float = 0.0,
 ) -> AdaptiveTables:
     """The adaptive tables of one transition flown with the gains K (n, 7) on the ZOH model
-    Ad (n, 7, 7), Bd (n, 7) (see the module docstring). `V`: the tour's directions (None: this
-    transition's own); `S_c0`: the covariance of c the transition starts from (None: the prior;
-    given: the estimate is carried from the transition before); `bound`: AdaptiveTables'."""
+    Ad (n, 7, 7), Bd (n, 7) (see the module docstring); `bound`: AdaptiveTables'."""
     n = K.shape[0]
-    carried = S_c0 is not None
-    if V is None:
-        V = parameter_directions(traj, params, K, Ad, Bd, n_dir)
+    V = parameter_directions(traj, params, K, Ad, Bd, n_dir)
     F = parameter_jacobians(traj, params, (np.arange(n) + 0.5) * dt)
     G = dt * (F * params.vector()[None, None, :]) @ V
     Kc = compensation_gains(Ad, Bd, G, Q, R, H_d, dt)
-    L, S_c_end = adaptive_kalman(Ad, G, W, V_meas, S0, level, S_c0)
-    return AdaptiveTables(V, G, Kc, L, S_c_end, carried, bound)
+    L = adaptive_kalman(Ad, G, W, V_meas, S0, level)
+    return AdaptiveTables(V, G, Kc, L, bound)

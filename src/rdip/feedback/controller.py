@@ -45,9 +45,10 @@ import numpy as np
 
 from rdip.core.hardware import ENCODER_CPR, ENCODER_RESOLUTION, SAMPLE_PERIOD
 from rdip.core.model import NX
+from rdip.feedback.estimator import NE
 from rdip.feedback.friction import friction_command, friction_update
 from rdip.feedback.latency import LatencyEstimate
-from rdip.feedback.schedule import NE, Schedule
+from rdip.feedback.schedule import Schedule
 from rdip.feedback.supervisor import (
     BRAKE_TAU,
     DRIVE_GATE,
@@ -191,9 +192,9 @@ class TransitionController:
             self._phase = ph
             self._dx7 = 0.0
             self.mode, self.phase_label = ph.kind, ph.label
-            # The parameter errors' estimate starts from its prior (zero) in each transition,
-            # or from where the transition before left it (`carried`); holds leave it alone.
-            if ad is not None and (not ad.carried or self._c is None):
+            # The parameter errors' estimate starts from its prior (zero) in each transition;
+            # holds leave it alone.
+            if ad is not None:
                 self._c = np.zeros(ad.n_dir)
         K, Ad, Bd, L = ph.gains(j)
         pred = self._dx_pred

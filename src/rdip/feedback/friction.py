@@ -46,7 +46,7 @@ FRICTION_WIDTH = 0.05
 def hold_friction_terms(
     hold, params: Params, scale: float, dt: float
 ) -> tuple[float, float, float]:
-    """(a_alpha, a_beta, gain) of a hold (rdip.feedback.hold.HoldDesign): fc_inst =
+    """(a_alpha, a_beta, gain) of a hold (rdip.feedback.hold.HoldGains): fc_inst =
     (a_alpha corr_alpha_dot + a_beta corr_beta_dot) sign(beta_dot) [N m], a = E / (|E|^2 dt);
     the compensation u_c = gain fc sat(beta_dot / FRICTION_WIDTH) [rad/s^2 per N m],
     gain = -scale B'PE / B'PB. `scale` > 0."""

@@ -27,7 +27,7 @@ R_HOLD = np.array([[1.0]])
 
 
 @dataclass(frozen=True)
-class HoldDesign:
+class HoldGains:
     """LQ hold at one EP. K: (1, 7), u = u_ep - K (x - x_ep); P: (7, 7) Riccati matrix.
     `poles_c` continuous closed-loop poles [1/s]; `poles_d` discrete closed-loop poles (|z|<1)."""
 
@@ -43,13 +43,13 @@ class HoldDesign:
     dt: float
 
 
-def design_hold(
+def hold_gains(
     ep: Equilibrium,
     params: Params | None = None,
     Q: np.ndarray = Q_HOLD,
     R: np.ndarray = R_HOLD,
     dt: float = SAMPLE_PERIOD,
-) -> HoldDesign:
+) -> HoldGains:
     """Continuous and discrete infinite-horizon LQR on the 7-state linearisation at `ep`."""
     A, B = linearize(ep.state[:NX], 0.0, params)
     P_c = solve_continuous_are(A, B, Q, R)
@@ -58,7 +58,7 @@ def design_hold(
     Qd, Rd = Q * dt, R * dt
     P_d = solve_discrete_are(Ad, Bd, Qd, Rd)
     K_d = np.linalg.solve(Rd + Bd.T @ P_d @ Bd, Bd.T @ P_d @ Ad)
-    return HoldDesign(
+    return HoldGains(
         ep,
         A,
         B,
@@ -72,7 +72,7 @@ def design_hold(
     )
 
 
-def loop_margins(design: HoldDesign, n_freq: int = 6000) -> dict:
+def loop_margins(design: HoldGains, n_freq: int = 6000) -> dict:
     """Margins of the continuous loop broken at the plant input, L(jw) = K (jwI - A)^-1 B:
     the return difference min |1 + L| (>= 1 guarantees 60 deg phase margin and gain margin
     [1/2, inf)), the phase margin [deg] at the smallest crossing |L| = 1, and the delay margin

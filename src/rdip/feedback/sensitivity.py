@@ -30,7 +30,7 @@ from rdip.feedforward.trajectory import Trajectory
 
 # The level the measure is taken at: the accuracy an identification leaves (+-5 %).
 TUBE_LEVEL = 0.05
-END_TOL = 0.05  # rad: the tour's success tolerance on the pendulums (rdip.experiment.loop)
+END_TOL = 0.05  # rad: the tour's success tolerance on the pendulums (rdip.experiment.flight.loop)
 
 
 @functools.cache

@@ -35,7 +35,7 @@ R_TRACK = np.array([[1.0]])
 
 
 @dataclass(frozen=True)
-class TrackingDesign:
+class TrackingGains:
     """Gains along one transition on the grid t_k = k dt, k = 0..M (M = T / dt).
 
     K_d: (M, 7) discrete gains for the interval [t_k, t_k+1); Ad: (M, 7, 7); Bd: (M, 7);
@@ -179,7 +179,7 @@ def _dre_dop853(traj, params, H, t_out, Q, Rinv, rtol):
     return _gains_from_P(traj, params, sol.y.T[::-1].reshape(-1, NX, NX), t_out, Rinv)
 
 
-def design_tracking(
+def tracking_gains(
     traj: Trajectory,
     params: Params,
     H_c: np.ndarray,
@@ -188,11 +188,11 @@ def design_tracking(
     continuous: bool = True,
     Q: np.ndarray = Q_TRACK,
     R: np.ndarray = R_TRACK,
-) -> TrackingDesign:
+) -> TrackingGains:
     """Both designs along `traj` (the knot interpolant) with weights Q (7, 7), R (1, 1).
     `continuous=False` skips the DRE."""
     t, K_d, Ad, Bd, eig_d = discrete_tracking(traj, params, H_d, dt, Q, R)
     K_c = eig_c = None
     if continuous:
         K_c, eig_c = continuous_tracking(traj, params, H_c, t, Q, R)
-    return TrackingDesign(dt, t, K_d, Ad, Bd, eig_d, K_c, eig_c)
+    return TrackingGains(dt, t, K_d, Ad, Bd, eig_d, K_c, eig_c)

@@ -35,7 +35,6 @@ storing, each with one warning line.
 from __future__ import annotations
 
 import errno
-import functools
 import hashlib
 import json
 import os
@@ -46,9 +45,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from rdip import __version__
+from rdip._version import __version__
 from rdip.core.errors import RdipError
-from rdip.core.outputs import MARKER, MARKER_FORMAT, write_marker
+from rdip.core.fileio import current_umask
+from rdip.core.marker import MARKER, MARKER_FORMAT, write_marker
 from rdip.core.params import Params
 from rdip.feedforward.catalogue import Transition
 from rdip.feedforward.file_checks import COST_RTOL, objective_weights
@@ -261,7 +261,7 @@ class SolveCache:
             for name in (sidecar_name(number), csv_name(number)):
                 shutil.copyfile(source_dir / name, stage / name)
             write_marker(stage, KIND, {"key": key, "transition": number})
-            os.chmod(stage, 0o777 & ~_umask())  # mkdtemp makes it 0700
+            os.chmod(stage, 0o777 & ~current_umask())  # mkdtemp makes it 0700
             self._swap_in(stage, self.root / key)
         finally:
             shutil.rmtree(stage, ignore_errors=True)
@@ -317,12 +317,3 @@ def _replaced(entry: Path, inode: int) -> bool:
         return os.stat(entry, follow_symlinks=False).st_ino != inode
     except FileNotFoundError:
         return True
-
-
-@functools.cache
-def _umask() -> int:
-    """The process umask, read once (reading it sets it for an instant: not per store, where
-    another thread may be creating files)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask

@@ -26,7 +26,7 @@ from pathlib import Path
 import casadi
 import numpy as np
 
-from rdip import __version__
+from rdip._version import __version__
 from rdip.core.errors import RdipError
 from rdip.core.fileio import atomic_write_text
 from rdip.core.params import Params

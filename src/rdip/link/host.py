@@ -1,5 +1,5 @@
 """The host's 1 kHz loop over a link, clocked by the rig's SAMPLEs: the same schedule,
-estimator, controller and supervisor as the simulation (rdip.experiment.loop), and the host's
+estimator, controller and supervisor as the simulation (rdip.experiment.flight.loop), and the host's
 watchdog on the link.
 
 For every SAMPLE k: counts -> angles, u = controller.step(k, y), COMMAND(k, u, RUN); the rig
@@ -28,7 +28,7 @@ import numpy as np
 
 from rdip.core.hardware import ENCODER_RESOLUTION
 from rdip.core.model import NX
-from rdip.experiment.loop import MODES, ExperimentLog, fault_record
+from rdip.experiment.flight.loop import MODES, ExperimentLog, fault_record
 from rdip.feedback.controller import TransitionController
 from rdip.feedback.schedule import Schedule
 from rdip.link import messages as m
@@ -56,7 +56,7 @@ class HostTimeouts:
 
 @dataclass
 class Flight:
-    """One flight over a link: the log (rdip.experiment.loop.ExperimentLog; its x_true holds
+    """One flight over a link: the log (rdip.experiment.flight.loop.ExperimentLog; its x_true holds
     the measured angles and the estimated rates: a real rig's truth is unknown), the link's
     counters, and how it ended: `stop` None (the tour was flown) or a dict with `by`
     ('link', 'rig', 'controller'), `reason`, `sample`."""

@@ -5,7 +5,7 @@ time t_k = k period) it asks the rig side (rdip.link.rig_side.RigSide: its state
 watchdog) for the command and status, sends SAMPLE k (the encoder counts of the current state,
 the command applied over [t_(k-1), t_k), the status), and steps the plant over [t_k, t_(k+1))
 with that command. COMMAND k answers SAMPLE k and so applies from tick k + 1 on: exactly the
-one-sample delay of rdip.experiment.loop.run_experiment (delay_steps = 1), whose rng use the
+one-sample delay of rdip.experiment.flight.loop.run_experiment (delay_steps = 1), whose rng use the
 rig repeats (parameter mismatch, then the plant, then one encoder read per sample), so a host
 flying the same controller sees the same angles and computes the same commands. The counts
 are always whole (round(reading / (2 pi / CPR)) of the plant's encoder reading, which carries

@@ -13,7 +13,7 @@ File faults change what the controller is built from, not the rig: `scaled_param
 file with some fields off by a factor) and `swapped_trajectory` (transition k's slot holds
 another transition's trajectory).
 
-The cases of `rdip faults` built from these, and their flight, live in rdip.experiment.fault_cases.
+The cases of `rdip faults` built from these, and their flight, live in rdip.experiment.studies.faults.
 """
 
 from __future__ import annotations

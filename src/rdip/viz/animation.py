@@ -1,12 +1,12 @@
 """An animation of a run folder: which frames, drawn by whom, written to .gif or .mp4.
 
 Frames sample the true angles (theta_true, alpha_true, beta_true of the run's experiment log,
-read through rdip.experiment.runfolder) at `fps` frames per second of simulated time (times `speed`). A transition's window runs from `before`
+read through rdip.experiment.records) at `fps` frames per second of simulated time (times `speed`). A transition's window runs from `before`
 seconds ahead of its start to `after` seconds past its end, so the first frame shows the
 equilibrium it leaves and the last the one it reaches.
 
 `load_run` checks the run folder's checksum manifest and the log's consistency with the
-summary first (rdip.experiment.runfolder) and refuses a changed file with its name.
+summary first (rdip.experiment.records) and refuses a changed file with its name.
 
 Writers: .gif with Pillow (always available through Matplotlib); .mp4 by piping raw RGB frames
 to `ffmpeg` (libx264, yuv420p), which must be on PATH.
@@ -48,13 +48,14 @@ class RunAngles:
 
 def load_run(run_dir: str | Path, warn: Callable[[str], None] | None = None) -> RunAngles:
     """The true angles of a run folder's experiment log. Its files are checked first
-    (rdip.experiment.runfolder): the folder's checksum manifest for experiment.csv,
+    (rdip.experiment.records): the folder's checksum manifest for experiment.csv,
     plant_params.toml and summary.json (a folder without a manifest: one warning line on
     `warn`, default stderr), and the log flies only the summary's transitions. A folder with
     no summary.json (an experiment log alone) shows the first transition flown."""
-    from rdip.experiment import runfolder as rf
-    from rdip.experiment.runfolder_checks import run_manifest, verify_run_files
-    from rdip.experiment.runfolder_record import open_run
+    from rdip.experiment.records import layout as rf
+    from rdip.experiment.records import log as rlog
+    from rdip.experiment.records import run as rrun
+    from rdip.experiment.records.run import open_run, run_manifest, verify_run_files
 
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -68,8 +69,8 @@ def load_run(run_dir: str | Path, warn: Callable[[str], None] | None = None) -> 
     else:
         manifest = run_manifest(run_dir, warn)
         verify_run_files(run_dir, manifest, (rf.EXPERIMENT, rf.PLANT_PARAMS, rf.SUMMARY))
-        c = rf.read_experiment_columns(run_dir, names)
-        params = rf.read_plant_params(run_dir) or Params()
+        c = rlog.read_experiment_columns(run_dir, names)
+        params = rrun.read_plant_params(run_dir) or Params()
         flown = c["transition"][c["transition"] != 0]
         showcase = int(flown[0]) if flown.size else None
     transition = c["transition"].astype(int)

@@ -1,7 +1,7 @@
 """The tour flown on both plants, and how far their trajectories drift apart.
 
 Both plants get the same perturbed parameters (the profile's mismatch drawn from the same seed,
-exactly as `rdip.experiment.tour.run_tour` draws them), the same schedule and a fresh controller each;
+exactly as `rdip.experiment.tour.run.run_tour` draws them), the same schedule and a fresh controller each;
 the only difference is who integrates the mechanics.
 """
 
@@ -13,7 +13,7 @@ import numpy as np
 
 from rdip.core.equilibria import wrap_angle
 from rdip.core.params import Params
-from rdip.experiment.loop import ExperimentLog, run_experiment, transition_metrics
+from rdip.experiment.flight.loop import ExperimentLog, run_experiment, transition_metrics
 from rdip.feedback.controller import TransitionController
 from rdip.feedback.schedule import Schedule
 from rdip.rig.kinds import make_plant

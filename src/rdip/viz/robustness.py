@@ -1,5 +1,5 @@
 """Figures of the robustness benchmark (`rdip robustness`, docs/robustness.md), drawn from the
-content of its robustness.json (rdip.experiment.runfolder_write.robustness_doc), so the report
+content of its robustness.json (rdip.experiment.records.robustness.robustness_doc), so the report
 can redraw them from the file alone:
 
   figure_levels       success rate [%] versus level, one panel per axis (parameters: one thin

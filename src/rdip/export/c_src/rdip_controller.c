@@ -293,7 +293,6 @@ void rdip_ctrl_init(rdip_ctrl_t *c)
     for (i = 0; i < RDIP_MAX_DIR; ++i) {
         c->c_dir[i] = 0.0f;
     }
-    c->c_set = 0;
     c->latency_max = RDIP_LATENCY_MAX;
     c->latency_offset = RDIP_LATENCY_OFFSET;
     c->latency = c->sent_head = 0;
@@ -825,13 +824,12 @@ static rdip_real track(rdip_ctrl_t *c, int32_t k, const rdip_real y[3])
         c->phase = p;
         c->dx7 = 0.0f;
         c->mode = ph->kind == RDIP_HOLD ? RDIP_MODE_HOLD : RDIP_MODE_TRANSITION;
-        /* The estimate c starts from its prior (zero) in each adaptive transition, or from
-         * where the one before left it (carried); holds leave it alone. */
-        if (ad && (!ad->carried || !c->c_set)) {
+        /* The estimate c starts from its prior (zero) in each adaptive transition; holds
+         * leave it alone. */
+        if (ad) {
             for (i = 0; i < ad->n_dir; ++i) {
                 c->c_dir[i] = 0.0f;
             }
-            c->c_set = 1;
         }
     }
     K = ph->K[r];

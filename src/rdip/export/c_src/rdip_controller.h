@@ -30,8 +30,8 @@
  *             filter also estimates c, the rig's parameter errors along n_dir directions:
  *             after the update c += L_c innov (then projected onto |c| <= bound when the
  *             tables' bound > 0), the law subtracts K_c . c and the prediction adds G c
- *             (rdip_tables.h has the tables; c restarts at zero in each transition unless
- *             `carried`, holds leave it alone)
+ *             (rdip_tables.h has the tables; c restarts at zero in each transition, holds
+ *             leave it alone)
  *   safety    the supervisor faults when (1) |theta| > theta_max + RDIP_THETA_MARGIN, or the
  *             arm braked from now would stop beyond it (brake look-ahead); (2) a pendulum is
  *             more than RDIP_NEIGHBOURHOOD rad (wrapped) from its reference; (3) an encoder
@@ -66,9 +66,9 @@
 #include "rdip_tables.h"
 
 /* The arithmetic: float (a microcontroller's); -DRDIP_REAL_DOUBLE makes it double. RDIP_SIM
- * (with RDIP_REAL_DOUBLE; rdip/experiment/c_loop) is the simulator's build: the tables come at
+ * (with RDIP_REAL_DOUBLE; rdip/experiment/flight/c_loop) is the simulator's build: the tables come at
  * run time and every operation follows the Python controller's, in its order, so the two
- * agree bit for bit (rdip.experiment.fastloop). */
+ * agree bit for bit (rdip.experiment.flight.compiled). */
 #ifdef RDIP_REAL_DOUBLE
 typedef double rdip_real;
 #else
@@ -82,7 +82,7 @@ typedef float rdip_real;
 #error "rdip_controller.c needs the estimator tables: compile rdip_tables.c without RDIP_NO_ESTIMATOR"
 #endif
 
-/* Modes (the indices of rdip.experiment.loop.MODES). */
+/* Modes (the indices of rdip.experiment.flight.loop.MODES). */
 #define RDIP_MODE_HOLD 0
 #define RDIP_MODE_TRANSITION 1
 #define RDIP_MODE_FAULT 2   /* the step the fault was found */
@@ -162,7 +162,6 @@ typedef struct {
     int32_t n_noise[3];    /* samples in ms (up to RDIP_NOISE_SAMPLES) */
     int32_t cur, over[3], first_over[3], reckoning, retrust_from, rest;
     rdip_real c_dir[RDIP_MAX_DIR]; /* the parameter errors' estimate c (adaptive tracking) */
-    int32_t c_set;                 /* 0 until the first adaptive transition set c */
     int32_t latency, sent_head;    /* the latency estimate [samples]; the newest in sent, the
                                       commands returned (the last one: applied next) */
     rdip_real lat_score[RDIP_LATENCY_RING], sent[RDIP_LATENCY_RING];
