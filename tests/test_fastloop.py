@@ -103,7 +103,7 @@ def test_the_compiled_loop_gives_the_python_log(small, blas):
 def test_adaptive_tracking_compiled_gives_the_python_log(adaptive, blas, delay_steps):
     """The parameter estimate c (update, law, prediction; restarted) in the C step:
     the same log as the Python loop, for both computation delays."""
-    design, res = adaptive
+    _, res = adaptive
     ads = [ph.adaptive for ph in res.schedule.phases if ph.kind == "transition"]
     assert all(a is not None and a.n_dir == 12 for a in ads)
     assert choose_loop("auto", "builtin", res.schedule) == "compiled"

@@ -282,7 +282,7 @@ def build_schedule(
                 u_tr,
                 tr.limits.theta_max,
                 ad,
-            )  # fmt: skip
+            )
         )
         k = k_start + n
         ep, x_hold, u_max = tr.end, tr.xT.copy(), u_tr
