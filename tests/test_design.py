@@ -3,16 +3,20 @@ margins in the feedforward, and the linearised closed-loop sensitivity the tube 
 
 from __future__ import annotations
 
+import re
 import tomllib
 from dataclasses import replace
+from importlib import resources
 
 import numpy as np
 import pytest
 
 from conftest import record_estimates
+from rdip.core.equilibria import equilibria
 from rdip.core.params import Params
-from rdip.design import DesignError, load_design
+from rdip.design import DEFAULT_DESIGN, Design, DesignError, design_names, load_design, with_sets
 from rdip.design.apply import TubeRule, holds_for, tightened, with_margins
+from rdip.design.schema import FIELDS, Q_MAX, R_MAX, R_MIN, fields_table
 from rdip.feedback.estimator import W_RATES
 from rdip.feedback.hold import Q_HOLD, R_HOLD, hold_gains
 from rdip.feedback.schedule import ScheduleOptions, build_schedule
@@ -21,6 +25,7 @@ from rdip.feedback.tracking import Q_TRACK, R_TRACK, discrete_tracking
 from rdip.feedforward.catalogue import load_catalogue
 from rdip.feedforward.pipeline import SolverSettings, solve_transition
 from rdip.feedforward.problem import TransitionProblem
+from rdip.feedforward.trajectory import Trajectory
 
 CAT = load_catalogue()
 PARAMS = Params()
@@ -114,6 +119,171 @@ def test_a_bad_design_file_is_refused_naming_the_key(edit, names, tmp_path):
     with pytest.raises(DesignError) as info:
         load_design(path)
     assert names in str(info.value) and str(path) in str(info.value)
+
+
+# ---- the schema -------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", design_names())
+def test_a_shipped_design_file_is_what_its_design_writes(name):
+    """Each shipped file is current: read, written again, the same text (comments included),
+    and read back the same design with the same hash."""
+    text = (resources.files("rdip") / "data" / "designs" / f"{name}.toml").read_text("utf-8")
+    d = load_design(name)
+    assert d.to_toml_text() == text
+    assert Design.from_mapping(tomllib.loads(d.to_toml_text()), "again") == d
+
+
+def test_the_default_design_round_trips_through_its_file(tmp_path):
+    d = load_design()
+    assert d.name == DEFAULT_DESIGN
+    d.to_toml(tmp_path / "d.toml", {"note": "x"})
+    back = load_design(tmp_path / "d.toml")
+    assert back == d and back.content_hash() == d.content_hash()
+
+
+def test_the_shipped_hashes_stay_what_they_were():
+    """A field added later is left out of the canonical form while off, so the designs that
+    do not use it keep their hash (the paper's and the tube's since before the schema)."""
+    assert load_design("paper").content_hash() == "487a0bba6b7dbd40"
+    assert load_design("tube").content_hash() == "7a00e64a66739c69"
+    assert Design().content_hash() == load_design("paper").content_hash()
+
+
+def _inside(f):
+    """A value of field f inside its range, other than its default."""
+    s = f.spec
+    if s.kind == "flag":
+        return not f.default
+    if s.kind == "choice":
+        return next(c for c in s.choices if c != f.default)
+    if s.kind == "count":
+        return s.hi
+    if s.kind == "vector":
+        return [s.hi] * s.length
+    if s.kind == "margins":
+        return {"3": {s.keys[0]: s.hi}}
+    return s.step * round(s.hi / s.step) if s.step else s.hi
+
+
+def _outside(f) -> list:
+    """Values field f must refuse: beyond each end, of another type, not finite."""
+    s = f.spec
+    if s.kind == "choice":
+        return ["luck", 1]
+    if s.kind == "count":
+        return [s.hi + 1, -1, 2.5, True]
+    if s.kind == "vector":
+        return [[s.hi * 10] * s.length, [s.lo - 1] * s.length, [1.0] * (s.length - 1), "x"]
+    if s.kind == "margins":
+        return [{"3": {s.keys[0]: s.hi * 2}}, {"x": {s.keys[0]: 0.1}}, 0.2]
+    bad = [s.hi * 10 if s.hi else 1.0, float("nan"), float("inf"), "1"]
+    if not (s.lo <= 0 <= s.hi) and s.off != 0:
+        bad.append(0.0)
+    if s.lo > 0:
+        bad.append(-s.lo)
+    if s.step:
+        bad.append(s.step * 1.5)
+    return bad
+
+
+@pytest.mark.parametrize("f", FIELDS, ids=lambda f: f.key)
+def test_every_field_round_trips_and_refuses_what_it_cannot_take(f, tmp_path):
+    """A value inside the range survives the file and changes the hash; at its off value a
+    field written only when set is absent from the canonical form; values beyond the range,
+    of another type or not finite are refused in one line naming [section] key."""
+    d = load_design("paper")
+    if f.spec.requires:
+        d = d.with_values({f"{f.section}.{f.spec.requires}": 1})
+    v = _inside(f)
+    changed = d.with_values({f.key: v})
+    changed.to_toml(tmp_path / "d.toml")
+    assert load_design(tmp_path / "d.toml") == changed
+    assert changed.content_hash() != d.content_hash()
+    if f.spec.written == "set":
+        off = d.with_values({f.key: f.spec.off})
+        assert f.name not in off.as_dict()[f.section]
+    for bad in _outside(f):
+        with pytest.raises(DesignError) as e:
+            d.with_values({f.key: bad})
+        assert f"[{f.section}] {f.name}" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_field_that_requires_another_does_not_count_without_it():
+    d = load_design("paper")
+    level = d.with_values({"estimator.parameter_level": 0.2})
+    assert level.content_hash() == d.content_hash()  # no adaptive tracking: no level
+    on = d.with_values({"estimator.parameter_directions": 4})
+    assert on.with_values({"estimator.parameter_level": 0.2}).content_hash() != on.content_hash()
+
+
+def test_retired_keys_are_read_at_their_off_value_only(tmp_path):
+    """Design files and run folders written before parameter_carry and robust_level left the
+    schema still load; a retired key set on is refused, naming it."""
+    path = tmp_path / "old.toml"
+    path.write_text(
+        'format = "rdip-design"\nversion = 1\n[hold]\nrobust_level = 0.0\n'
+        "[estimator]\nparameter_carry = false\n"
+    )
+    assert load_design(path) == Design(name="old")
+    path.write_text('format = "rdip-design"\nversion = 1\n[estimator]\nparameter_carry = true\n')
+    with pytest.raises(DesignError, match=r"\[estimator\] parameter_carry was retired"):
+        load_design(path)
+
+
+def test_set_changes_one_field_checked_as_the_file_is():
+    d = with_sets(
+        load_design("adaptive"), ["controller.latency_max=0", "feedforward.candidate=energy"]
+    )
+    assert d.controller.latency_max == 0.0 and d.feedforward.candidate == "energy"
+    assert "latency_max" not in d.as_dict()["controller"]
+    assert "--set" in d.description and d.name == "adaptive"
+    assert d.content_hash() != load_design("adaptive").content_hash()
+    for bad, words in (
+        ("controller.latency=0", "unknown design field 'controller.latency'"),
+        ("latency_max=0", "unknown design field 'latency_max'"),
+        ("controller.latency_max", "expected SECTION.KEY=VALUE"),
+        ("controller.latency_max=0.5", "[controller] latency_max must be"),
+        ("hold.q=[1, 2]", "[hold] q must be a list of 7 numbers"),
+        ("hold.r=1e-300", "[hold] r must be [1e-06, 1e+06]"),
+    ):
+        with pytest.raises(DesignError, match=re.escape(words)):
+            with_sets(load_design("adaptive"), [bad])
+
+
+def test_the_fields_table_lists_every_field_once():
+    rows = [r for r in fields_table().splitlines()[2:]]
+    assert [r.split("`")[1] for r in rows] == [f.key for f in FIELDS]
+    assert len({f.key for f in FIELDS}) == len(FIELDS)
+
+
+@pytest.mark.parametrize(
+    "q_scale, r", [(Q_MAX, R_MIN), (Q_MAX, R_MAX), (1e-6, R_MIN), (1e-6, R_MAX)]
+)
+def test_the_riccati_designs_solve_at_the_corners_of_the_weights_range(q_scale, r):
+    """The schema's weight ranges are ones every LQ design of the package solves: the hold at
+    every equilibrium and the tracking of the swing-up, every entry of Q at Q_MAX or at 1e-6
+    (0 on the arm leaves no hold: the next test) and R at either end of its range: finite
+    gains, stable holds."""
+    q = np.full(7, q_scale)
+    for ep in equilibria(2):
+        h = hold_gains(ep, PARAMS, Q=np.diag(q), R=np.array([[r]]))
+        assert np.all(np.isfinite(h.K_d)) and np.max(np.abs(h.poles_d)) < 1
+    tr = CAT.get(11)  # the swing-up, along the straight line between its ends
+    t = np.linspace(0.0, tr.T, 41)
+    x = np.outer(1 - t / tr.T, tr.x0) + np.outer(t / tr.T, tr.xT)
+    traj = Trajectory.from_knots("trapezoidal", t, x, np.zeros(t.size), PARAMS)
+    hold = hold_gains(tr.end, PARAMS, Q=np.diag(q), R=np.array([[r]]))
+    _, K, *_ = discrete_tracking(traj, PARAMS, hold.P_d, Q=np.diag(q), R=np.array([[r]]))
+    assert np.all(np.isfinite(K))
+
+
+def test_a_hold_that_does_not_hold_is_refused_naming_the_equilibrium_and_weights():
+    """No weight on the arm (its position, rate, integral): the LQR leaves the arm's modes on
+    the unit circle. The design says which hold, which weights, and what to try."""
+    d = load_design("paper").with_values({"hold.q": [0.0, 300.0, 500.0, 0.0, 10.0, 40.0, 0.0]})
+    with pytest.raises(DesignError, match=r"the hold at EP0 .* \[hold\] q = \[0.0, 300.0"):
+        holds_for(d, PARAMS)
 
 
 # ---- what a design does -------------------------------------------------------------------------
@@ -217,16 +387,6 @@ def test_the_paper_design_builds_the_paper_schedule(transition_8):
     )
     assert tr.limits.u_max < 120.0 < 10 * tr.limits.u_max
     assert [p.u_max for p in capped.phases] == [120.0] * len(a.phases)
-
-
-def test_the_drive_limit_is_written_only_when_set_and_survives_its_file(tmp_path):
-    d = load_design("tube")
-    assert "drive_limit" not in d.as_dict()["controller"]
-    capped = d.with_values({"controller.command_limit": 10.0, "controller.drive_limit": 120.0})
-    assert capped.as_dict()["controller"]["drive_limit"] == 120.0
-    assert capped.content_hash() != d.with_values({"controller.command_limit": 10.0}).content_hash()
-    capped.to_toml(tmp_path / "c.toml")
-    assert load_design(tmp_path / "c.toml") == capped
 
 
 # ---- the tube ---------------------------------------------------------------------------------
@@ -381,3 +541,43 @@ def test_the_default_design_asks_no_more_than_the_simulated_rig_s_drive():
 
     d = load_design(None)
     assert 0 < d.controller.drive_limit <= get_profile("rig").accel_limit
+
+
+def test_a_run_with_set_records_the_field_in_its_design_file_and_hash(tmp_path, solve_cache):
+    """`rdip run --set controller.latency_max=0`: the run flies the default design without its
+    latency estimate and its folder says so (design.toml, summary.json's design and hash)."""
+    import contextlib
+    import io
+    import json
+
+    from rdip.cli.main import main
+
+    out = tmp_path / "run"
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        rc = main(
+            [
+                "run",
+                "--set",
+                "controller.latency_max=0",
+                "--out",
+                str(out),
+                "--cache",
+                str(solve_cache),
+            ]
+        )
+    assert rc == 0
+    flown = load_design(out / "design.toml")
+    want = with_sets(load_design(), ["controller.latency_max=0"])
+    assert flown.controller.latency_max == 0.0 and flown.content_hash() == want.content_hash()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["design_hash"] == want.content_hash() != load_design().content_hash()
+    assert "latency_max" not in summary["design"]["controller"]
+    assert "(--set): controller.latency_max = 0.0" in summary["design"]["description"]
+
+
+def test_a_bad_set_is_one_line_with_exit_code_2(capsys):
+    from rdip.cli.main import main
+
+    assert main(["design", "--set", "controller.latency_max=0.5"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "[controller] latency_max" in err

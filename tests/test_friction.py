@@ -15,8 +15,7 @@ from rdip.core.hardware import SAMPLE_PERIOD
 from rdip.core.model import COULOMB_RATE, dynamics
 from rdip.core.param_ranges import gravity_torque
 from rdip.core.params import Params
-from rdip.design.file import Design, load_design
-from rdip.design.schema import DesignError
+from rdip.design.file import load_design
 from rdip.feedback.friction import (
     FRICTION_FORGET,
     FRICTION_GATE,
@@ -148,21 +147,6 @@ def test_without_friction_the_estimate_stays_small_and_the_flight_unchanged(tmp_
     log, metrics, est = _fly(res, res.schedule, res.profile)
     assert all(m["success"] for m in metrics) and log.fault is None
     assert est.max() < 0.003 * gravity_torque(res.params, "2")  # measured 0.18 %
-
-
-def test_the_design_key_round_trips_is_written_only_when_set_and_refuses_bad_values(tmp_path):
-    paper = load_design("paper")
-    assert "coulomb_compensation" not in paper.as_dict()["hold"]
-    d = paper.with_values({"hold.coulomb_compensation": 2.5})
-    assert d.as_dict()["hold"]["coulomb_compensation"] == 2.5
-    assert d.content_hash() != paper.content_hash()
-    path = tmp_path / "d.toml"
-    d.to_toml(path)
-    assert Design.from_toml(path) == d
-    assert load_design("adaptive").hold.coulomb_compensation == 3.0
-    for bad in (-1.0, 11.0, float("nan")):
-        with pytest.raises(DesignError, match=r"\[hold\] coulomb_compensation"):
-            paper.with_values({"hold.coulomb_compensation": bad})
 
 
 def test_no_static_feedback_holds_ep3_both_with_joint_2_free_and_stuck():

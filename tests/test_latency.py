@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from rdip.core.hardware import ENCODER_RESOLUTION, SAMPLE_PERIOD
-from rdip.design.file import Design, load_design
 from rdip.feedback.latency import MAX_LATENCY, LatencyEstimate
 from rdip.feedback.supervisor import ArmMonitor
 
@@ -101,13 +100,3 @@ def test_with_the_estimate_the_controller_flies_a_latency_it_loses_without(tmp_p
     assert not all(ok)
 
 
-def test_the_design_key_round_trips_and_is_written_only_when_set(tmp_path):
-    paper = load_design("paper")
-    assert "latency_max" not in paper.as_dict()["controller"]
-    d = paper.with_values({"controller.latency_max": 0.012})
-    assert d.as_dict()["controller"]["latency_max"] == 0.012
-    assert d.content_hash() != paper.content_hash()
-    path = tmp_path / "d.toml"
-    d.to_toml(path)
-    assert Design.from_toml(path) == d
-    assert load_design("adaptive").controller.latency_max == 0.02

@@ -162,7 +162,7 @@ def knob_list(text: str):
     """--knobs: comma-separated names of rdip.design.tune.KNOB_NAMES -> the knobs."""
     import argparse
 
-    from rdip.design.schema import DesignError
+    from rdip.design.fields import DesignError
     from rdip.design.tune import knobs_named
 
     names = [n.strip() for n in text.split(",") if n.strip()]

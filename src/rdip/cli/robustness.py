@@ -43,10 +43,13 @@ def cmd_robustness(args) -> int:
         benchmark_settings,
         run_robustness,
         transition_schedules,
-        write_benchmark,
     )
     from rdip.experiment.studies.robustness_axes import base_profile, quick_axis
-    from rdip.experiment.studies.robustness_score import robustness_table, summarise
+    from rdip.experiment.studies.robustness_score import (
+        robustness_table,
+        summarise,
+        write_benchmark,
+    )
 
     axes = [quick_axis(a) for a in args.axes] if args.quick else list(args.axes)
     trials = args.trials or (1 if args.quick else DEFAULT_TRIALS)

@@ -143,21 +143,26 @@ def holds_for(design: Design, params: Params, dt: float | None = None) -> dict:
     out = {}
     for ep in equilibria(2):
         try:
-            out[ep.name] = hold_gains(ep, params, Q=design.hold.Q, R=design.hold.R, dt=dt)
+            h = hold_gains(ep, params, Q=design.hold.Q, R=design.hold.R, dt=dt)
         except (np.linalg.LinAlgError, ValueError) as e:
             raise _gain_error(design, "hold", f"the hold at {ep.name}", e) from None
+        worst = float(np.max(np.abs(h.poles_d)))
+        if not worst < 1.0:
+            why = f"its loop is not asymptotically stable, largest |z| = {worst:.9g}"
+            raise _gain_error(design, "hold", f"the hold at {ep.name}", ValueError(why))
+        out[ep.name] = h
     return out
 
 
 def _gain_error(design: Design, section: str, where: str, e: Exception):
     """A gain design that failed, in one line: where, with which weights, what to try."""
-    from rdip.design.schema import DesignError
+    from rdip.design.fields import DesignError
 
     w = getattr(design, section)
     return DesignError(
         f"design '{design.name}': the LQ design of {where} failed ({str(e).splitlines()[0]}) "
-        f"with [{section}] q = {list(w.q)}, r = {w.r:g}: try weights nearer the paper's "
-        f"(`rdip design --design paper` shows them) or a larger r"
+        f"with [{section}] q = {list(w.q)}, r = {w.r:g}: give the arm (theta, theta_dot, "
+        "int_theta) a weight, or try weights nearer the paper's (`rdip design --design paper`)"
     )
 
 

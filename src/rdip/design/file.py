@@ -27,22 +27,25 @@ from typing import Any
 
 from rdip.core.fileio import atomic_write_text
 from rdip.core.model import STATE_NAMES
-from rdip.design.names import DEFAULT_DESIGN, design_names
-from rdip.design.schema import (
-    FIELD,
-    FIELDS,
-    SECTIONS,
-    Controller,
+from rdip.design.fields import (
     DesignError,
-    Estimator,
-    Feedforward,
-    Hold,
-    Tracking,
     fields_of,
     parse_section,
     parse_value,
     range_text,
     section_dict,
+)
+from rdip.design.names import DEFAULT_DESIGN, design_names
+from rdip.design.schema import (
+    FIELD,
+    FIELDS,
+    RETIRED,
+    SECTIONS,
+    Controller,
+    Estimator,
+    Feedforward,
+    Hold,
+    Tracking,
 )
 
 FORMAT = "rdip-design"
@@ -87,7 +90,7 @@ class Design:
             "version": VERSION,
             "name": self.name,
             "description": self.description,
-            **{s: section_dict(getattr(self, s), s) for s in SECTIONS},
+            **{s: section_dict(getattr(self, s)) for s in SECTIONS},
         }
 
     def content_hash(self) -> str:
@@ -115,7 +118,7 @@ class Design:
             title = " ".join(cls.__doc__.split()).split(": ", 1)[1].split(". ")[0].rstrip(".")
             lines += ["", f"[{section}]  # {title}"]
             obj = getattr(self, section)
-            for f in fields_of(section):
+            for f in fields_of(cls):
                 s = f.spec
                 lines.append(f"# {s.meaning} [{s.unit}; {range_text(f)}]")
                 v = getattr(obj, f.name)
@@ -153,7 +156,7 @@ class Design:
         return cls(
             name=data.get("name", Path(source).stem),
             description=data.get("description", ""),
-            **{s: parse_section(s, data.get(s, {}), source) for s in SECTIONS},
+            **{s: parse_section(c, data.get(s, {}), source, RETIRED) for s, c in SECTIONS.items()},
         )
 
     @classmethod

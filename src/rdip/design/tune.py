@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rdip.core.model import STATE_NAMES
+from rdip.design.fields import DesignError
 from rdip.design.file import Design
-from rdip.design.schema import DesignError
 
 Getter = Callable[[Design], float]
 Setter = Callable[[Design, float], Design]

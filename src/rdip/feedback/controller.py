@@ -25,16 +25,14 @@ The same object drives the simulator and, later, a real rig over a serial link: 
              widened with the theta encoder's noise. `fault_reason` says why; (1) looks ahead
              with the supervisor's own arm rate; (3)-(5) start once the filter has converged
              (GATE_WARMUP).
-  safe stop  from the fault on the arm is braked to rest (docs/reliability.md#safe-stop):
-             u = -clip(w / `brake_tau`, -u_max, u_max), w the arm rate predicted to the sample
-             the command applies over and u_max the faulted phase's limit. Modes: 'fault' on
-             the sample the fault is found, 'brake' while braking, 'stopped' once |w| <
-             `rest_rate` on REST_SAMPLES samples running: u = 0 from then on and
-             `drive_enabled` False (a real loop disables the drive there). `fault` records
-             when, why, and when the arm came to rest.
+  safe stop  from the fault on the arm is braked to rest (rdip.feedback.safe_stop; its law:
+             u = -clip(w / `brake_tau`, -u_max, u_max)). Modes: 'fault' on the sample the
+             fault is found, 'brake' while braking, 'stopped' once the arm is at rest: u = 0
+             from then on and `drive_enabled` False (a real loop disables the drive there).
+             `fault` records when, why, and when the arm came to rest.
 
 The supervisor's constants, its fault record, its own view of the arm (`ArmMonitor`) and the
-brake's distance and time live in rdip.feedback.supervisor.
+brake's distance and time live in rdip.feedback.supervisor; the brake in rdip.feedback.safe_stop.
 """
 
 from __future__ import annotations
@@ -48,6 +46,7 @@ from rdip.core.model import NX
 from rdip.feedback.estimator import NE
 from rdip.feedback.friction import friction_command, friction_update
 from rdip.feedback.latency import LatencyEstimate
+from rdip.feedback.safe_stop import Brake
 from rdip.feedback.schedule import Schedule
 from rdip.feedback.supervisor import (
     BRAKE_TAU,
@@ -65,10 +64,7 @@ from rdip.feedback.supervisor import (
     NOISE_MAX,
     NOISE_SAMPLES,
     RATE_NOISE_GAIN,
-    RATE_WINDOW,
     REST_RATE,
-    REST_SAMPLES,
-    RETRUST_RATE,
     ArmMonitor,
     FaultRecord,
     brake_distance,
@@ -147,19 +143,13 @@ class TransitionController:
         self._n = [0, 0, 0]
         self._g2 = [0.0, 0.0, 0.0]
         self._drive_g2 = 0.0
-        # The brake's arm estimate: from the encoder, or reckoned (`_reckoning`).
-        self._w = 0.0
-        self._theta = 0.0
-        self._reckoning = False
-        self._retrust_from: int | None = None
-        self._sources: list[str] = []
-        self._rest = 0
+        self.brake = Brake(self.delay_steps, self.brake_tau, self.rest_rate)
 
     @property
     def arm_rate(self) -> float:
         """The supervisor's arm rate [rad/s] at the last step: the encoder's before a fault,
         the brake's estimate after."""
-        return self._w if self.fault is not None else self.arm.rate
+        return self.brake.w if self.fault is not None else self.arm.rate
 
     def step(self, k: int, y: np.ndarray) -> float:
         """Measured angles y = (theta, alpha, beta) [rad] at step k -> u [rad/s^2]."""
@@ -196,7 +186,7 @@ class TransitionController:
             # holds leave it alone.
             if ad is not None:
                 self._c = np.zeros(ad.n_dir)
-        K, Ad, Bd, L = ph.gains(j)
+        _, Ad, Bd, L = ph.gains(j)
         pred = self._dx_pred
         d0 = y[0] - x_ref[0]
         d1 = (y[1] - x_ref[1] + _PI) % _TWO_PI - _PI
@@ -225,12 +215,7 @@ class TransitionController:
             )
         if self.delay_steps:
             return self._track_ahead(k, ph, j, full, u_ref, Ad, Bd, ad, c)
-        u_fb = u_ref - float(K @ full)
-        if c is not None:
-            u_fb -= float(ad.K_c[j] @ c)
-        if ph.friction is not None:
-            u_fb += friction_command(self.friction, ph.friction, float(self.x_est[5]))
-        u = _clip(u_fb, ph.u_max)
+        u = self._law(ph, j, full, c)
         nxt = Ad @ full + Bd * (u - u_ref)
         if c is not None:
             nxt += ad.G[j] @ c  # the parameter errors' share of the next error
@@ -267,16 +252,22 @@ class TransitionController:
             if pn is not pc:
                 z[NE] = 0.0
             pc, jc = pn, jn
-        u_fb = pc.u_ref[min(jc, pc.u_ref.shape[0] - 1)] - float(
-            pc.K[jc if pc.K.shape[0] > 1 else 0] @ z
-        )
-        if c is not None and pc is ph:
-            u_fb -= float(ad.K_c[jc] @ c)
-        if pc.friction is not None:
-            u_fb += friction_command(self.friction, pc.friction, float(self.x_est[5]))
-        u = _clip(u_fb, pc.u_max)
+        u = self._law(pc, jc, z, c if pc is ph else None)
         sent.append(u)
         return u
+
+    def _law(self, ph, j: int, z: np.ndarray, c: np.ndarray | None) -> float:
+        """u of local step j of phase `ph` [rad/s^2] from the error estimate z (7,) there: the
+        feedforward, the LQ gain on z, with adaptive tracking the gain on the parameter
+        estimate c (None: none), with a hold's friction estimate its compensation, clipped."""
+        u_fb = ph.u_ref[min(j, ph.u_ref.shape[0] - 1)] - float(
+            ph.K[j if ph.K.shape[0] > 1 else 0] @ z
+        )
+        if c is not None:
+            u_fb -= float(ph.adaptive.K_c[j] @ c)
+        if ph.friction is not None:
+            u_fb += friction_command(self.friction, ph.friction, float(self.x_est[5]))
+        return _clip(u_fb, ph.u_max)
 
     # ---- the supervisor -----------------------------------------------------------------------
 
@@ -402,21 +393,12 @@ class TransitionController:
     # ---- the safe stop ------------------------------------------------------------------------
 
     def _fault(self, k: int, ph, why: str, theta_bad_since: int | None, frozen: bool) -> float:
-        """Stop tracking at step k: record why, pick the arm estimate, start braking. With the
-        theta encoder at fault since `theta_bad_since`, the arm is reckoned from the last
-        reading before it (the first of a run of identical readings ending there)."""
+        """Stop tracking at step k: record why, pick the brake's arm estimate
+        (rdip.feedback.safe_stop.Brake.start), start braking."""
         self.mode = "fault"
         self.fault_reason = why
-        arm = self.arm
-        if theta_bad_since is None:
-            self._w, self._theta = arm.rate, arm.theta[-1]
-            self._sources = ["theta encoder"]
-        else:
-            if frozen and arm.reckoned is not None:
-                self._w, self._theta = arm.reckoned
-            else:
-                self._w, self._theta = arm.reckon(arm.last_moving(theta_bad_since - 1), k)
-            self._distrust(None if frozen else theta_bad_since)
+        b = self.brake
+        b.start(self.arm, k, theta_bad_since, frozen)
         self.fault = FaultRecord(
             step=k,
             reason=why,
@@ -424,59 +406,33 @@ class TransitionController:
             u_max=ph.u_max,
             theta_limit=ph.theta_max + self.theta_margin,
             brake_start=k + self.delay_steps,
-            arm_rate=", then ".join(self._sources),
-            arm_rate_at_fault=self._w,
+            arm_rate=", then ".join(b.sources),
+            arm_rate_at_fault=b.w,
         )
         return self._brake_command(k)
-
-    def _distrust(self, retrust_after: int | None) -> None:
-        """Reckon the arm from now on; trust the encoder again (not after a freeze: None) once
-        a rate window clear of `retrust_after` agrees."""
-        self._reckoning = True
-        self._retrust_from = None if retrust_after is None else retrust_after + RATE_WINDOW
-        self._sources.append("dead reckoning")
 
     def _brake_step(self, k: int, y: np.ndarray) -> float:
         if self.mode == "stopped":
             return 0.0
         self.mode = "brake"
-        arm, dt = self.arm, SAMPLE_PERIOD
-        a = arm.applied(k - 1)
-        w_pred = self._w + a * dt
-        th_pred = self._theta + self._w * dt + 0.5 * a * dt * dt
-        if self._reckoning:
-            self._w, self._theta = w_pred, th_pred
-            if (
-                self._retrust_from is not None
-                and k >= self._retrust_from
-                and arm.run < RATE_WINDOW
-                and abs(arm.rate - w_pred) < RETRUST_RATE
-            ):
-                self._reckoning = False
-                self._sources.append("theta encoder again")
-        elif self._gate is not None and (y[0] - th_pred) * (y[0] - th_pred) > self._g2[0]:
-            # The reading left the arm's own kinematics: a glitch after the fault.
-            self._w, self._theta = w_pred, th_pred
-            self._distrust(k)
-        if not self._reckoning:
-            self._w, self._theta = arm.rate, float(y[0])
-        self.fault.arm_rate = ", then ".join(self._sources)
+        gate2 = self._g2[0] if self._gate is not None else None
+        self.brake.observe(k, float(y[0]), self.arm, gate2)
+        self.fault.arm_rate = ", then ".join(self.brake.sources)
         return self._brake_command(k)
 
     def _brake_command(self, k: int) -> float:
-        """u = -clip(w / tau, -u_max, u_max), w predicted to the step the command applies at;
-        once the arm has been at rest on REST_SAMPLES samples running: stopped, u = 0."""
-        f = self.fault
+        """The brake's command of step k; once the arm is at rest: stopped, u = 0, the drive
+        disabled."""
+        b = self.brake
         self.x_est = self.x_est.copy()
-        self.x_est[0], self.x_est[3] = self._theta, self._w
-        self._rest = self._rest + 1 if abs(self._w) < self.rest_rate else 0
-        if self._rest >= REST_SAMPLES:
+        self.x_est[0], self.x_est[3] = b.theta, b.w
+        u = b.command(k, self.arm, self.fault.u_max)
+        if u is None:
             self.mode = "stopped"
             self.drive_enabled = False
-            f.at_rest = k
+            self.fault.at_rest = k
             return 0.0
-        w = self._w + self.arm.applied(k) * SAMPLE_PERIOD if self.delay_steps else self._w
-        return _clip(-w / self.brake_tau, f.u_max)
+        return u
 
 
 _PI = np.pi

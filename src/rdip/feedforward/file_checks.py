@@ -1,4 +1,5 @@
-"""Checks of a loaded trajectory file (`rdip.feedforward.files`) against itself.
+"""The rules a trajectory file (`rdip.feedforward.files`) must keep: its format name and the
+versions read, its error, and the checks of a loaded file against itself.
 
 A loaded file is checked before anything uses it (a file edited by hand, a sidecar swapped
 between transitions, a truncated or bit-flipped entry): every sidecar field the code reads
@@ -20,9 +21,17 @@ from pathlib import Path
 
 import numpy as np
 
+from rdip.core.errors import RdipError
 from rdip.feedforward.catalogue import Transition
-from rdip.feedforward.files import FORMAT, READABLE_VERSIONS, TrajectoryFileError
 from rdip.feedforward.trajectory import Trajectory
+
+FORMAT = "rdip-trajectory"
+READABLE_VERSIONS = (1, 2)  # v1 sidecars have no 'energy': their 'cost' was the energy
+
+
+class TrajectoryFileError(RdipError):
+    """A trajectory file or sidecar is missing, malformed or from other parameters."""
+
 
 BC_TOL = 1e-8  # the CSV's first / last row against the sidecar's x0 / xT (the solver's bound)
 SAMPLE_TOL = 1e-7  # the CSV's rows against the knots' interpolant resampled (written exactly)

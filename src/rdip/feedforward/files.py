@@ -27,20 +27,38 @@ import casadi
 import numpy as np
 
 from rdip._version import __version__
-from rdip.core.errors import RdipError
 from rdip.core.fileio import atomic_write_text
 from rdip.core.params import Params
 from rdip.feedforward.catalogue import Transition
+from rdip.feedforward.file_checks import (
+    BC_TOL,
+    COST_RTOL,
+    FORMAT,
+    LIMIT_SLACK,
+    MAX_ROWS,
+    READABLE_VERSIONS,
+    SAMPLE_TOL,
+    TrajectoryFileError,
+    _short,
+    check_sidecar,
+    knot_energy,
+    objective_weights,
+    transition_from_record,
+)
 from rdip.feedforward.trajectory import Trajectory
 
+__all__ = [
+    "FORMAT",
+    "HEADER",
+    "READABLE_VERSIONS",
+    "StoredTrajectory",
+    "TrajectoryFileError",
+    "read_trajectory",
+    "write_trajectory",
+]
+
 HEADER = "t,theta,alpha,beta,theta_dot,alpha_dot,beta_dot,int_theta,u"
-FORMAT = "rdip-trajectory"
 FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)  # v1 sidecars have no 'energy': their 'cost' was the energy
-
-
-class TrajectoryFileError(RdipError):
-    """A trajectory file or sidecar is missing, malformed or from other parameters."""
 
 
 @dataclass(frozen=True)
@@ -219,18 +237,6 @@ def parse_trajectory(
     its checksums). `csv_path` names the CSV (its sidecar: the same name with .json)."""
     import re
 
-    from rdip.feedforward.file_checks import (
-        BC_TOL,
-        COST_RTOL,
-        LIMIT_SLACK,
-        MAX_ROWS,
-        SAMPLE_TOL,
-        _short,
-        check_sidecar,
-        knot_energy,
-        objective_weights,
-        transition_from_record,
-    )
     from rdip.feedforward.problem import TransitionProblem
     from rdip.feedforward.verify import limit_use
 

@@ -209,34 +209,3 @@ def benchmark_settings(schedules: dict[int, Schedule], choices, loop: str = "aut
         "one-sample delay, not the delay axis's",
         "design": {"name": choices.name, "content_hash": choices.content_hash()},
     }
-
-
-def write_benchmark(
-    out,
-    study,
-    results: list[CaseResult],
-    params: Params,
-    profile: PlantProfile,
-    settings: dict,
-    force: bool = False,
-    cache_dir=None,
-) -> list[str]:
-    """Write the benchmark's files (rdip.experiment.records.robustness) with its table and
-    figures, into a folder of its own or beside a run folder's files (its report rebuilt);
-    returns the names written. `study`: RobustnessStudy (rdip.experiment.studies.robustness_score)."""
-    from rdip.experiment.records import robustness as rrb
-    from rdip.experiment.report.page import write_folder_report
-    from rdip.experiment.studies.robustness_score import robustness_table
-    from rdip.viz.feedforward import save_figure
-    from rdip.viz.robustness import figure_levels, figure_parameters, figure_transitions
-
-    def figures(doc: dict, folder) -> None:
-        draws = (figure_levels, figure_transitions, figure_parameters)
-        for name, draw in zip(rrb.FIGURES, draws, strict=True):
-            save_figure(draw(doc), folder / name)
-
-    doc = rrb.robustness_doc(study, params, profile, settings)
-    return rrb.write_robustness(
-        out, doc, results, params, robustness_table(study), figures, force, cache_dir,
-        write_folder_report,
-    )  # fmt: skip

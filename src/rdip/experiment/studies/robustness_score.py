@@ -19,8 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rdip.core.params import Params
 from rdip.experiment.studies.robustness import HOLD_BEFORE, CaseResult
 from rdip.experiment.studies.robustness_axes import AXES, SWEPT_PARAMETERS, Axis
+from rdip.rig.plant import PlantProfile
 
 
 @dataclass(frozen=True)
@@ -189,3 +191,33 @@ def robustness_table(study: RobustnessStudy) -> str:
         text += "\nparameters, each alone (levels that are no rigid body are not flown)\n"
         text += format_table(["parameter", "levels flown", "score", "tolerance (+-)"], prow) + "\n"
     return text
+
+
+def write_benchmark(
+    out,
+    study: RobustnessStudy,
+    results: list[CaseResult],
+    params: Params,
+    profile: PlantProfile,
+    settings: dict,
+    force: bool = False,
+    cache_dir=None,
+) -> list[str]:
+    """Write the benchmark's files (rdip.experiment.records.robustness) with its table and
+    figures, into a folder of its own or beside a run folder's files (its report rebuilt);
+    returns the names written."""
+    from rdip.experiment.records import robustness as rrb
+    from rdip.experiment.report.page import write_folder_report
+    from rdip.viz.feedforward import save_figure
+    from rdip.viz.robustness import figure_levels, figure_parameters, figure_transitions
+
+    def figures(doc: dict, folder) -> None:
+        draws = (figure_levels, figure_transitions, figure_parameters)
+        for name, draw in zip(rrb.FIGURES, draws, strict=True):
+            save_figure(draw(doc), folder / name)
+
+    doc = rrb.robustness_doc(study, params, profile, settings)
+    return rrb.write_robustness(
+        out, doc, results, params, robustness_table(study), figures, force, cache_dir,
+        write_folder_report,
+    )  # fmt: skip
