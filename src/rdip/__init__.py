@@ -1,4 +1,9 @@
-"""rdip: transition control of a rotary double inverted pendulum."""
+"""rdip: transition control of a rotary double inverted pendulum.
+
+The model (`dynamics`, `linearize`, `energy`, `Params`) is imported at once; the pipeline's
+calls (`solve`, `plan`, `fly`, `montecarlo`, `robustness`, `hold`; rdip.api) and `load_design`,
+`load_catalogue` on first use.
+"""
 
 from rdip._version import __version__
 from rdip.core.errors import CatalogueError, ParamsError, RdipError
@@ -13,6 +18,14 @@ from rdip.core.model import (
 )
 from rdip.core.params import Params
 
+_API = ("solve", "plan", "fly", "montecarlo", "robustness", "hold", "Solutions", "HoldFlight")
+_LAZY = {
+    **dict.fromkeys(_API, "rdip.api"),
+    "load_design": "rdip.design.file",
+    "Design": "rdip.design.file",
+    "load_catalogue": "rdip.feedforward.catalogue",
+}
+
 __all__ = [
     "STATE_NAMES",
     "STATE_UNITS",
@@ -26,4 +39,13 @@ __all__ = [
     "jacobi_integral",
     "linearize",
     "mass_matrix_form",
+    *_LAZY,
 ]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'rdip' has no attribute {name!r}")

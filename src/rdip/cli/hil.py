@@ -51,7 +51,7 @@ def cmd_hil(args) -> int:
             stop_s=base.stop_s,
         )
     say(f"rdip hil: {len(inp.catalogue)} transitions over {args.port}")
-    design = plan_for_hil(
+    plan = plan_for_hil(
         inp.params,
         inp.catalogue,
         inp.settings,
@@ -62,7 +62,7 @@ def cmd_hil(args) -> int:
     )
     run = run_hil(
         args.port,
-        design,
+        plan,
         watchdog_ms=args.watchdog_ms,
         connect_timeout=args.connect_timeout,
         timeouts=timeouts,

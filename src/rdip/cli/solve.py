@@ -35,19 +35,20 @@ def cmd_solve(args) -> int:
     transition_KK.csv + .json sidecars, solve_summary.txt and figures 8 and 9 to --out.
     Solutions are cached by provenance.
     """
-    from rdip.core.fileio import atomic_write_text
     from rdip.core.guards import check_output_folder
-    from rdip.core.outputs import output_folder
-    from rdip.feedforward.batch import solve_transitions, write_items
+    from rdip.feedforward import batch
+    from rdip.feedforward.batch import solve_transitions, write_solve_folder
     from rdip.feedforward.table import solve_table
-    from rdip.viz.feedforward import figure_inputs, figure_states, save_figure
+    from rdip.viz.feedforward import write_solve_figures
 
     inp = solve_inputs(args, seed=args.seed)
     params, cat = inp.params, inp.catalogue
     transitions = _select(cat, args)
     if args.out:  # before solving: a bad --out fails now, not after minutes
         inputs = (args.params, args.catalogue)
-        check_output_folder(Path(args.out), "solve", args.force, protected_caches(args), inputs)
+        check_output_folder(
+            Path(args.out), batch.SOLVE_KIND, args.force, protected_caches(args), inputs
+        )
     say(
         f"solving {len(transitions)} transition(s) for parameters {params.content_hash()} "
         f"({inp.workers} worker(s), cache {inp.cache or 'off'})"
@@ -66,16 +67,15 @@ def cmd_solve(args) -> int:
     if args.out:
         out = Path(args.out)
         stored = [i.stored for i in items]
-        showcase = cat.showcase().number
-        fig_state = next((s for s in stored if s.number == showcase), stored[0])
-        with output_folder(out, "solve", args.force, inp.cache) as stage:
-            write_items(stage, items)
-            atomic_write_text(stage / "solve_summary.txt", table + "\n")
-            save_figure(figure_states(fig_state), stage / "figure8_states.png")
-            save_figure(figure_inputs(stored), stage / "figure9_inputs.png")
+        shown = []
+
+        def figures(stage):
+            shown.append(write_solve_figures(stage, stored, cat.showcase().number))
+
+        write_solve_folder(out, items, table, figures, args.force, inp.cache)
         print(
-            f"wrote {len(items)} trajectory files (+ sidecars), solve_summary.txt, "
-            f"figure8_states.png (transition {fig_state.number}) and figure9_inputs.png to {out}"
+            f"wrote {len(items)} trajectory files (+ sidecars), {batch.SOLVE_SUMMARY}, "
+            f"{batch.FIGURE_STATES} (transition {shown[0]}) and {batch.FIGURE_INPUTS} to {out}"
         )
     return 0
 

@@ -258,6 +258,27 @@ def write_items(directory: Path, items: list[BatchItem]) -> None:
         write_trajectory(directory, item.stored.number, item.stored.sampled, item.stored.meta)
 
 
+SOLVE_KIND = "solve"  # the folder of `rdip solve --out`: its marker's kind
+SOLVE_SUMMARY = "solve_summary.txt"  # the table `rdip solve` prints
+FIGURE_STATES = "figure8_states.png"  # the paper's Figure 8 (one transition's states)
+FIGURE_INPUTS = "figure9_inputs.png"  # the paper's Figure 9 (every transition's input)
+
+
+def write_solve_folder(
+    out: Path, items: list[BatchItem], table: str, finish=None, force=False, cache_dir=None
+) -> None:
+    """The solve folder (complete or absent): each item's trajectory file and sidecar, the
+    table, then `finish(stage)` (the figures: rdip.viz.feedforward.write_solve_figures)."""
+    from rdip.core.fileio import atomic_write_text
+    from rdip.core.outputs import output_folder
+
+    with output_folder(Path(out), SOLVE_KIND, force, cache_dir) as stage:
+        write_items(stage, items)
+        atomic_write_text(stage / SOLVE_SUMMARY, table + "\n")
+        if finish is not None:
+            finish(stage)
+
+
 def _done_line(sidecar: dict | None, seconds: float) -> str:
     if sidecar is None:
         return "a reverse-pass solve found no verified solution"

@@ -99,3 +99,16 @@ def save_figure(fig: Figure, path) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
     atomic_write_bytes(Path(path), buf.getvalue())
+
+
+def write_solve_figures(folder, stored: list[StoredTrajectory], showcase: int) -> int:
+    """Figures 8 (transition `showcase`, else the first) and 9 into a solve folder (names:
+    rdip.feedforward.batch); returns the number Figure 8 shows."""
+    from pathlib import Path
+
+    from rdip.feedforward.batch import FIGURE_INPUTS, FIGURE_STATES
+
+    one = next((s for s in stored if s.number == showcase), stored[0])
+    save_figure(figure_states(one), Path(folder) / FIGURE_STATES)
+    save_figure(figure_inputs(stored), Path(folder) / FIGURE_INPUTS)
+    return one.number

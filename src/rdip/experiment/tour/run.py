@@ -19,7 +19,7 @@ from rdip.design.price import price_text
 from rdip.experiment.flight.compiled import build_loop, choose_loop
 from rdip.experiment.flight.fly import fly
 from rdip.experiment.flight.loop import SUCCESS_TOL, ExperimentLog, transition_metrics
-from rdip.experiment.tour.plan import plan_tour
+from rdip.experiment.tour.plan import TourPlan, plan_tour
 from rdip.feedback.controller import TransitionController
 from rdip.feedback.hold import HoldGains
 from rdip.feedback.schedule import Schedule
@@ -65,6 +65,15 @@ class RunResult:
     def success(self) -> bool:
         return all(m["success"] for m in self.metrics) and self.log.fault_reason is None
 
+    def summary(self) -> str:
+        """The table `rdip run` prints (per transition, then the gains)."""
+        return summary_text(self)
+
+    def write(self, out: Path, force: bool = False) -> None:
+        """The run folder (complete or absent; docs/reference/files.md), with its figures and
+        report.html; `force`: replace a folder rdip did not write (rdip.core.guards)."""
+        write_run(Path(out), self, force)
+
 
 def flight_progress(progress, schedule: Schedule, controller: TransitionController):
     """A loop's `progress(k, n)`: a line every 5 simulated seconds with the controller's mode."""
@@ -93,11 +102,9 @@ def run_tour(
     loop: str = "auto",
     design: Design | None = None,
 ) -> RunResult:
-    """Everything of one run, in memory. `plant_kind`: 'builtin' (the package's model) or
-    'mujoco' (MuJoCo integrates the rig, rdip.rig.mujoco). `loop`: 'python' (the reference,
-    rdip.experiment.flight.loop), 'compiled' (rdip.experiment.flight.compiled: the same log,
-    one native call; built-in plant only) or 'auto' (compiled where it can be, else python)."""
-    d = plan_tour(
+    """Everything of one run, in memory: the tour planned for a rig of `profile`'s sensors
+    (rdip.experiment.tour.plan.plan_tour), then flown (`fly_tour`)."""
+    plan = plan_tour(
         params,
         catalogue,
         settings,
@@ -109,9 +116,25 @@ def run_tour(
         progress=progress,
         design=design,
     )
-    schedule, timings = d.schedule, dict(d.timings)
+    return fly_tour(plan, profile, seed, plant_kind, loop, progress)
+
+
+def fly_tour(
+    plan: TourPlan,
+    profile: PlantProfile,
+    seed: int,
+    plant_kind: str = "builtin",
+    loop: str = "auto",
+    progress=print,
+) -> RunResult:
+    """The planned tour flown once on a simulated rig: `profile`'s imperfections, its parameter
+    mismatch drawn from `seed`. `plant_kind`: 'builtin' (the package's model) or 'mujoco'
+    (MuJoCo integrates the rig, rdip.rig.mujoco). `loop`: 'python' (the reference,
+    rdip.experiment.flight.loop), 'compiled' (rdip.experiment.flight.compiled: the same log,
+    one native call; built-in plant only) or 'auto' (compiled where it can be, else python)."""
+    schedule, timings = plan.schedule, dict(plan.timings)
     rng = np.random.default_rng(seed)
-    plant_params = perturbed_params(params, profile.mismatch, rng)
+    plant_params = perturbed_params(plan.params, profile.mismatch, rng)
     controller = TransitionController(schedule, delay_steps=profile.delay_steps)
     loop = choose_loop(loop, plant_kind, schedule)
     t3 = time.perf_counter()
@@ -120,28 +143,27 @@ def run_tour(
         timings["loop_build_s"] = time.perf_counter() - t3
         t3 = time.perf_counter()
     tick = flight_progress(progress, schedule, controller)
-    x0 = catalogue.transitions[0].x0
+    x0 = plan.catalogue.transitions[0].x0
     log = fly(schedule, plant_params, profile, x0, rng, controller, plant_kind, loop, tick)
     timings["experiment_s"] = time.perf_counter() - t3
     timings["loop"] = loop
     timings["real_time_factor"] = schedule.duration / timings["experiment_s"]
-    metrics = transition_metrics(log, schedule)
     return RunResult(
-        params=params,
+        params=plan.params,
         plant_params=plant_params,
         profile=profile,
         seed=seed,
-        items=d.items,
+        items=plan.items,
         schedule=schedule,
-        tracking=d.tracking,
+        tracking=plan.tracking,
         log=log,
-        metrics=metrics,
+        metrics=transition_metrics(log, schedule),
         timings=timings,
-        holds=d.holds,
-        showcase=catalogue.showcase().number,
+        holds=plan.holds,
+        showcase=plan.catalogue.showcase().number,
         plant_kind=plant_kind,
-        design=d.design,
-        price=d.price,
+        design=plan.design,
+        price=plan.price,
     )
 
 
