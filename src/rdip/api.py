@@ -133,7 +133,9 @@ def solve(
     cat = with_margins(catalogue, design.feedforward)
     chosen = list(cat) if transitions is None else [cat.get(n) for n in transitions]
     rule = candidate_rule(design, params)
-    items = solve_transitions(chosen, params, settings, cache, workers, False, progress, choose=rule)
+    items = solve_transitions(
+        chosen, params, settings, cache, workers, False, progress, choose=rule
+    )
     return Solutions(items, catalogue.showcase().number)
 
 

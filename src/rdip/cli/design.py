@@ -158,6 +158,56 @@ def cmd_design(args) -> int:
     return 0
 
 
+def cmd_ablation(args) -> int:
+    """each mechanism of a design switched off alone, and what that costs (evaluation seed)
+
+    For the design (--design; default: the default design) and each of its mechanisms switched
+    off alone (its fields at their off values, as --set does), fly --trials whole tours per
+    --perturb level (rdip montecarlo) and the robustness benchmark (rdip robustness) on the
+    first of --seeds; the design itself on every one of --seeds, whose spread is the noise. A
+    mechanism earns its place when removing it costs more than that noise on at least one
+    figure. Prints the table of docs/design.md#ablation; writes ablation.json and ablation.md
+    to --out.
+    """
+    from rdip.cli.tour import tour_plan_for
+    from rdip.core.guards import check_output_folder
+    from rdip.experiment.records.ablation import KIND, write_ablation
+    from rdip.experiment.studies.ablation import MECHANISMS, run_ablation
+    from rdip.experiment.studies.montecarlo import default_workers
+    from rdip.rig.plant import get_profile
+
+    if args.out:  # before any flight: a bad --out fails now, not after an hour
+        check_output_folder(args.out, KIND, args.force, None, (args.params, args.catalogue))
+    if 1000 in args.seeds:
+        say("warning: seed 1000 is the tuning seed; figures measured on it are not honest")
+    design = load_design_arg(args)
+    inp = solve_inputs(args, default_workers=default_workers)
+    profile = get_profile("rig")
+    chosen = [m for m in MECHANISMS if args.mechanisms is None or m.name in args.mechanisms]
+    study = run_ablation(
+        design,
+        lambda d: tour_plan_for(inp, d, profile, progress=lambda _m: None),
+        chosen,
+        args.seeds,
+        sorted(set(args.perturb)),
+        args.trials,
+        args.benchmark_trials,
+        inp.workers,
+        progress=say,
+    )
+    print(study.table(), end="")
+    kept = [m for m in study.without if not study.earns_its_place(m)]
+    print(
+        "every mechanism earns its place"
+        if not kept
+        else f"removing {', '.join(kept)} costs less than the seed-to-seed noise on every figure"
+    )
+    if args.out:
+        write_ablation(args.out, study, args.force)
+        print(f"wrote ablation.json and ablation.md to {args.out}")
+    return 0
+
+
 def knob_list(text: str):
     """--knobs: comma-separated names of rdip.design.tune.KNOB_NAMES -> the knobs."""
     import argparse
@@ -228,6 +278,33 @@ def register(sub) -> None:
         default=0.01,
         help="keep a change when it raises the score by more than this (default 0.01)",
     )
+    add_solver_options(p, hidden=True)
+
+    from rdip.experiment.studies.ablation import MECHANISM_NAMES
+
+    p = command(sub, "ablation", cmd_ablation)
+    add_params(p)
+    add_catalogue(p)
+    add_design(p)
+    p.add_argument("--out", metavar="DIR", help="write ablation.json and ablation.md here")
+    add_force(p, "folder")
+    p.add_argument("--trials", type=positive_int, default=200, help="tours per level (default 200)")
+    p.add_argument(
+        "--perturb", type=percentage, nargs="+", default=[5.0, 10.0], metavar="P",
+        help="the tours' perturbation levels in percent (default 5 10)",
+    )  # fmt: skip
+    p.add_argument(
+        "--seeds", type=seed_int, nargs="+", default=[0, 1, 2], metavar="S",
+        help="the evaluation seed, then the seeds the noise is measured over (default 0 1 2)",
+    )  # fmt: skip
+    p.add_argument(
+        "--benchmark-trials", type=positive_int, default=3,
+        help="seeds per level on the benchmark's random axes (default 3, as rdip robustness)",
+    )  # fmt: skip
+    p.add_argument(
+        "--mechanisms", type=lambda t: [n.strip() for n in t.split(",")], metavar="M,M",
+        help="only these (default all: " + ", ".join(MECHANISM_NAMES) + ")",
+    )  # fmt: skip
     add_solver_options(p, hidden=True)
 
     p = command(sub, "design", cmd_design)
