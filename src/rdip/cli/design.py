@@ -171,13 +171,13 @@ def cmd_ablation(args) -> int:
     """
     from rdip.cli.tour import tour_plan_for
     from rdip.core.guards import check_output_folder
-    from rdip.experiment.records.ablation import KIND, write_ablation
+    from rdip.experiment.records.design_studies import ABLATION, write_design_study
     from rdip.experiment.studies.ablation import MECHANISMS, run_ablation
     from rdip.experiment.studies.montecarlo import default_workers
     from rdip.rig.plant import get_profile
 
     if args.out:  # before any flight: a bad --out fails now, not after an hour
-        check_output_folder(args.out, KIND, args.force, None, (args.params, args.catalogue))
+        check_output_folder(args.out, ABLATION, args.force, None, (args.params, args.catalogue))
     if 1000 in args.seeds:
         say("warning: seed 1000 is the tuning seed; figures measured on it are not honest")
     design = load_design_arg(args)
@@ -203,8 +203,48 @@ def cmd_ablation(args) -> int:
         else f"removing {', '.join(kept)} costs less than the seed-to-seed noise on every figure"
     )
     if args.out:
-        write_ablation(args.out, study, args.force)
+        write_design_study(args.out, ABLATION, study, args.force)
         print(f"wrote ablation.json and ablation.md to {args.out}")
+    return 0
+
+
+def cmd_compare(args) -> int:
+    """designs side by side on the evaluation seed: whole tours, the benchmark, the energy
+
+    For each of --designs (names or files; default the shipped ones), fly --trials whole tours
+    per --perturb level (rdip montecarlo) and the robustness benchmark (rdip robustness) on
+    --seed (default 0, the evaluation seed), and sum its feedforward's energy. Prints the
+    table (the README's results); writes compare.json and compare.md to --out.
+    """
+    from rdip.cli.tour import tour_plan_for
+    from rdip.core.guards import check_output_folder
+    from rdip.design import design_names, load_design
+    from rdip.experiment.records.design_studies import COMPARE, write_design_study
+    from rdip.experiment.studies.compare import compare
+    from rdip.experiment.studies.montecarlo import default_workers
+    from rdip.rig.plant import get_profile
+
+    if args.out:  # before any flight
+        check_output_folder(args.out, COMPARE, args.force, None, (args.params, args.catalogue))
+    if args.seed == 1000:
+        say("warning: seed 1000 is the tuning seed; figures measured on it are not honest")
+    designs = [load_design(n) for n in (args.designs or design_names())]
+    inp = solve_inputs(args, default_workers=default_workers)
+    profile = get_profile("rig")
+    result = compare(
+        designs,
+        lambda d: tour_plan_for(inp, d, profile, progress=lambda _m: None),
+        args.seed,
+        sorted(set(args.perturb)),
+        args.trials,
+        args.benchmark_trials,
+        inp.workers,
+        progress=say,
+    )
+    print(result.table(), end="")
+    if args.out:
+        write_design_study(args.out, COMPARE, result, args.force)
+        print(f"wrote compare.json and compare.md to {args.out}")
     return 0
 
 
@@ -225,6 +265,7 @@ def knob_list(text: str):
 
 
 def register(sub) -> None:
+    from rdip.design.names import design_names
     from rdip.design.tune import KNOB_NAMES
 
     p = command(sub, "tune", cmd_tune)
@@ -304,6 +345,29 @@ def register(sub) -> None:
     p.add_argument(
         "--mechanisms", type=lambda t: [n.strip() for n in t.split(",")], metavar="M,M",
         help="only these (default all: " + ", ".join(MECHANISM_NAMES) + ")",
+    )  # fmt: skip
+    add_solver_options(p, hidden=True)
+
+    p = command(sub, "compare", cmd_compare)
+    add_params(p)
+    add_catalogue(p)
+    p.add_argument(
+        "--designs", nargs="+", metavar="NAME|FILE",
+        help="the designs (default: every shipped one, " + ", ".join(design_names()) + ")",
+    )  # fmt: skip
+    p.add_argument("--out", metavar="DIR", help="write compare.json and compare.md here")
+    add_force(p, "folder")
+    p.add_argument(
+        "--trials", type=positive_int, default=1000, help="tours per level (default 1000)"
+    )
+    p.add_argument(
+        "--perturb", type=percentage, nargs="+", default=[5.0, 10.0], metavar="P",
+        help="the tours' perturbation levels in percent (default 5 10)",
+    )  # fmt: skip
+    p.add_argument("--seed", type=seed_int, default=0, help="the evaluation seed (default 0)")
+    p.add_argument(
+        "--benchmark-trials", type=positive_int, default=3,
+        help="seeds per level on the benchmark's random axes (default 3, as rdip robustness)",
     )  # fmt: skip
     add_solver_options(p, hidden=True)
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 from rdip.design.file import Design
 from rdip.design.schema import FIELD
+from rdip.experiment.studies.compare import Figures, figures_of
 
 
 @dataclass(frozen=True)
@@ -100,30 +101,6 @@ MECHANISM_NAMES = tuple(m.name for m in MECHANISMS)
 
 
 @dataclass(frozen=True)
-class Figures:
-    """One design's figures on one seed: whole-tour success rate per level, the benchmark's
-    overall score and each axis's score."""
-
-    tours: dict[float, float]
-    score: float
-    axes: dict[str, float]
-
-    def as_dict(self) -> dict:
-        return {
-            "tour_success_rate": {f"{k:g}": v for k, v in self.tours.items()},
-            "benchmark_score": self.score,
-            "axis_scores": self.axes,
-        }
-
-    def flat(self) -> dict[str, float]:
-        """{figure name: value}, the names the table and the verdict use."""
-        out = {f"tours +-{k:g} %": v for k, v in self.tours.items()}
-        out["benchmark"] = self.score
-        out.update({f"axis {k}": v for k, v in self.axes.items()})
-        return out
-
-
-@dataclass(frozen=True)
 class AblationStudy:
     """The base design's figures on every noise seed (`base[0]` the evaluation seed's), and
     each mechanism's design flown without it on the evaluation seed (`without`)."""
@@ -201,42 +178,6 @@ class AblationStudy:
                 f"| {m.name} | {marked} | {'yes' if self.earns_its_place(m.name) else 'no'} |"
             )
         return "\n".join(rows) + "\n"
-
-
-def figures_of(plan, levels, trials, bench_trials, seed, workers, progress) -> Figures:
-    """A planned tour's figures on `seed`: the Monte Carlo tours and the benchmark."""
-    from rdip.experiment.studies.montecarlo import run_montecarlo, summarise
-    from rdip.experiment.studies.robustness import (
-        RobustnessInputs,
-        run_robustness,
-        transition_schedules,
-    )
-    from rdip.experiment.studies.robustness_axes import AXES, base_profile
-    from rdip.experiment.studies.robustness_score import summarise as score
-    from rdip.rig.plant import get_profile
-
-    quiet = lambda _m: None  # noqa: E731
-    profile = get_profile("rig")
-    x0 = plan.catalogue.transitions[0].x0
-    results = run_montecarlo(
-        plan.schedule, plan.params, profile, x0, list(levels), trials, seed, workers, quiet
-    )
-    mc = summarise(results, list(levels), [t.number for t in plan.catalogue], seed)
-    schedules = transition_schedules(plan)
-    inputs = RobustnessInputs(schedules, plan.params, base_profile(), seed)
-    res, unphysical = run_robustness(inputs, AXES, bench_trials, workers, progress=quiet)
-    bench = score(AXES, res, unphysical, list(schedules), seed, bench_trials, False)
-    fig = Figures(
-        {float(p): float(r) for p, r in zip(mc.levels, mc.tour_rates, strict=True)},
-        bench.score,
-        {a.axis.name: a.sweep.score for a in bench.axes},
-    )
-    progress(
-        f"    seed {seed}: tours "
-        + ", ".join(f"+-{k:g} % {v:.3f}" for k, v in fig.tours.items())
-        + f"; benchmark {fig.score:.3f}"
-    )
-    return fig
 
 
 def run_ablation(
