@@ -63,17 +63,32 @@ def _solve_default_tour(cache):
     solve_feedforward(Params(), load_catalogue(), SolverSettings(), cache, 2, quiet, load_design())
 
 
-def record_estimates(ctl) -> list:
-    """Make the TransitionController `ctl` record its parameter estimate c (a copy, (n_dir,))
-    at every transition step it tracks; returns the list it appends to."""
-    estimates: list = []
-    track = ctl._track
+@pytest.fixture(scope="session")
+def two_transition(tmp_path_factory):
+    """`two_transition(design="tube")` -> (RunResult, run folder) of the short tour EP0 -> EP3 ->
+    EP0 flown with `design` and written once per session (tests/support.py)."""
+    from support import two_transition_result
 
-    def spy(k, y):
-        u = track(k, y)
-        if ctl._c is not None and ctl.mode == "transition":
-            estimates.append(ctl._c.copy())
-        return u
+    return lambda design="tube": two_transition_result(tmp_path_factory, design)
 
-    ctl._track = spy
-    return estimates
+
+@pytest.fixture(scope="session")
+def two_transition_plan(solve_cache):
+    """The TourPlan of the short tour with the `tube` design (tests/support.py)."""
+    from support import two_transition_plan as plan
+
+    return plan(solve_cache)
+
+
+@pytest.fixture
+def two_transition_catalogue(tmp_path, two_transition_plan, monkeypatch) -> Path:
+    """The catalogue file of the short tour, its quick solves served to the command (the
+    command's own solver replaced by the plan's trajectories)."""
+    import rdip.experiment.tour.plan
+    from support import TWO
+
+    items = two_transition_plan.items
+    monkeypatch.setattr(rdip.experiment.tour.plan, "solve_transitions", lambda *a, **k: items)
+    path = tmp_path / "two.toml"
+    path.write_text(TWO)
+    return path

@@ -9,7 +9,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from conftest import record_estimates
 from rdip.core.equilibria import equilibria
 from rdip.core.integrate import rk4
 from rdip.core.model import dynamics
@@ -31,6 +30,7 @@ from rdip.feedback.hold import hold_gains
 from rdip.feedback.sensitivity import parameter_jacobians
 from rdip.feedback.tracking import Q_TRACK, discrete_tracking
 from rdip.feedforward.trajectory import Trajectory
+from support import record_estimates
 
 PARAMS = Params()
 DT = 1e-3

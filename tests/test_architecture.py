@@ -117,3 +117,19 @@ def test_no_module_is_over_the_size_a_reader_holds():
     sizes = {p.relative_to(SRC): len(p.read_text().splitlines()) for p in SRC.rglob("*.py")}
     big = {str(p): n for p, n in sizes.items() if n > MAX_LINES}
     assert big == {}, f"modules over {MAX_LINES} lines: {big}"
+
+
+def test_no_test_module_imports_another():
+    """Shared fixtures live in conftest.py, shared helpers in tests/support.py: a test module
+    never imports another (pytest would collect its tests twice in one process's view)."""
+    here = Path(__file__).parent
+    found = []
+    for path in sorted(here.glob("test_*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            found += [f"{path.name} imports {n}" for n in names if n.startswith("test_")]
+    assert found == []

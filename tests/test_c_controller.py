@@ -38,7 +38,7 @@ from rdip.feedback.controller import TransitionController
 from rdip.rig import faults as F
 from rdip.rig.kinds import make_plant
 from rdip.rig.plant import perturbed_params
-from test_export_runfolder import two_transition_result
+from support import two_transition_result
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc or $CC)")
 

@@ -11,7 +11,6 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from conftest import record_estimates
 from rdip.core.equilibria import equilibria
 from rdip.core.params import Params
 from rdip.design import DEFAULT_DESIGN, Design, DesignError, design_names, load_design, with_sets
@@ -26,6 +25,7 @@ from rdip.feedforward.catalogue import load_catalogue
 from rdip.feedforward.pipeline import SolverSettings, solve_transition
 from rdip.feedforward.problem import TransitionProblem
 from rdip.feedforward.trajectory import Trajectory
+from support import record_estimates
 
 CAT = load_catalogue()
 PARAMS = Params()

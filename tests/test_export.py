@@ -15,12 +15,11 @@ from scipy.io import loadmat
 
 from rdip.core.errors import RdipError
 from rdip.export import export_run, load_run_folder
-from test_export_runfolder import two_transition_run
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory) -> Path:
-    return two_transition_run(tmp_path_factory)
+def run_dir(two_transition) -> Path:
+    return two_transition()[1]
 
 
 @pytest.fixture(scope="module")

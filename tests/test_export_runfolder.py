@@ -3,7 +3,6 @@ the export and report tests share (two transitions, EP0 -> EP3 -> EP0, flown on 
 
 from __future__ import annotations
 
-import dataclasses
 import shutil
 from pathlib import Path
 
@@ -13,67 +12,14 @@ import pytest
 from rdip.core.marker import MARKER, write_marker
 from rdip.core.model import NX, linearize
 from rdip.core.params import Params
-from rdip.design import load_design
 from rdip.experiment.records.layout import KIND
 from rdip.export.tables import RunFolderError, load_run_folder
 from rdip.feedback.discretize import zoh
 
-_RESULT: dict = {}
-
-
-# A bound far inside what the rig's mismatch makes the estimate reach (|c| ~ 0.01-0.1), so
-# that the projection acts on most steps of the flight.
-TIGHT_BOUND = 0.002
-
-
-def two_transition_result(tmp_path_factory, design: str = "tube"):
-    """(RunResult, folder): a real run folder written by `runner.write_run`, with the result the
-    runner held in memory: transitions 11 and 12 of the paper's catalogue (a closed tour, so
-    `run_tour` accepts it), one quick solve each (~10 s in all), flown with `design`: a named
-    design or 'adaptive-tight' (the adaptive design with its estimate bounded at
-    |c| <= TIGHT_BOUND, projected on most steps).
-    Built once per design and test session and shared through pytest's base temp folder."""
-    suffix = "" if design == "tube" else f"_{design}"
-    root = tmp_path_factory.getbasetemp() / f"rdip_two_transition_run{suffix}"
-    if design in _RESULT:
-        return _RESULT[design], root
-    from rdip.experiment.tour import run as runner
-    from rdip.feedforward.catalogue import Catalogue, load_catalogue
-    from rdip.feedforward.pipeline import SolverSettings
-    from rdip.feedforward.verify import Tolerances
-    from rdip.rig.plant import get_profile
-
-    cat = load_catalogue()
-    tour = Catalogue("EP0-EP3-EP0", (cat.get(11), cat.get(12)), "test tour")
-    # one start, one transcription and a loose mesh tolerance: N = 80, enough for these tests
-    loose = Tolerances(dynamics_tol=2e-3, window_tol=2e-3)
-    settings = SolverSettings(explore=("hermite-simpson",), starts=0, tol=loose)
-    # The rig without its Coulomb friction and encoder offsets: the C controller's float32
-    # tests compare fault steps against the Python controller within +-3 samples, measured
-    # on this plant (with them, the two part by 4 samples at rest).
-    rig = dataclasses.replace(get_profile("rig"), coulomb=(0.0, 0.0), encoder_offset=0.0)
-    if design == "adaptive-tight":
-        d = load_design("adaptive").with_values({"estimator.parameter_bound": TIGHT_BOUND})
-    else:
-        d = load_design(design)
-    # Flown in the Python loop: the reference the compiled loop's tests compare against.
-    res = runner.run_tour(
-        Params(), tour, rig, 1, settings, None, 1, False, progress=lambda m: None, loop="python",
-        design=d,
-    )  # fmt: skip
-    runner.write_run(root, res)
-    _RESULT[design] = res
-    return res, root
-
-
-def two_transition_run(tmp_path_factory) -> Path:
-    """The folder of `two_transition_result`."""
-    return two_transition_result(tmp_path_factory)[1]
-
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory) -> Path:
-    return two_transition_run(tmp_path_factory)
+def run_dir(two_transition) -> Path:
+    return two_transition()[1]
 
 
 def _rows(path: Path) -> np.ndarray:

@@ -27,7 +27,7 @@ from rdip.experiment.flight.loop import run_experiment
 from rdip.feedback.controller import TransitionController
 from rdip.rig.kinds import make_plant
 from rdip.rig.plant import Push, perturbed_params
-from test_export_runfolder import TIGHT_BOUND, two_transition_result
+from support import TIGHT_BOUND, two_transition_result
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc or $CC)")
 
@@ -86,7 +86,7 @@ def small(tmp_path_factory):
 def adaptive(request, tmp_path_factory):
     """The two-transition run flown with adaptive tracking: the default design (c restarts
     at each transition) and the same with the estimate projected onto a tight ball
-    (tests/test_export_runfolder.TIGHT_BOUND)."""
+    (tests/support.TIGHT_BOUND)."""
     return request.param, two_transition_result(tmp_path_factory, request.param)[0]
 
 

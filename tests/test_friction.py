@@ -101,15 +101,14 @@ def _fly(res, schedule, profile):
     return log, transition_metrics(log, schedule), np.array(estimate)
 
 
-def test_the_compensation_holds_the_ep3_hold_in_a_friction_it_cycles_without(tmp_path_factory):
+def test_the_compensation_holds_the_ep3_hold_in_a_friction_it_cycles_without(two_transition):
     """0.7 % of pendulum 2's gravity torque as Coulomb friction in joint 2, on the tour
     EP0 -> EP3 -> EP0 (transitions 11, 12): without the compensation (the same gains, the
     holds' friction terms removed) the EP3 hold after transition 11 runs the stick-slip limit
     cycle and ends outside the 0.05 rad band; with it, the hold stays inside, and the
     estimate is the plant's friction to within 0.4 .. 1.1 x."""
-    from test_export_runfolder import two_transition_result
 
-    res = two_transition_result(tmp_path_factory, "adaptive")[0]
+    res = two_transition("adaptive")[0]
     holds = [ph for ph in res.schedule.phases if ph.kind == "hold"]
     assert all(ph.friction is not None for ph in holds)
     fc2 = 0.007 * gravity_torque(res.params, "2")
@@ -136,13 +135,12 @@ def test_the_compensation_holds_the_ep3_hold_in_a_friction_it_cycles_without(tmp
     assert 0.4 * fc2 < judged < 1.1 * fc2
 
 
-def test_without_friction_the_estimate_stays_small_and_the_flight_unchanged(tmp_path_factory):
+def test_without_friction_the_estimate_stays_small_and_the_flight_unchanged(two_transition):
     """On the rig without Coulomb friction (but with its +-3 % parameter mismatch, which the
     rate corrections also show) the estimate stays below 0.3 % of pendulum 2's gravity torque
     and both transitions succeed."""
-    from test_export_runfolder import two_transition_result
 
-    res = two_transition_result(tmp_path_factory, "adaptive")[0]
+    res = two_transition("adaptive")[0]
     assert res.profile.coulomb == (0.0, 0.0)
     log, metrics, est = _fly(res, res.schedule, res.profile)
     assert all(m["success"] for m in metrics) and log.fault is None

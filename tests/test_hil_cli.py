@@ -12,22 +12,24 @@ import pytest
 
 from rdip.experiment.records import layout as rf
 from rdip.experiment.records.run import open_run
-from test_virtual_rig_cli import _rdip, _wait_for
+from support import rdip_process, wait_for_file
 
 
 def _address(link: Path, proc) -> str:
     """What `while [ ! -s F ]; do sleep 0.1; done; cat F` gives."""
-    return _wait_for(link, proc, timeout=60.0)
+    return wait_for_file(link, proc, timeout=60.0)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("port", ["pty", "udp://127.0.0.1:0"])
 def test_the_tour_over_a_link_to_the_virtual_rig(port, tmp_path, solve_cache):
     link, out = tmp_path / "rig.link", tmp_path / "hil"
-    rig = _rdip("virtual-rig", "--port", port, "--lockstep", "--link", str(link))
+    rig = rdip_process("virtual-rig", "--port", port, "--lockstep", "--link", str(link))
     try:
         address = _address(link, rig)
-        host = _rdip("hil", "--port", address, "--out", str(out), "--cache", str(solve_cache))
+        host = rdip_process(
+            "hil", "--port", address, "--out", str(out), "--cache", str(solve_cache)
+        )
         stdout, stderr = host.communicate(timeout=900)
         assert host.returncode == 0, stderr
         _, rig_err = rig.communicate(timeout=60)
@@ -49,13 +51,15 @@ def test_the_tour_over_a_link_to_the_virtual_rig(port, tmp_path, solve_cache):
 @pytest.mark.slow  # ~25 s: a virtual rig and the host's whole design
 def test_a_rig_with_the_wrong_cpr_is_refused_with_one_line(tmp_path, solve_cache):
     link, out = tmp_path / "rig.link", tmp_path / "hil"
-    rig = _rdip(
+    rig = rdip_process(
         "virtual-rig", "--port", "udp://127.0.0.1:0", "--lockstep", "--link", str(link),
         "--cpr", "20000,8192,2048",
     )  # fmt: skip
     try:
         address = _address(link, rig)
-        host = _rdip("hil", "--port", address, "--out", str(out), "--cache", str(solve_cache))
+        host = rdip_process(
+            "hil", "--port", address, "--out", str(out), "--cache", str(solve_cache)
+        )
         _, stderr = host.communicate(timeout=900)
         _, rig_err = rig.communicate(timeout=60)
     finally:

@@ -52,7 +52,6 @@ from rdip.feedforward.problem import TransitionProblem
 from rdip.feedforward.trajectory import Trajectory
 from rdip.feedforward.verify import Tolerances
 from rdip.viz.animation import load_run
-from test_export_runfolder import two_transition_run
 
 CAT = load_catalogue()
 LOOSE = SolverSettings(
@@ -445,9 +444,9 @@ def test_rdip_cache_pointing_at_a_file_on_the_command_line(tmp_path, monkeypatch
 
 
 @pytest.fixture
-def folder(tmp_path_factory, tmp_path) -> Path:
+def folder(two_transition, tmp_path) -> Path:
     """A private copy of the two-transition run folder (transitions 11 and 12)."""
-    shutil.copytree(two_transition_run(tmp_path_factory), tmp_path / "run")
+    shutil.copytree(two_transition()[1], tmp_path / "run")
     return tmp_path / "run"
 
 
@@ -744,11 +743,11 @@ RUN_TARGETS += ["transition_12_gains.json", "holds.json", "summary.json"]
 
 @FUZZ
 @given(target=st.sampled_from(RUN_TARGETS), how=MUTATION, resign=st.booleans())
-def test_fuzz_run_folders(tmp_path_factory, tmp_path, target, how, resign):
+def test_fuzz_run_folders(two_transition, tmp_path, target, how, resign):
     """`rdip export`'s loader on a run folder with one damaged file: accepted only when the file
     is unchanged (unsigned) or consistent (re-signed); otherwise RunFolderError / RdipError
     naming the file, one line; nothing else."""
-    source = two_transition_run(tmp_path_factory)
+    source = two_transition()[1]
     folder = tmp_path / "run"
     if not folder.exists():
         shutil.copytree(source, folder, ignore=shutil.ignore_patterns(rf.EXPERIMENT, "*.png"))

@@ -68,7 +68,7 @@ def test_an_estimate_beyond_the_arm_monitors_windows_is_refused(n_max):
         LatencyEstimate(n_max)
 
 
-def test_with_the_estimate_the_controller_flies_a_latency_it_loses_without(tmp_path_factory):
+def test_with_the_estimate_the_controller_flies_a_latency_it_loses_without(two_transition):
     """16 ms of command latency the controller was not told of, on the two-transition tour
     (transitions 11, 12: without the estimate, 11 is lost from 14 ms and 12 from 13 ms in the
     benchmark). The same gains and tables with the estimate switched off lose it; with it,
@@ -77,9 +77,8 @@ def test_with_the_estimate_the_controller_flies_a_latency_it_loses_without(tmp_p
     from rdip.feedback.controller import TransitionController
     from rdip.rig.kinds import make_plant
     from rdip.rig.plant import perturbed_params
-    from test_export_runfolder import two_transition_result
 
-    res = two_transition_result(tmp_path_factory, "adaptive")[0]
+    res = two_transition("adaptive")[0]
     profile = dataclasses.replace(res.profile, extra_delay_steps=16)
     results = {}
     for name, sch in (
@@ -98,5 +97,3 @@ def test_with_the_estimate_the_controller_flies_a_latency_it_loses_without(tmp_p
     assert ctl.latency == ctl.latency_estimate - 3
     log, ok, _ = results["without"]
     assert not all(ok)
-
-

@@ -14,7 +14,6 @@ import json
 import os
 import shutil
 import socket
-import time
 from pathlib import Path
 
 import numpy as np
@@ -70,15 +69,13 @@ def tree(root: Path) -> dict[str, bytes | None]:
 
 
 def refused(capsys, argv, *expected: str) -> str:
-    """Run `rdip argv`: exit code 2 within 5 s, one line `rdip: error: ...` holding `expected`,
-    no traceback; returns the line."""
-    start = time.perf_counter()
+    """Run `rdip argv`: exit code 2, one line `rdip: error: ...` holding `expected`, no
+    traceback; returns the line. Before any work: the `place` fixture's solver raises if it is
+    called (no wall-clock bound needed to prove the refusal came first)."""
     code = main(argv)
-    elapsed = time.perf_counter() - start
     err = capsys.readouterr().err
     line = err.strip()
     assert code == 2, (code, err)
-    assert elapsed < 5.0
     assert line.startswith("rdip: error:") and "\n" not in line, err
     assert "Traceback" not in err
     for text in expected:
@@ -238,16 +235,15 @@ def test_montecarlo_into_a_run_folder_is_checked_before_the_trials(place, capsys
     refused(capsys, mc, "summary.json: changed since rdip wrote it")
 
 
-def test_montecarlo_never_signs_a_users_file_in_the_run_folder(tmp_path_factory, tmp_path):
+def test_montecarlo_never_signs_a_users_file_in_the_run_folder(two_transition, tmp_path):
     """The study added to a run folder is listed in its marker; a file the user put there is
     not, so a later `rdip run --out` of that folder still refuses to delete it."""
     from rdip.experiment.records import layout as rf
     from rdip.experiment.records import montecarlo as rmc
     from rdip.experiment.studies.montecarlo import MonteCarloStudy, TrialResult, write_montecarlo
     from rdip.rig.plant import get_profile
-    from test_export_runfolder import two_transition_result
 
-    res, run_dir = two_transition_result(tmp_path_factory)
+    res, run_dir = two_transition()
     folder = tmp_path / "run"
     shutil.copytree(run_dir, folder)
     (folder / "notes.txt").write_text("mine\n")
@@ -508,10 +504,9 @@ def test_excite_needs_force_and_never_writes_through_a_link(place, capsys):
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory) -> Path:
-    from test_export_runfolder import two_transition_run
+def run_dir(two_transition) -> Path:
 
-    return two_transition_run(tmp_path_factory)
+    return two_transition()[1]
 
 
 @pytest.mark.parametrize("fmt", ["mat", "npz"])

@@ -14,7 +14,6 @@ import pytest
 
 from rdip.core.outputs import output_folder
 from rdip.experiment.report.page import PNG_SIGNATURE, write_report
-from test_export_runfolder import two_transition_run
 
 
 class _Page(HTMLParser):
@@ -70,8 +69,8 @@ def _png_size(src: str) -> tuple[int, int]:
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory) -> Path:
-    return two_transition_run(tmp_path_factory)
+def run_dir(two_transition) -> Path:
+    return two_transition()[1]
 
 
 def test_report_has_every_figure_and_table(run_dir, tmp_path):

@@ -25,44 +25,19 @@ from rdip.experiment.studies import robustness_axes as A
 from rdip.experiment.studies.robustness_score import Sweep, summarise, tolerance
 from rdip.rig.plant import PlantProfile, Push
 
-_DESIGN: dict = {}
-
 
 def quiet(_msg: str) -> None:
     pass
 
 
-def two_transition_design(solve_cache):
-    """The tour design (rdip.experiment.tour.run.TourPlan) of transitions 11, 12: one quick solve
-    each (as test_scaling), shared by the session."""
-    if "d" not in _DESIGN:
-        from rdip.experiment.tour.run import plan_tour
-        from rdip.feedforward.catalogue import Catalogue, load_catalogue
-        from rdip.feedforward.pipeline import SolverSettings
-        from rdip.feedforward.verify import Tolerances
-
-        cat = load_catalogue()
-        tour = Catalogue("EP0-EP3-EP0", (cat.get(11), cat.get(12)), "test tour")
-        loose = Tolerances(dynamics_tol=2e-3, window_tol=2e-3)
-        settings = SolverSettings(explore=("hermite-simpson",), starts=0, tol=loose)
-        from rdip.design import load_design
-
-        # A quicker design than the adaptive default (its loops: tests/test_fastloop.py).
-        _DESIGN["d"] = plan_tour(
-            Params(), tour, settings, solve_cache, 1, quantised=True, continuous_gains=False,
-            progress=quiet, design=load_design("tube"),
-        )  # fmt: skip
-    return _DESIGN["d"]
+@pytest.fixture(scope="module")
+def plan(two_transition_plan):
+    return two_transition_plan
 
 
 @pytest.fixture(scope="module")
-def design(solve_cache):
-    return two_transition_design(solve_cache)
-
-
-@pytest.fixture(scope="module")
-def inputs(design) -> R.RobustnessInputs:
-    return R.RobustnessInputs(R.transition_schedules(design), Params(), A.base_profile(), 0)
+def inputs(plan) -> R.RobustnessInputs:
+    return R.RobustnessInputs(R.transition_schedules(plan), Params(), A.base_profile(), 0)
 
 
 # ---- the axes ----------------------------------------------------------------------------------
@@ -224,11 +199,11 @@ def test_scores_are_the_means_of_their_definitions():
 # ---- the flights -------------------------------------------------------------------------------
 
 
-def test_a_one_transition_schedule_flies_the_tours_gains(design):
+def test_a_one_transition_schedule_flies_the_tours_gains(plan):
     """Each transition alone flies exactly the tables the tour flies for it: its reference,
     TVLQR gains, ZOH models and Kalman gains; its holds the tour's hold gains."""
-    tour = design.schedule
-    schedules = R.transition_schedules(design)
+    tour = plan.schedule
+    schedules = R.transition_schedules(plan)
     assert list(schedules) == [11, 12]
     tables = ("x_ref", "u_ref", "K", "Ad", "Bd", "L")
     for number, s in schedules.items():

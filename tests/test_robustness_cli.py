@@ -2,7 +2,7 @@
 12 writes its files into a folder of its own or into a run folder (whose report then shows it);
 the scores in robustness.json are the means of robustness.csv's rows; bad input is one line.
 
-The trajectories come from the session's solve cache (test_robustness.two_transition_design);
+The trajectories come from the session's solve cache (the `two_transition_plan` fixture);
 the command's own design of the gains runs.
 """
 
@@ -22,21 +22,6 @@ from rdip.core.params import Params
 from rdip.experiment.records import layout as rf
 from rdip.experiment.records import robustness as rrb
 from rdip.experiment.records.robustness import read_robustness
-from test_export_runfolder import two_transition_run
-from test_robustness import two_transition_design
-from test_scaling import TWO  # the tour EP0-EP3-EP0 (transitions 11, 12) as a catalogue
-
-
-@pytest.fixture
-def catalogue(tmp_path, solve_cache, monkeypatch) -> Path:
-    """The catalogue file of transitions 11, 12, their quick solves served to the command."""
-    import rdip.experiment.tour.plan
-
-    items = two_transition_design(solve_cache).items
-    monkeypatch.setattr(rdip.experiment.tour.plan, "solve_transitions", lambda *a, **k: items)
-    path = tmp_path / "two.toml"
-    path.write_text(TWO)
-    return path
 
 
 def _csv_scores(path: Path) -> dict[str, float]:
@@ -52,9 +37,9 @@ def _csv_scores(path: Path) -> dict[str, float]:
     return {a: float(np.mean(v)) for a, v in axes.items()}
 
 
-def test_a_quick_benchmark_end_to_end(catalogue, tmp_path, capsys):
+def test_a_quick_benchmark_end_to_end(two_transition_catalogue, tmp_path, capsys):
     out = tmp_path / "bench"
-    argv = ["robustness", "--catalogue", str(catalogue), "--quick", "--workers", "2"]
+    argv = ["robustness", "--catalogue", str(two_transition_catalogue), "--quick", "--workers", "2"]
     argv += ["--axes", "lag,parameters,gain,pushes", "--out", str(out), "--no-cache"]
     assert main(argv) == 0
     cap = capsys.readouterr()
@@ -90,11 +75,13 @@ def test_a_quick_benchmark_end_to_end(catalogue, tmp_path, capsys):
     assert par["Iyy1"]["success_rate"][2] == [None, None]
 
 
-def test_the_benchmark_joins_a_run_folder_and_its_report(catalogue, tmp_path, tmp_path_factory):
+def test_the_benchmark_joins_a_run_folder_and_its_report(
+    two_transition_catalogue, tmp_path, two_transition
+):
     run = tmp_path / "run"
-    shutil.copytree(two_transition_run(tmp_path_factory), run)
+    shutil.copytree(two_transition()[1], run)
     before = {p.name: p.read_bytes() for p in run.iterdir() if p.name not in (rf.REPORT, MARKER)}
-    argv = ["robustness", "--catalogue", str(catalogue), "--quick", "--axes", "lag"]
+    argv = ["robustness", "--catalogue", str(two_transition_catalogue), "--quick", "--axes", "lag"]
     assert main([*argv, "--workers", "1", "--out", str(run), "--no-cache"]) == 0
     after = {p.name: p.read_bytes() for p in run.iterdir()}
     assert all(after[k] == v for k, v in before.items())  # the run's own files untouched

@@ -6,7 +6,6 @@ and the exporter's tables (rdip.export.tables) must be those same numbers."""
 
 from __future__ import annotations
 
-import ast
 import dataclasses
 import json
 import re
@@ -29,12 +28,12 @@ from rdip.export.tables import load_run_folder
 from rdip.feedback.hold import Q_HOLD, R_HOLD, hold_gains
 from rdip.feedforward.catalogue import load_catalogue
 from rdip.rig.plant import get_profile
-from test_export_runfolder import two_transition_result
+from support import string_constants
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    return two_transition_result(tmp_path_factory)
+def run(two_transition):
+    return two_transition()
 
 
 def _written(a: np.ndarray) -> np.ndarray:
@@ -276,23 +275,6 @@ _NAMES = re.compile(
     r"robustness\.(json|csv|txt)|figure_robustness\w*\.png|link_timing\.json|"
     r"figure_link_latency\.png)|(\d|\})_gains(_continuous)?\.(csv|json)"
 )
-
-
-def string_constants(path: Path):
-    """(line, text) of every string constant of the Python file `path` but its docstrings."""
-    tree = ast.parse(path.read_text())
-    docstrings = {
-        id(node.body[0].value)
-        for node in ast.walk(tree)
-        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef)
-        and node.body
-        and isinstance(node.body[0], ast.Expr)
-        and isinstance(node.body[0].value, ast.Constant)
-    }
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Constant) and isinstance(node.value, str):
-            if id(node) not in docstrings:
-                yield node.lineno, node.value
 
 
 def test_no_reader_or_writer_spells_a_run_folder_file_name():

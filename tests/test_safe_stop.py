@@ -38,7 +38,6 @@ from rdip.feedforward.verify import Tolerances
 from rdip.rig import faults as F
 from rdip.rig.plant import PROFILES, Plant, perturbed_params
 from rdip.rig.simulated import SimulatedRig
-from test_export_runfolder import two_transition_result
 
 PARAMS = Params()
 CAT = load_catalogue()
@@ -51,9 +50,9 @@ LOOSE = SolverSettings(
 
 
 @pytest.fixture(scope="module")
-def tour(tmp_path_factory):
+def tour(two_transition):
     """(RunResult, folder) of the shared EP0 -> EP3 -> EP0 run (transitions 11 and 12)."""
-    return two_transition_result(tmp_path_factory)
+    return two_transition()
 
 
 @pytest.fixture(scope="module")

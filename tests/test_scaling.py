@@ -20,29 +20,9 @@ from rdip.core.errors import RdipError
 from rdip.core.params import Params
 from rdip.experiment.studies import montecarlo as mc
 from rdip.experiment.studies.executors import Scheduler, parse_scheduler, run_jobs
+from support import TWO
 
 LEVEL, TRIALS = 5.0, 4
-TWO = """schema = 1
-name = "EP0-EP3-EP0"
-
-[[transition]]
-number = 11
-start = "EP0"
-end = "EP3"
-T = 2.5
-theta_max = 1.5
-theta_dot_max = 7.0
-u_max = 50.0
-
-[[transition]]
-number = 12
-start = "EP3"
-end = "EP0"
-T = 2.5
-theta_max = 1.5
-theta_dot_max = 8.0
-u_max = 50.0
-"""
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +38,7 @@ def study(solve_cache, tmp_path_factory):
     path = tmp_path_factory.mktemp("scaling") / "two.toml"
     path.write_text(TWO)
     cat, params = load_catalogue(path), Params()
-    # one start, one transcription, a loose mesh: as test_export_runfolder.two_transition_result
+    # one start, one transcription, a loose mesh: as support.two_transition_result
     loose = Tolerances(dynamics_tol=2e-3, window_tol=2e-3)
     settings = SolverSettings(explore=("hermite-simpson",), starts=0, tol=loose)
     items = solve_transitions(list(cat), params, settings, solve_cache, 1, progress=lambda m: None)

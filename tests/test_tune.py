@@ -14,7 +14,6 @@ import pytest
 from rdip.cli.main import main
 from rdip.design.file import Design, load_design
 from rdip.design.tune import KNOB_NAMES, KNOBS, SHORT, knobs_named, tune, tuning_score
-from test_robustness_cli import catalogue  # noqa: F401 (the two-transition tour's fixture)
 
 QUIET = lambda _m: None  # noqa: E731
 
@@ -149,9 +148,17 @@ def test_an_unknown_knob_is_refused_by_name(capsys):
 
 
 @pytest.mark.slow
-def test_tuning_on_tours_and_benchmark_writes_its_provenance(catalogue, tmp_path, capsys):  # noqa: F811
+def test_tuning_on_tours_and_benchmark_writes_its_provenance(
+    two_transition_catalogue, tmp_path, capsys
+):
     out = tmp_path / "tuned.toml"
-    argv = ["tune", "--catalogue", str(catalogue), "--knobs", "controller.drive_limit"]
+    argv = [
+        "tune",
+        "--catalogue",
+        str(two_transition_catalogue),
+        "--knobs",
+        "controller.drive_limit",
+    ]
     argv += ["--trials", "2", "--perturb", "5", "--benchmark", "--benchmark-trials", "1"]
     argv += ["--rounds", "1", "--workers", "2", "--out", str(out), "--no-cache"]
     assert main(argv) == 0

@@ -24,7 +24,6 @@ from rdip.feedforward.trajectory import Trajectory
 from rdip.link import messages as m
 from rdip.link.rig_clock import TickStats
 from rdip.link.rig_record import write_log
-from rdip.link.transport import LinkError, open_host_link
 from rdip.link.virtual_rig import start_virtual_rig
 from rdip.rig.kinds import make_plant
 from rdip.rig.plant import PROFILES, perturbed_params
@@ -54,37 +53,7 @@ def hold_schedule(n: int):
     return s, x0
 
 
-class Host:
-    """A small host: HELLO, then SAMPLE in, COMMAND out, by hand."""
-
-    def __init__(self, address: str):
-        self.link = open_host_link(address)
-        self.samples: list[m.Sample] = []
-
-    def hello(self, cpr=ENCODER_CPR, theta_limit=2.0, u_max=50.0, watchdog_ms=20) -> m.RigInfo:
-        hello = m.Hello(1000, tuple(cpr), theta_limit, u_max, watchdog_ms)
-        for _ in range(25):
-            self.link.send(hello)
-            msg = self.link.recv(0.2)
-            if isinstance(msg, m.RigInfo):
-                return msg
-        raise AssertionError("no RIG_INFO")
-
-    def sample(self, timeout: float = 2.0) -> m.Sample | None:
-        try:
-            msg = self.link.recv(timeout)
-        except LinkError:  # the rig closed the link
-            return None
-        if msg is not None:
-            assert isinstance(msg, m.Sample), msg
-            self.samples.append(msg)
-        return msg
-
-    def command(self, seq: int, u: float = 0.0, mode: int = m.MODE_RUN) -> None:
-        self.link.send(m.Command(seq, u, mode))
-
-    def close(self):
-        self.link.close()
+from support import Host  # noqa: E402
 
 
 def rig(port="udp://127.0.0.1:0", lockstep=True, **kw):

@@ -6,48 +6,25 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
-import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from rdip.cli.main import main
 from rdip.link import messages as m
-from test_virtual_rig import Host
+from support import Host, rdip_process, wait_for_file
 
 # ---- the command line -------------------------------------------------------------------------
 
 
-def _rdip(*args, **kw):
-    exe = Path(sys.executable).with_name("rdip")
-    return subprocess.Popen(
-        [str(exe), *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw
-    )
-
-
-def _wait_for(path: Path, proc, timeout: float = 30.0) -> str:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if path.exists():
-            return path.read_text().strip()
-        if proc.poll() is not None:
-            break
-        time.sleep(0.02)
-    proc.kill()
-    raise AssertionError(f"no link file: {proc.communicate()}")
-
-
 def test_cli_serves_a_host_over_a_pty_and_exits_0_on_disable(tmp_path):
     link, stats, log = tmp_path / "rig.link", tmp_path / "stats.json", tmp_path / "log.csv"
-    proc = _rdip(
+    proc = rdip_process(
         "virtual-rig", "--port", "pty", "--lockstep", "--link", str(link), "--seed", "0",
         "--stats", str(stats), "--log", str(log), "--hello-timeout", "30",
     )  # fmt: skip
     try:
-        path = _wait_for(link, proc)
+        path = wait_for_file(link, proc)
         assert path.startswith("/dev/pts/") and os.path.exists(path)
         host = Host(path)
         host.hello()
@@ -73,12 +50,12 @@ def test_cli_serves_a_host_over_a_pty_and_exits_0_on_disable(tmp_path):
 
 def test_cli_refuses_a_mismatched_host_with_exit_3(tmp_path):
     link = tmp_path / "rig.link"
-    proc = _rdip(
+    proc = rdip_process(
         "virtual-rig", "--port", "udp://127.0.0.1:0", "--link", str(link),
         "--cpr", "20000,8192,2048", "--hello-timeout", "30",
     )  # fmt: skip
     try:
-        address = _wait_for(link, proc)
+        address = wait_for_file(link, proc)
         assert address.startswith("udp://127.0.0.1:") and not address.endswith(":0")
         host = Host(address)
         assert host.hello().verdict == m.BAD_CPR
