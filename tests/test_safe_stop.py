@@ -43,7 +43,7 @@ PARAMS = Params()
 CAT = load_catalogue()
 DT = 1e-3
 FAULT, BRAKE, STOPPED = (MODES.index(m) for m in ("fault", "brake", "stopped"))
-# The quick solves of the shared two-transition run (tests/test_export_runfolder.py).
+# The quick solves of the shared two-transition run (tests/support.py).
 LOOSE = SolverSettings(
     explore=("hermite-simpson",), starts=0, tol=Tolerances(dynamics_tol=2e-3, window_tol=2e-3)
 )

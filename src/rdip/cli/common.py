@@ -214,6 +214,18 @@ def load_design_arg(args):
     return with_sets(load_design(getattr(args, "design", None)), getattr(args, "design_sets", []))
 
 
+def add_run_out(p: argparse.ArgumentParser) -> None:
+    """--out of a command that writes a run folder (`rdip run`, `rdip hil`), and --force."""
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        required=True,
+        help="run folder: new, empty or an unchanged earlier run folder (else --force); "
+        "written completely or not at all",
+    )
+    add_force(p)
+
+
 def add_catalogue(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--catalogue",

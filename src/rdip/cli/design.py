@@ -169,42 +169,25 @@ def cmd_ablation(args) -> int:
     figure. Prints the table of docs/design.md#ablation; writes ablation.json and ablation.md
     to --out.
     """
-    from rdip.cli.tour import tour_plan_for
-    from rdip.core.guards import check_output_folder
-    from rdip.experiment.records.design_studies import ABLATION, write_design_study
+    from rdip.experiment.records.design_studies import ABLATION
     from rdip.experiment.studies.ablation import MECHANISMS, run_ablation
-    from rdip.experiment.studies.montecarlo import default_workers
-    from rdip.rig.plant import get_profile
 
-    if args.out:  # before any flight: a bad --out fails now, not after an hour
-        check_output_folder(args.out, ABLATION, args.force, None, (args.params, args.catalogue))
-    if 1000 in args.seeds:
-        say("warning: seed 1000 is the tuning seed; figures measured on it are not honest")
     design = load_design_arg(args)
-    inp = solve_inputs(args, default_workers=default_workers)
-    profile = get_profile("rig")
     chosen = [m for m in MECHANISMS if args.mechanisms is None or m.name in args.mechanisms]
-    study = run_ablation(
-        design,
-        lambda d: tour_plan_for(inp, d, profile, progress=lambda _m: None),
-        chosen,
-        args.seeds,
-        sorted(set(args.perturb)),
-        args.trials,
-        args.benchmark_trials,
-        inp.workers,
-        progress=say,
-    )
-    print(study.table(), end="")
+
+    def run(plan_for, levels, workers):
+        return run_ablation(
+            design, plan_for, chosen, args.seeds, levels, args.trials, args.benchmark_trials,
+            workers, progress=say,
+        )  # fmt: skip
+
+    study = _design_study(args, ABLATION, args.seeds, run)
     kept = [m for m in study.without if not study.earns_its_place(m)]
     print(
         "every mechanism earns its place"
         if not kept
         else f"removing {', '.join(kept)} costs less than the seed-to-seed noise on every figure"
     )
-    if args.out:
-        write_design_study(args.out, ABLATION, study, args.force)
-        print(f"wrote ablation.json and ablation.md to {args.out}")
     return 0
 
 
@@ -216,36 +199,69 @@ def cmd_compare(args) -> int:
     --seed (default 0, the evaluation seed), and sum its feedforward's energy. Prints the
     table (the README's results); writes compare.json and compare.md to --out.
     """
+    from rdip.design import design_names, load_design
+    from rdip.experiment.records.design_studies import COMPARE
+    from rdip.experiment.studies.compare import compare
+
+    designs = [load_design(n) for n in (args.designs or design_names())]
+
+    def run(plan_for, levels, workers):
+        return compare(
+            designs, plan_for, args.seed, levels, args.trials, args.benchmark_trials, workers,
+            progress=say,
+        )  # fmt: skip
+
+    _design_study(args, COMPARE, [args.seed], run)
+    return 0
+
+
+def _design_study(args, kind: str, seeds, run):
+    """What `rdip ablation` and `rdip compare` share: --out checked before any flight, a
+    warning on the tuning seed, the plan of each design, the table printed and written."""
     from rdip.cli.tour import tour_plan_for
     from rdip.core.guards import check_output_folder
-    from rdip.design import design_names, load_design
-    from rdip.experiment.records.design_studies import COMPARE, write_design_study
-    from rdip.experiment.studies.compare import compare
+    from rdip.experiment.records.design_studies import files, write_design_study
     from rdip.experiment.studies.montecarlo import default_workers
     from rdip.rig.plant import get_profile
 
-    if args.out:  # before any flight
-        check_output_folder(args.out, COMPARE, args.force, None, (args.params, args.catalogue))
-    if args.seed == 1000:
-        say("warning: seed 1000 is the tuning seed; figures measured on it are not honest")
-    designs = [load_design(n) for n in (args.designs or design_names())]
+    if args.out:  # before any flight: a bad --out fails now, not after an hour
+        check_output_folder(args.out, kind, args.force, None, (args.params, args.catalogue))
+    if TUNING_SEED in seeds:
+        say(
+            f"warning: seed {TUNING_SEED} is the tuning seed; figures measured on it are not honest"
+        )
     inp = solve_inputs(args, default_workers=default_workers)
     profile = get_profile("rig")
-    result = compare(
-        designs,
+    study = run(
         lambda d: tour_plan_for(inp, d, profile, progress=lambda _m: None),
-        args.seed,
         sorted(set(args.perturb)),
-        args.trials,
-        args.benchmark_trials,
         inp.workers,
-        progress=say,
     )
-    print(result.table(), end="")
+    print(study.table(), end="")
     if args.out:
-        write_design_study(args.out, COMPARE, result, args.force)
-        print(f"wrote compare.json and compare.md to {args.out}")
-    return 0
+        write_design_study(args.out, kind, study, args.force)
+        print(f"wrote {' and '.join(files(kind))} to {args.out}")
+    return study
+
+
+def _add_study_options(p, trials: int) -> None:
+    """The options `rdip ablation` and `rdip compare` share."""
+    add_params(p)
+    add_catalogue(p)
+    p.add_argument("--out", metavar="DIR", help="write the study's JSON and Markdown table here")
+    add_force(p, "folder")
+    p.add_argument(
+        "--trials", type=positive_int, default=trials, help=f"tours per level (default {trials})"
+    )
+    p.add_argument(
+        "--perturb", type=percentage, nargs="+", default=[5.0, 10.0], metavar="P",
+        help="the tours' perturbation levels in percent (default 5 10)",
+    )  # fmt: skip
+    p.add_argument(
+        "--benchmark-trials", type=positive_int, default=3,
+        help="seeds per level on the benchmark's random axes (default 3, as rdip robustness)",
+    )  # fmt: skip
+    add_solver_options(p, hidden=True)
 
 
 def knob_list(text: str):
@@ -324,52 +340,24 @@ def register(sub) -> None:
     from rdip.experiment.studies.ablation import MECHANISM_NAMES
 
     p = command(sub, "ablation", cmd_ablation)
-    add_params(p)
-    add_catalogue(p)
     add_design(p)
-    p.add_argument("--out", metavar="DIR", help="write ablation.json and ablation.md here")
-    add_force(p, "folder")
-    p.add_argument("--trials", type=positive_int, default=200, help="tours per level (default 200)")
-    p.add_argument(
-        "--perturb", type=percentage, nargs="+", default=[5.0, 10.0], metavar="P",
-        help="the tours' perturbation levels in percent (default 5 10)",
-    )  # fmt: skip
+    _add_study_options(p, trials=200)
     p.add_argument(
         "--seeds", type=seed_int, nargs="+", default=[0, 1, 2], metavar="S",
         help="the evaluation seed, then the seeds the noise is measured over (default 0 1 2)",
     )  # fmt: skip
     p.add_argument(
-        "--benchmark-trials", type=positive_int, default=3,
-        help="seeds per level on the benchmark's random axes (default 3, as rdip robustness)",
-    )  # fmt: skip
-    p.add_argument(
         "--mechanisms", type=lambda t: [n.strip() for n in t.split(",")], metavar="M,M",
         help="only these (default all: " + ", ".join(MECHANISM_NAMES) + ")",
     )  # fmt: skip
-    add_solver_options(p, hidden=True)
 
     p = command(sub, "compare", cmd_compare)
-    add_params(p)
-    add_catalogue(p)
     p.add_argument(
         "--designs", nargs="+", metavar="NAME|FILE",
         help="the designs (default: every shipped one, " + ", ".join(design_names()) + ")",
     )  # fmt: skip
-    p.add_argument("--out", metavar="DIR", help="write compare.json and compare.md here")
-    add_force(p, "folder")
-    p.add_argument(
-        "--trials", type=positive_int, default=1000, help="tours per level (default 1000)"
-    )
-    p.add_argument(
-        "--perturb", type=percentage, nargs="+", default=[5.0, 10.0], metavar="P",
-        help="the tours' perturbation levels in percent (default 5 10)",
-    )  # fmt: skip
+    _add_study_options(p, trials=1000)
     p.add_argument("--seed", type=seed_int, default=0, help="the evaluation seed (default 0)")
-    p.add_argument(
-        "--benchmark-trials", type=positive_int, default=3,
-        help="seeds per level on the benchmark's random axes (default 3, as rdip robustness)",
-    )  # fmt: skip
-    add_solver_options(p, hidden=True)
 
     p = command(sub, "design", cmd_design)
     add_design(p)

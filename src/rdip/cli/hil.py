@@ -7,8 +7,8 @@ from pathlib import Path
 from rdip.cli.common import (
     add_catalogue,
     add_design,
-    add_force,
     add_params,
+    add_run_out,
     add_solver_options,
     command,
     integer,
@@ -90,13 +90,7 @@ def register(sub) -> None:
     add_params(p)
     add_catalogue(p)
     add_design(p)
-    p.add_argument(
-        "--out",
-        metavar="DIR",
-        required=True,
-        help="run folder: new, empty or an unchanged earlier run folder (else --force)",
-    )
-    add_force(p)
+    add_run_out(p)
     p.add_argument(
         "--watchdog-ms",
         type=integer(1, 1000, "a whole number of ms"),

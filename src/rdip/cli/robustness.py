@@ -57,7 +57,11 @@ def cmd_robustness(args) -> int:
     out = Path(args.out) if args.out else None
     if out is not None:  # before any flight: a bad --out fails now, not after the benchmark
         check_robustness_out(out, inp.params, args.force, protected_caches(args), _inputs(args))
-    plan = tour_plan(args, inp)
+    from rdip.cli.tour import tour_plan_for
+    from rdip.rig.plant import get_profile
+
+    # the rig profile's sensors: quantised encoders, no noise (the benchmark's nominal rig)
+    plan = tour_plan_for(inp, load_design_arg(args), get_profile("rig"))
     schedules = transition_schedules(plan)
     profile = base_profile()
     say(
@@ -86,24 +90,6 @@ def cmd_robustness(args) -> int:
         )
         print(f"wrote {', '.join(written)} to {out}")
     return 0
-
-
-def tour_plan(args, inp):
-    """The tour's plan (rdip.experiment.tour.plan.TourPlan) whose gains the benchmark flies, one
-    transition at a time: the one place its trajectories and gains come from."""
-    from rdip.experiment.tour.plan import plan_tour
-
-    return plan_tour(
-        inp.params,
-        inp.catalogue,
-        inp.settings,
-        inp.cache,
-        inp.workers,
-        quantised=True,
-        continuous_gains=False,
-        progress=say,
-        design=load_design_arg(args),
-    )
 
 
 def _inputs(args) -> tuple:

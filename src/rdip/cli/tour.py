@@ -11,6 +11,7 @@ from rdip.cli.common import (
     add_force,
     add_params,
     add_plant,
+    add_run_out,
     add_scheduler,
     add_solver_options,
     command,
@@ -173,14 +174,7 @@ def register(sub) -> None:
     add_params(p)
     add_catalogue(p)
     add_design(p)
-    p.add_argument(
-        "--out",
-        metavar="DIR",
-        required=True,
-        help="run folder: new, empty or an unchanged earlier run folder (else --force); "
-        "written completely or not at all",
-    )
-    add_force(p)
+    add_run_out(p)
     # No argparse `choices`: an unknown profile is the one-line error of get_profile.
     p.add_argument(
         "--profile",

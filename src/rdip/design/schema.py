@@ -48,62 +48,60 @@ Q_MAX, R_MIN, R_MAX = 1e6, 1e-6, 1e6
 NOISE_MIN, NOISE_MAX = 1e-6, 10.0  # rad/s per sample: the estimator's process noise on the rates
 
 
+def _q(default, whose: str):
+    return spec(
+        _diag(default), unit="1/state unit^2", lo=0.0, hi=Q_MAX,
+        meaning=f"the diagonal of {whose} state weight Q, in state order",
+    )  # fmt: skip
+
+
+def _r(default, whose: str):
+    return spec(
+        float(default[0, 0]), unit="s^4/rad^2", lo=R_MIN, hi=R_MAX,
+        meaning=f"{whose} input weight R on the arm acceleration",
+    )  # fmt: skip
+
+
+class _Weights:
+    """The LQ weight matrices of a section with `q` (7,) and `r`: Q (7, 7), R (1, 1)."""
+
+    @property
+    def Q(self) -> np.ndarray:
+        return np.diag(np.asarray(self.q, dtype=float))
+
+    @property
+    def R(self) -> np.ndarray:
+        return np.array([[float(self.r)]])
+
+
 @dataclass(frozen=True)
-class Hold(Section):
+class Hold(_Weights, Section):
     """[hold]: the LQ hold at every equilibrium."""
 
     SECTION = "hold"
 
-    q: tuple[float, ...] = spec(
-        _diag(Q_HOLD), unit="1/state unit^2", lo=0.0, hi=Q_MAX,
-        meaning="the diagonal of the hold's state weight Q, in state order",
-    )  # fmt: skip
-    r: float = spec(
-        float(R_HOLD[0, 0]), unit="s^4/rad^2", lo=R_MIN, hi=R_MAX,
-        meaning="the hold's input weight R on the arm acceleration",
-    )  # fmt: skip
+    q: tuple[float, ...] = _q(Q_HOLD, "the hold's")
+    r: float = _r(R_HOLD, "the hold's")
     coulomb_compensation: float = spec(
         0.0, unit="-", lo=0.0, hi=10.0, lo_open=True, off=0.0, written="set",
         meaning="> 0: the holds estimate a Coulomb friction in pendulum joint 2 and cancel this "
         "multiple of its effect (rdip.feedback.friction)",
     )  # fmt: skip
 
-    @property
-    def Q(self) -> np.ndarray:
-        return np.diag(np.asarray(self.q, dtype=float))
-
-    @property
-    def R(self) -> np.ndarray:
-        return np.array([[float(self.r)]])
-
 
 @dataclass(frozen=True)
-class Tracking(Section):
+class Tracking(_Weights, Section):
     """[tracking]: the time-varying LQ tracking along each transition."""
 
     SECTION = "tracking"
 
-    q: tuple[float, ...] = spec(
-        _diag(Q_TRACK), unit="1/state unit^2", lo=0.0, hi=Q_MAX,
-        meaning="the diagonal of the tracking's state weight Q, in state order",
-    )  # fmt: skip
-    r: float = spec(
-        float(R_TRACK[0, 0]), unit="s^4/rad^2", lo=R_MIN, hi=R_MAX,
-        meaning="the tracking's input weight R on the arm acceleration",
-    )  # fmt: skip
+    q: tuple[float, ...] = _q(Q_TRACK, "the tracking's")
+    r: float = _r(R_TRACK, "the tracking's")
     terminal_scale: float = spec(
         1.0, unit="-", lo=1e-3, hi=1e3,
         meaning="the terminal weight P(T): this multiple of the end equilibrium's hold Riccati "
         "matrix",
     )  # fmt: skip
-
-    @property
-    def Q(self) -> np.ndarray:
-        return np.diag(np.asarray(self.q, dtype=float))
-
-    @property
-    def R(self) -> np.ndarray:
-        return np.array([[float(self.r)]])
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 from rdip.design.file import Design
 from rdip.design.schema import FIELD
-from rdip.experiment.studies.compare import Figures, figures_of
+from rdip.experiment.studies.compare import Figures, figures_of, study_settings
 
 
 @dataclass(frozen=True)
@@ -207,10 +207,5 @@ def run_ablation(
         without[m.name] = figures_of(
             plan_for(d), levels, trials, bench_trials, seeds[0], workers, progress
         )
-    settings = {
-        "levels_percent": list(levels),
-        "tours_per_level": trials,
-        "benchmark_trials": bench_trials,
-        "profile": "rig",
-    }
+    settings = study_settings(levels, trials, bench_trials)
     return AblationStudy(design, tuple(seeds), base, without, settings)

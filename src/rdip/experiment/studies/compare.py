@@ -127,6 +127,16 @@ def compare(
         plan = plan_for(d)
         energy.append(float(sum(it.stored.energy for it in plan.items)))
         figs.append(figures_of(plan, levels, trials, bench_trials, seed, workers, progress))
-    settings = {"levels_percent": list(levels), "tours_per_level": trials,
-                "benchmark_trials": bench_trials, "profile": "rig"}  # fmt: skip
-    return Comparison(list(designs), figs, energy, seed, settings)
+    return Comparison(
+        list(designs), figs, energy, seed, study_settings(levels, trials, bench_trials)
+    )
+
+
+def study_settings(levels, trials: int, bench_trials: int) -> dict:
+    """What a study of designs records of how its figures were measured."""
+    return {
+        "levels_percent": list(levels),
+        "tours_per_level": trials,
+        "benchmark_trials": bench_trials,
+        "profile": "rig",
+    }
