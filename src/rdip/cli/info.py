@@ -1,5 +1,5 @@
 """`rdip params`, `rdip equilibria`, `rdip transitions`, `rdip hold`: what the model, the
-catalogue and the hold design say, printed for the terminal."""
+catalogue and the hold gains say, printed for the terminal."""
 
 from __future__ import annotations
 
@@ -99,7 +99,7 @@ def cmd_equilibria(args) -> int:
 
 
 def cmd_hold(args) -> int:
-    """the LQ hold design at each equilibrium
+    """the LQ hold gains at each equilibrium
 
     Print the hold LQR of a design (--design; default: the default design) at every
     equilibrium: closed-loop poles, damping, return difference, phase and delay margins,

@@ -4,7 +4,7 @@ rdip.experiment.studies.robustness_axes), scored per axis (rdip.experiment.studi
 
 A flight is one transition alone: a hold of HOLD_BEFORE s at its start, the transition, and the
 hold after it until its cycle ends, judged by `rdip.experiment.flight.loop.transition_metrics` as the
-tour is. Its schedule (`transition_schedules`) is built from the tour's own gain designs, so it
+tour is. Its schedule (`transition_schedules`) is built from the tour's own gains, so it
 flies the tour's gains, estimator tables, references and limits for that transition; only the
 hold before it is shorter (the tour's is 5 s minus the previous transition) and its limits are
 this transition's (the tour's hold before takes the previous transition's u limit).
