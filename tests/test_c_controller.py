@@ -34,6 +34,7 @@ from rdip.core.hardware import ENCODER_RESOLUTION
 from rdip.experiment.flight.loop import MODES, run_experiment, transition_metrics
 from rdip.export import export_run
 from rdip.export.c_controller import CController, header_define
+from rdip.export.c_interface import FLOAT
 from rdip.feedback.controller import TransitionController
 from rdip.rig import faults as F
 from rdip.rig.kinds import make_plant
@@ -43,14 +44,7 @@ from test_export_runfolder import two_transition_result
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc or $CC)")
 
 
-class _Adaptive(ctypes.Structure):  # rdip_tables.h's rdip_adaptive_t
-    _fields_ = [
-        *((n, ctypes.c_int32) for n in ("n_dir", "g_rows")),
-        ("g_row", ctypes.POINTER(ctypes.c_int32)),
-        *((n, ctypes.c_void_p) for n in ("G", "K_c", "L_c")),
-        ("bound", ctypes.c_float),
-    ]
-
+_Adaptive = FLOAT["rdip_adaptive_t"]  # the binding's class, from rdip.export.c_interface
 
 # Replay bounds: float32 tables and arithmetic against float64. The angles are carried to
 # float's 2^-24 relative resolution (up to 4.8e-7 rad near 2 pi); the filter turns that into
@@ -240,7 +234,7 @@ def test_the_export_carries_the_adaptive_tables(adaptive):
         c = ctypes.cast(p.adaptive, ctypes.POINTER(_Adaptive)).contents
         assert c.n_dir == nd
         assert c.bound == np.float32(ad.bound)
-        rows = [c.g_row[r] for r in range(c.g_rows)]
+        rows = [ctypes.cast(c.g_row, ctypes.POINTER(ctypes.c_int32))[r] for r in range(c.g_rows)]
         assert rows == [4, 5]  # the pendulums' accelerations: the others are zero
         np.testing.assert_array_equal(np.delete(ad.G, rows, axis=1), 0.0)
         for got, want in ((c.G, ad.G[:, rows]), (c.K_c, ad.K_c), (c.L_c, ad.L_c)):

@@ -19,10 +19,12 @@ from pathlib import Path
 import numpy as np
 
 from rdip._version import __version__
+from rdip.core.cdecl import c_defines, f32
 from rdip.core.fileio import atomic_write_text
 from rdip.core.model import STATE_NAMES, STATE_UNITS
 from rdip.core.outputs import output_folder
-from rdip.export.c_estimator import f32, header_part, source_part
+from rdip.export.c_estimator import header_part, source_part
+from rdip.export.c_interface import LAW_DEFINES
 from rdip.export.estimator import EstimatorTables, load_estimator
 from rdip.export.tables import RunTables
 
@@ -30,7 +32,7 @@ KIND = "export-c"  # the kind in the folder marker (rdip.core.outputs)
 HEADER_NAME = "rdip_tables.h"
 SOURCE_NAME = "rdip_tables.c"
 # The controller: static C sources of the package, copied next to the tables.
-CONTROLLER_SOURCES = ("rdip_controller.h", "rdip_controller.c")
+CONTROLLER_SOURCES = ("rdip_controller.h", "rdip_controller_types.h", "rdip_controller.c")
 C_SRC = Path(__file__).with_name("c_src")
 
 
@@ -40,6 +42,16 @@ def _floats(values) -> str:
 
 def _ep_index(name: str) -> int:
     return int(name.removeprefix("EP"))
+
+
+def _law_defines(tables: RunTables) -> str:
+    values = {
+        "RDIP_N_TRANSITIONS": len(tables.transitions),
+        "RDIP_N_EQUILIBRIA": len(tables.holds),
+        "RDIP_DT": tables.dt,
+        "RDIP_PARAMS_HASH": f'"{tables.params_hash}"',
+    }
+    return c_defines(LAW_DEFINES, "float", values)
 
 
 def header_text(tables: RunTables, est: EstimatorTables) -> str:
@@ -62,15 +74,7 @@ def header_text(tables: RunTables, est: EstimatorTables) -> str:
 #ifndef RDIP_TABLES_H
 #define RDIP_TABLES_H
 
-#define RDIP_NX 7
-#define RDIP_N_TRANSITIONS {len(tables.transitions)}
-#define RDIP_N_EQUILIBRIA {len(tables.holds)}
-#define RDIP_DT {f32(tables.dt)}
-#define RDIP_PARAMS_HASH "{tables.params_hash}"
-
-#define RDIP_OK 0
-#define RDIP_E_TRANSITION (-1) /* no such transition number (or equilibrium index) */
-#define RDIP_E_STEP (-2)       /* k outside [0, n_steps) */
+{_law_defines(tables)}
 
 /* Number of control steps of transition `tr`, or RDIP_E_TRANSITION. */
 int rdip_n_steps(int tr);

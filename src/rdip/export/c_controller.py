@@ -17,51 +17,14 @@ import numpy as np
 
 from rdip.core.cbuild import build_library
 from rdip.core.hardware import ENCODER_CPR
+from rdip.experiment.flight.loop import MODES
+from rdip.export.c_interface import FAULT_NAMES, FLOAT, PHASE_KINDS
 from rdip.feedback.supervisor import ENCODER_NAMES, FaultRecord, drive_sentence
 
-MODES = ("hold", "transition", "fault", "brake", "stopped")  # = rdip.experiment.flight.loop.MODES
-NX = 7
 _F = ctypes.c_float
 _I = ctypes.c_int32
-
-
-class _Fault(ctypes.Structure):
-    _fields_ = [
-        *((n, _I) for n in ("reason", "step", "phase", "brake_start", "at_rest", "detail")),
-        *((n, _I) for n in ("samples", "rate_source", "rate_switches")),
-        *((n, _F) for n in ("u_max", "theta_limit", "rate_at_fault")),
-        ("value", _F * 3),
-    ]
-
-
-class _Public(ctypes.Structure):
-    """The leading, public fields of rdip_ctrl_t (rdip_controller.h)."""
-
-    _fields_ = [
-        ("mode", _I),
-        ("phase", _I),
-        ("drive_enabled", _I),
-        ("x_est", _F * NX),
-        ("x_ref", _F * NX),
-        ("fault", _Fault),
-        ("delay_steps", _I),
-        ("encoder_checks", _I),
-        *((n, _F) for n in ("theta_margin", "neighbourhood", "encoder_gate", "brake_tau")),
-        ("rest_rate", _F),
-        ("latency_max", _I),
-        ("latency_offset", _I),
-    ]
-
-
-class _Phase(ctypes.Structure):
-    _fields_ = [
-        *((n, _I) for n in ("kind", "transition", "ep", "start", "n", "rows")),
-        ("u_max", _F),
-        ("theta_max", _F),
-        *((n, ctypes.c_void_p) for n in ("x_ref", "u_ref", "K", "Ad", "Bd", "L", "adaptive")),
-        ("has_friction", _I),
-        ("friction", _F * 3),
-    ]
+# rdip_ctrl_t's leading part (to latency_offset) and rdip_phase_t, float build
+_Public, _Phase = FLOAT["rdip_ctrl_t"], FLOAT["rdip_phase_t"]
 
 
 @dataclass(frozen=True)
@@ -164,7 +127,7 @@ class CController:
     def label(self, i: int) -> str:
         """Phase i's label, as rdip.feedback.schedule.Phase.label."""
         p = self._phases[i]
-        return f"hold EP{p.ep}" if p.kind == 0 else f"transition {p.transition}"
+        return f"hold EP{p.ep}" if PHASE_KINDS[p.kind] == "hold" else f"transition {p.transition}"
 
     @property
     def fault_reason(self) -> str | None:
@@ -192,7 +155,7 @@ class CController:
             at_rest=None if f.at_rest < 0 else f.at_rest,
         )
 
-    def _reason(self, f: _Fault) -> str:
+    def _reason(self, f) -> str:
         """The Python supervisor's sentence for the C fault record."""
         pub, ph = self._pub, self._phases[f.phase]
         return fault_sentence(
@@ -208,19 +171,19 @@ def fault_sentence(
     """The Python supervisor's sentence for a C fault record `f` (rdip_fault_t: reason, detail,
     samples, value) in phase `label`, with the phase's limits and the controller's settings (the
     gates it applied are in the record)."""
-    v = [float(x) for x in f.value]
+    v, why = [float(x) for x in f.value], FAULT_NAMES[f.reason]
     limit = f"the limit {theta_max:g} rad + margin {theta_margin:g} rad"
-    if f.reason == 1:
+    if why == "theta":
         return f"{label}: |theta| = {v[0]:.3f} rad exceeds {limit}"
-    if f.reason == 2:
+    if why == "theta_stop":
         return (
             f"{label}: the arm (theta = {v[0]:.3f} rad at {v[1]:.2f} rad/s) could not be "
             f"braked at {u_max:g} rad/s^2 before |theta| = {v[2]:.3f} rad, beyond {limit}"
         )
-    if f.reason == 3:
+    if why == "pendulum":
         which = "pendulum 1 (alpha)" if f.detail == 1 else "pendulum 2 (beta)"
         return f"{label}: {which} is {v[0]:.2f} rad from its reference (> {neighbourhood:g} rad)"
-    if f.reason == 4:
+    if why == "encoder":
         i = f.detail
         return (
             f"{label}: the {ENCODER_NAMES[i]} encoder reads {v[0]:.0f} counts from the "
@@ -228,12 +191,12 @@ def fault_sentence(
             f"{float(np.sqrt(v[1])):.0f} counts of {ENCODER_CPR[i]} CPR): an encoder fault "
             "or a model far off"
         )
-    if f.reason == 5:
+    if why == "frozen":
         return (
             f"{label}: the theta encoder reading has not changed for {f.detail} samples "
             f"while the commands applied since would have turned the arm by {v[0]:+.3f} "
             f"rad, to {v[1]:+.2f} rad/s: a frozen encoder"
         )
-    if f.reason == 6:
+    if why == "drive":
         return drive_sentence(label, v[0], v[1], f.detail, v[2])
     return stop_reason or f"{label}: stopped from outside the controller"

@@ -1,22 +1,31 @@
 """The controller's part of the C export: in `rdip_tables.h` the phase table type, the
-controller's settings and the supervisor's constants; in `rdip_tables.c` the estimator tables
-(Ad, Bd, L per transition step and per hold; an adaptive transition's G rows, K_c, L_c), the
-phase table and its lookups. Tables from
-`rdip.export.estimator` (the Python controller's schedule, rebuilt from the run folder).
+controller's settings and the supervisor's constants (their declarations and values:
+rdip.export.c_interface, float build); in `rdip_tables.c` the estimator tables (Ad, Bd, L per
+transition step and per hold; an adaptive transition's G rows, K_c, L_c), the phase table and
+its lookups. Tables from `rdip.export.estimator` (the Python controller's schedule, rebuilt
+from the run folder).
 """
 
 from __future__ import annotations
 
+import ctypes
+import dataclasses
+import types
+
 import numpy as np
 
-from rdip.core.hardware import ENCODER_CPR, ENCODER_RESOLUTION
+from rdip.core.cdecl import c_defines, f32
+from rdip.core.cdecl import literals as _literals
+from rdip.export.c_interface import FLOAT as FLOAT_STRUCTS
+from rdip.export.c_interface import (
+    PHASE_KINDS,
+    TOUR_DEFINES,
+    controller_defines,
+    tables_types,
+)
 from rdip.export.estimator import EstimatorTables
 from rdip.export.tables import RunTables
-from rdip.feedback import friction as FR
-from rdip.feedback import latency as LAT
-from rdip.feedback import supervisor as S
 from rdip.feedback.estimator import NE
-from rdip.feedback.supervisor import ENCODER_NAMES
 
 FLOAT = 4  # bytes
 LAW_FLOATS = 15  # x_ref 7, u_ref 1, K 7 per transition step
@@ -35,7 +44,8 @@ def sizes(tables: RunTables, est: EstimatorTables) -> dict[str, int]:
     """Read-only data [bytes] by part (what the header states)."""
     n = est.transition_steps
     n_eq = len(tables.holds)
-    phase_struct = 8 * 4 + 7 * 8  # 8 ints/floats + 7 pointers (64-bit host; 28 on a 32-bit MCU)
+    phase_struct = ctypes.sizeof(FLOAT_STRUCTS["rdip_phase_t"])  # on this host (pointers: 8 bytes)
+    adaptive_struct = ctypes.sizeof(FLOAT_STRUCTS["rdip_adaptive_t"])
     g = len(est.g_rows)
     ad = [p for p in est.schedule.phases if p.adaptive is not None]
     return {
@@ -45,26 +55,8 @@ def sizes(tables: RunTables, est: EstimatorTables) -> dict[str, int]:
         "estimator_varying": n * (VARYING_AD_BD + NE * 3) * FLOAT,
         "adaptive": sum(p.n * adaptive_floats(p.adaptive.n_dir, g) for p in ad) * FLOAT,
         "holds": n_eq * (2 * 7 + EST_FLOATS) * FLOAT,
-        "phases": len(est.schedule.phases) * (phase_struct + 7 * FLOAT) + len(ad) * (3 * 4 + 4 * 8),
+        "phases": len(est.schedule.phases) * (phase_struct + 7 * FLOAT) + len(ad) * adaptive_struct,
     }
-
-
-def f32(v: float) -> str:
-    """A C float literal that reads back as exactly float32(v)."""
-    return _literals(np.asarray([v]))[0]
-
-
-def _literals(a: np.ndarray) -> list[str]:
-    """C float literals of every value of `a` (flattened): 9 significant digits, which read
-    back as exactly float32(value)."""
-    a32 = np.asarray(a, dtype=np.float32).ravel()
-    if not np.isfinite(a32).all():
-        raise ValueError(f"cannot write {a32[~np.isfinite(a32)][0]} as a C float table entry")
-    out = []
-    for v in a32.astype(float).tolist():
-        s = f"{v:.9g}"
-        out.append(s + (".0f" if "." not in s and "e" not in s else "f"))
-    return out
 
 
 def _brace(lits: np.ndarray) -> str:
@@ -125,134 +117,33 @@ def header_part(tables: RunTables, est: EstimatorTables) -> str:
  * the same at every step; a port that rebuilds them would store {VARYING_AD_BD + NE * 3} floats per step
  * ({sz["estimator_varying"]} bytes) instead of {EST_FLOATS}. The controller here reads the full tables.
  */
-#include <stdint.h>
-
 {_defines(tables, est)}
 
-/* A transition's adaptive tables, rows n = the phase's n (row-major, flat): */
-typedef struct {{
-    int32_t n_dir;        /* parameter directions estimated (<= RDIP_MAX_DIR) */
-    int32_t g_rows;       /* rows of G stored per step ... */
-    const int32_t *g_row; /* ... the states they are (the other rows of G are zero) */
-    const float *G;       /* (n, g_rows, n_dir) [state units per unit c] */
-    const float *K_c;     /* (n, n_dir) [rad/s^2 per unit c] */
-    const float *L_c;     /* (n, n_dir, 3) [per rad of innovation] */
-    float bound;          /* > 0: c is projected onto |c| <= bound after each update */
-}} rdip_adaptive_t;
-
-typedef struct {{
-    int32_t kind;       /* RDIP_HOLD or RDIP_TRANSITION */
-    int32_t transition; /* catalogue number; 0 for a hold */
-    int32_t ep;         /* the held equilibrium (hold) or the target (transition) */
-    int32_t start, n;   /* tour steps [start, start + n) */
-    int32_t rows;       /* table rows: n, or 1 for a hold */
-    float u_max, theta_max;
-    const float (*x_ref)[RDIP_NX];
-    const float *u_ref;
-    const float (*K)[RDIP_NX];
-    const float (*Ad)[RDIP_NX][RDIP_NX];
-    const float (*Bd)[RDIP_NX];
-    const float (*L)[RDIP_NE][3];
-    const rdip_adaptive_t *adaptive; /* NULL: no parameter estimate (every hold) */
-    int32_t has_friction; /* 1: a hold that estimates and compensates joint 2's Coulomb
-                             friction with these terms (rdip.feedback.friction): */
-    float friction[3];    /* [N m s/rad] x 2 per rate correction, [rad/s^2 per N m] */
-}} rdip_phase_t;
-
-/* Phase i (0 .. RDIP_N_PHASES-1) of the tour, or NULL. */
-const rdip_phase_t *rdip_phase_table(int i);
-
-/* The phase (index) of tour step k, clamped to [0, RDIP_N_TOUR_STEPS), and its local step *j. */
-int rdip_phase_at(int32_t k, int32_t *j);
+{tables_types("float")}
 """
 
 
 def _defines(tables: RunTables, est: EstimatorTables) -> str:
-    """The #define lines: the tour, the controller's settings, the supervisor's constants."""
-    s = est.settings
-    checks = s.encoder_gate is not None
-    res = [f32(q) for q in ENCODER_RESOLUTION]
-    rows = [
-        ("RDIP_DT_EXACT", repr(tables.dt), "the run's dt [s] as a double (RDIP_DT: its float)"),
-        ("RDIP_NE", NE, "estimated states: angles and rates"),
-        ("RDIP_N_PHASES", len(est.schedule.phases), "hold, transition, hold, ..."),
-        ("RDIP_N_TOUR_STEPS", est.schedule.n_steps, "the tour: steps 0 .. RDIP_N_TOUR_STEPS-1"),
-        ("RDIP_HOLD", 0, "rdip_phase_t.kind"),
-        ("RDIP_TRANSITION", 1, ""),
-        ("RDIP_ADAPTIVE", int(est.n_dir > 0), "adaptive tracking: transitions estimate c"),
-        ("RDIP_MAX_DIR", max(est.n_dir, 1), "the most directions a transition estimates"),
-        "The controller's settings as `rdip run` flew it (TransitionController, profile delay).",
-        ("RDIP_DELAY_STEPS", s.delay_steps, "the computation delay [samples]"),
-        ("RDIP_QUANTISED", int(est.quantised), "the Kalman gains assume quantised encoders ..."),
-        ("RDIP_NOISE_STD", f32(est.noise_std), "... and this encoder noise [rad]"),
-        *(
-            (f"RDIP_CPR_{n.upper()}", c, "counts per revolution")
-            for n, c in zip(ENCODER_NAMES, ENCODER_CPR, strict=True)
-        ),
-        *(
-            (f"RDIP_ENC_RES_{n.upper()}", r, "2 pi / CPR [rad]")
-            for n, r in zip(ENCODER_NAMES, res, strict=True)
-        ),
-        ("RDIP_THETA_MARGIN", f32(s.theta_margin), "[rad] beyond theta_max: a fault"),
-        ("RDIP_NEIGHBOURHOOD", f32(s.neighbourhood), "[rad] pendulum error: a fault"),
-        ("RDIP_ENCODER_CHECKS", int(checks), "supervisor checks (3)-(5) on"),
-        ("RDIP_ENCODER_GATE", f32(s.encoder_gate if checks else 0.0), "[counts] innovation gate"),
-        ("RDIP_BRAKE_TAU", f32(s.brake_tau), "[s] the brake's time constant"),
-        ("RDIP_REST_RATE", f32(s.rest_rate), "[rad/s] at rest below"),
-        (
-            "RDIP_LATENCY_MAX",
-            est.schedule.latency_max,
-            "> 0: estimate a latency of 0 .. this [samples] beyond the delay",
-        ),
-        (
-            "RDIP_LATENCY_OFFSET",
-            est.schedule.latency_offset,
-            "... less this (the drive lag's) [samples]",
-        ),
-        ("RDIP_LATENCY_FORGET", f32(LAT.LATENCY_FORGET), "its scores' forgetting per sample"),
-        ("RDIP_LATENCY_SWITCH", f32(LAT.LATENCY_SWITCH), "it moves below this x the current ..."),
-        ("RDIP_LATENCY_EVIDENCE", f32(LAT.LATENCY_EVIDENCE), "... and by more [(rad/s)^2]"),
-        (
-            "RDIP_FRICTION_GATE",
-            f32(FR.FRICTION_GATE),
-            "holds: joint 2 friction counted above [rad/s]",
-        ),
-        (
-            "RDIP_FRICTION_FORGET",
-            f32(FR.FRICTION_FORGET),
-            "... its estimate's forgetting per sample",
-        ),
-        ("RDIP_FRICTION_WIDTH", f32(FR.FRICTION_WIDTH), "... compensated in full above [rad/s]"),
-        "The supervisor's constants (rdip.feedback.supervisor; docs/reliability.md).",
-        ("RDIP_GATE_SAMPLES", S.GATE_SAMPLES, "samples running over the gate: a fault"),
-        ("RDIP_GATE_WARMUP", S.GATE_WARMUP, "samples before checks (3)-(5) start"),
-        ("RDIP_REST_SAMPLES", S.REST_SAMPLES, "samples at rest before the drive is disabled"),
-        ("RDIP_RATE_WINDOW", S.RATE_WINDOW, "samples of the arm-rate estimate"),
-        ("RDIP_STOP_LATENCY", f32(S.STOP_LATENCY), "[s] before the brake acts (look-ahead)"),
-        ("RDIP_HISTORY", S.HISTORY, "samples of readings and commands kept"),
-        ("RDIP_FROZEN_SAMPLES", S.FROZEN_SAMPLES, "frozen encoder: samples unchanged, ..."),
-        ("RDIP_FROZEN_RATE", f32(S.FROZEN_RATE), "... reckoned rate beyond [rad/s] ..."),
-        ("RDIP_FROZEN_ANGLE", f32(S.FROZEN_ANGLE), "... or turned beyond [rad] ..."),
-        ("RDIP_FROZEN_DRIFT", f32(S.FROZEN_DRIFT), "... + this [rad/s] x the time"),
-        ("RDIP_DRIVE_WINDOW", S.DRIVE_WINDOW, "drive check: samples, ..."),
-        ("RDIP_DRIVE_GATE", f32(S.DRIVE_GATE), "... rate change off by more [rad/s] ..."),
-        ("RDIP_DRIVE_LATENCY", S.DRIVE_LATENCY, "... at every drive latency 0 .. this [samples]"),
-        ("RDIP_NOISE_SAMPLES", S.NOISE_SAMPLES, "noisy gates: RMS time constant [samples], ..."),
-        ("RDIP_NOISE_MAX", f32(S.NOISE_MAX), "... its cap [counts], ..."),
-        ("RDIP_ENCODER_SIGMAS", f32(S.ENCODER_SIGMAS), "... the encoder gate's multiple, ..."),
-        ("RDIP_DRIVE_SIGMAS", f32(S.DRIVE_SIGMAS), "... the drive gate's of the rate noise ..."),
-        ("RDIP_RATE_NOISE_GAIN", f32(S.RATE_NOISE_GAIN), "... per rad of theta noise [1/s]"),
-        ("RDIP_RETRUST_RATE", f32(S.RETRUST_RATE), "[rad/s] the encoder trusted again within"),
-    ]
-    width = max(len(f"#define {r[0]} {r[1]}") for r in rows if isinstance(r, tuple)) + 1
-    out = []
-    for r in rows:
-        if isinstance(r, str):
-            out.append(f"\n/* {r} */")
-            continue
-        line = f"#define {r[0]} {r[1]}"
-        out.append(f"{line:<{width}}/* {r[2]} */" if r[2] else line)
-    return "\n".join(out)
+    """The #define lines: the tour, the controller's settings (as `rdip run` flew it:
+    TransitionController's, the profile's delay), the supervisor's constants."""
+    tour = {
+        "RDIP_DT_EXACT": repr(tables.dt),
+        "RDIP_N_PHASES": len(est.schedule.phases),
+        "RDIP_N_TOUR_STEPS": est.schedule.n_steps,
+        "RDIP_ADAPTIVE": int(est.n_dir > 0),
+        "RDIP_QUANTISED": int(est.quantised),
+        "RDIP_NOISE_STD": est.noise_std,
+    }
+    ctl = types.SimpleNamespace(
+        **dataclasses.asdict(est.settings),
+        latency_max=est.schedule.latency_max,
+        latency_offset=est.schedule.latency_offset,
+    )
+    return (
+        c_defines(TOUR_DEFINES, "float", tour)
+        + "\n\n"
+        + controller_defines("float", ctl, max(est.n_dir, 1))
+    )
 
 
 def source_part(tables: RunTables, est: EstimatorTables) -> str:
@@ -310,7 +201,7 @@ def source_part(tables: RunTables, est: EstimatorTables) -> str:
     for i, ph in enumerate(est.schedule.phases):
         ep = ph.equilibrium.index
         head = (
-            f"    {{{1 if ph.kind == 'transition' else 0}, {ph.transition or 0}, {ep}, {ph.start}, "
+            f"    {{{PHASE_KINDS.index(ph.kind)}, {ph.transition or 0}, {ep}, {ph.start}, "
             f"{ph.n}, {ph.K.shape[0]}, {f32(ph.u_max)}, {f32(ph.theta_max)}, "
         )
         if ph.kind == "transition":

@@ -11,97 +11,24 @@ from pathlib import Path
 from rdip.core.cbuild import STRICT_C99, build_library
 from rdip.feedback.supervisor import BRAKE_TAU, REST_RATE, REST_SAMPLES
 from rdip.link import messages as m
+from rdip.link.c_interface import CLASSES, ERROR_CODES, HEADER, STATES
+from rdip.link.c_interface import ERRORS as C_ERRORS
 from rdip.link.cobs import CobsError
 
 _DIR = Path(__file__).parent / "c"
 SOURCES = (_DIR / "rdip_link.c",)  # what a compiler is given
-HEADERS = (_DIR / "rdip_link.h",)
+HEADERS = (_DIR / "rdip_link.h", HEADER)  # HEADER: generated (rdip.link.c_interface)
 FILES = SOURCES + HEADERS  # what a firmware project copies
 
 # rdip_unpack's negative results, as the FrameError cases of messages.decode_frame / unpack.
-E_COBS, E_SHORT, E_LONG, E_CRC, E_TYPE, E_LENGTH, E_NONFINITE, E_MODE = range(-1, -9, -1)
-ERRORS = {
-    E_COBS: "bad COBS",
-    E_SHORT: "too short",
-    E_LONG: "too long",
-    E_CRC: "CRC mismatch",
-    E_TYPE: "unknown type",
-    E_LENGTH: "wrong length",
-    E_NONFINITE: "non-finite float",
-    E_MODE: "bad mode",
-}
-STATES = ("idle", "run", "hold", "brake", "rest", "disabled")  # the C enum's order
+ERRORS = {ERROR_CODES[name]: what for name, (what, _) in C_ERRORS.items()}  # code -> what
+E_COBS, E_SHORT, E_LONG, E_CRC, E_TYPE, E_LENGTH, E_NONFINITE, E_MODE = ERRORS
 
-_u8, _u16, _u32, _u64, _i32 = C.c_uint8, C.c_uint16, C.c_uint32, C.c_uint64, C.c_int32
-_f, _d = C.c_float, C.c_double
-
-
-class _Hello(C.Structure):
-    _fields_ = (
-        ("version", _u8),
-        ("period_us", _u32),
-        ("cpr", _u32 * 3),
-        ("theta_limit", _f),
-        ("u_max", _f),
-        ("watchdog_ms", _u16),
-    )
-
-
-class _RigInfo(C.Structure):
-    _fields_ = (*_Hello._fields_, ("flags", _u8), ("verdict", _u8))
-
-
-class _Sample(C.Structure):
-    _fields_ = (
-        ("seq", _u32),
-        ("rig_time_us", _u64),
-        ("counts", _i32 * 3),
-        ("u_applied", _d),
-        ("status", _u16),
-    )
-
-
-class _Command(C.Structure):
-    _fields_ = (("seq", _u32), ("u", _d), ("mode", _u8))
-
-
-class _Body(C.Union):
-    _fields_ = (
-        ("hello", _Hello),
-        ("rig_info", _RigInfo),
-        ("sample", _Sample),
-        ("command", _Command),
-    )
-
-
-class _Message(C.Structure):
-    _fields_ = (("type", _u8), ("body", _Body))
-
-
-class _Deframer(C.Structure):
-    _fields_ = (("buf", _u8 * m.MAX_FRAME), ("count", _u16), ("synced", _u8))
-
-
-class _Rig(C.Structure):
-    _fields_ = (
-        *((name, _f) for name in ("theta_limit", "u_max", "brake_tau", "rest_rate", "u_cmd")),
-        *(
-            (name, _u32)
-            for name in (
-                "watchdog_us",
-                "rest_samples",
-                "last_valid_us",
-                "last_sent",
-                "answered",
-                "rest",
-                "missed",
-                "bad_frames",
-            )
-        ),
-        ("stop_flags", _u16),
-        *((name, _u8) for name in ("state", "has_sent", "has_answered", "bad")),
-    )
-
+_u8, _u16, _u32, _f = C.c_uint8, C.c_uint16, C.c_uint32, C.c_float
+_Hello, _RigInfo = CLASSES["rdip_hello_t"], CLASSES["rdip_rig_info_t"]
+_Sample, _Command = CLASSES["rdip_sample_t"], CLASSES["rdip_command_t"]
+_Body, _Message = CLASSES["rdip_message_body_t"], CLASSES["rdip_message_t"]
+_Deframer, _Rig = CLASSES["rdip_deframer_t"], CLASSES["rdip_rig_t"]
 
 _KINDS = {
     m.Hello: (_Hello, "rdip_pack_hello"),

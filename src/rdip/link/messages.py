@@ -76,6 +76,7 @@ _HELLO = struct.Struct("<BBI3IffH")  # type, version, period_us, cpr[3], theta_l
 _RIG_INFO = struct.Struct("<BBI3IffHBB")  # ... + flags, verdict
 _SAMPLE = struct.Struct("<BIQ3idH")  # type, seq, rig_time_us, counts[3], u_applied, status
 _COMMAND = struct.Struct("<BIdB")  # type, seq, u (binary64), mode
+LAYOUTS = {HELLO: _HELLO, RIG_INFO: _RIG_INFO, SAMPLE: _SAMPLE, COMMAND: _COMMAND}  # by type
 
 
 class FrameError(ValueError):
@@ -212,10 +213,9 @@ def unpack(payload: bytes) -> Message:
     """A payload (from `decode_frame`) -> its message; FrameError on an unknown type, a wrong
     length or a field out of range."""
     kind = payload[0]
-    layouts = {HELLO: _HELLO, RIG_INFO: _RIG_INFO, SAMPLE: _SAMPLE, COMMAND: _COMMAND}
-    if kind not in layouts:
+    if kind not in LAYOUTS:
         raise FrameError(f"unknown message type {kind:#04x}")
-    layout = layouts[kind]
+    layout = LAYOUTS[kind]
     if len(payload) != layout.size:
         raise FrameError(
             f"message type {kind:#04x} of {len(payload)} bytes (expected {layout.size})"

@@ -11,8 +11,9 @@ The library (built once per plant variant, cached by rdip.core.cbuild) holds:
               adaptive transitions' G, K_c, L_c (rdip.feedback.adaptive) included
   loop        c_loop/rdip_loop.c: encoders, controller, the loop's delay and drive cut-off,
               plant, logging
-The header it builds against (`rdip_tables.h`) is written here from the Python supervisor's
-constants, as exact doubles.
+The header it builds against (`rdip_tables.h`) is written here from the constants' and the
+table types' one description (rdip.export.c_interface; the constants as exact doubles), and the
+ctypes classes of rdip_phase_t, rdip_adaptive_t, rdip_ctrl_t and rdip_loop_t are its too.
 
 Bit-identity needs the C to do the Python's floating-point operations in its order. The only
 ones not spelled out in the Python are numpy's `L @ innov`, `Ad @ full`, and with adaptive
@@ -34,6 +35,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import glob
+import inspect
 import os
 import shutil
 import tempfile
@@ -44,87 +46,36 @@ import casadi as ca
 import numpy as np
 
 from rdip.core.cbuild import build_library, compiler
+from rdip.core.cdecl import c_defines
 from rdip.core.errors import RdipError, choose
 from rdip.core.hardware import ENCODER_RESOLUTION, SAMPLE_PERIOD
 from rdip.core.model import NX
 from rdip.core.params import Params
 from rdip.experiment.flight.loop import ExperimentLog, fault_record
+from rdip.export.c import C_SRC, CONTROLLER_SOURCES
 from rdip.export.c_controller import fault_sentence
-from rdip.feedback import friction as FR
-from rdip.feedback import latency as LAT
-from rdip.feedback import supervisor as S
+from rdip.export.c_interface import (
+    DOUBLE,
+    DT_DEFINE,
+    NX_DEFINE,
+    PHASE_KINDS,
+    controller_defines,
+    settings,
+    tables_types,
+)
 from rdip.feedback.controller import TransitionController
-from rdip.feedback.estimator import NE
 from rdip.feedback.schedule import Schedule
 from rdip.feedback.supervisor import FaultRecord
 from rdip.rig.plant import PlantProfile, encoder_offsets, push_table, rig_params
 from rdip.rig.simulated import _step_function
 
 _HERE = Path(__file__).parent
-_C_SRC = _HERE.parents[1] / "export" / "c_src"
 _FLAGS = ("-std=gnu11", "-O2", "-Wall", "-DRDIP_SIM", "-DRDIP_REAL_DOUBLE", "-lm")
-_D, _I, _P = ctypes.c_double, ctypes.c_int32, ctypes.c_void_p
+_D, _P = ctypes.c_double, ctypes.c_void_p
 
 
-class _Phase(ctypes.Structure):  # rdip_sim.h's rdip_phase_t
-    _fields_ = [
-        *((n, _I) for n in ("kind", "transition", "ep", "start", "n", "rows")),
-        ("u_max", _D),
-        ("theta_max", _D),
-        *((n, _P) for n in ("x_ref", "u_ref", "K", "Ad", "Bd", "L", "adaptive")),
-        ("has_friction", _I),
-        ("friction", _D * 3),
-    ]
-
-
-class _Adaptive(ctypes.Structure):  # rdip_sim.h's rdip_adaptive_t
-    _fields_ = [
-        *((n, _I) for n in ("n_dir", "g_rows")),
-        *((n, _P) for n in ("g_row", "G", "K_c", "L_c")),
-        ("bound", _D),
-    ]
-
-
-class _Fault(ctypes.Structure):  # rdip_fault_t with rdip_real = double
-    _fields_ = [
-        *((n, _I) for n in ("reason", "step", "phase", "brake_start", "at_rest", "detail")),
-        *((n, _I) for n in ("samples", "rate_source", "rate_switches")),
-        *((n, _D) for n in ("u_max", "theta_limit", "rate_at_fault")),
-        ("value", _D * 3),
-    ]
-
-
-class _Public(ctypes.Structure):  # the leading fields of rdip_ctrl_t
-    _fields_ = [
-        *((n, _I) for n in ("mode", "phase", "drive_enabled")),
-        ("x_est", _D * NX),
-        ("x_ref", _D * NX),
-        ("fault", _Fault),
-    ]
-
-
-class _Loop(ctypes.Structure):  # rdip_loop.c's rdip_loop_t
-    _fields_ = [
-        ("phases", _P),
-        *((n, _I) for n in ("n_phases", "n_steps", "delay_steps", "encoder_checks")),
-        *((n, _D) for n in ("theta_margin", "neighbourhood", "encoder_gate", "brake_tau")),
-        *((n, _D) for n in ("rest_rate",)),
-        ("latency_max", _I),
-        ("latency_offset", _I),
-        ("p", _P),
-        *((n, _D) for n in ("tau", "accel_limit", "gain")),
-        *((n, _I) for n in ("with_lag", "quantise", "loop_delay")),
-        *((n, _P) for n in ("ring", "offset", "noise")),
-        ("res", _D * 3),
-        ("n_push", _I),
-        *((n, _P) for n in ("push_step", "push_index", "push_dv")),
-        ("z", _D * 8),
-        ("w", _P),
-        ("iw", _P),
-        ("ddot", _P),
-        ("dgemv", _P),
-        *((n, _P) for n in ("y", "x_true", "x_est", "x_ref", "u", "u_actual", "mode")),
-    ]
+_Phase, _Adaptive = DOUBLE["rdip_phase_t"], DOUBLE["rdip_adaptive_t"]
+_Public, _Loop = DOUBLE["rdip_ctrl_t"], DOUBLE["rdip_loop_t"]  # rdip_ctrl_t: its leading part
 
 
 LOOPS = ("auto", "compiled", "python")
@@ -173,27 +124,27 @@ def max_directions(schedule, limit: int = MAX_DIR) -> int:
 
 def tables_header() -> str:
     """The simulator's rdip_tables.h: the constants rdip_controller.c reads, as exact doubles
-    (the controller's settings are set again at run time)."""
-    names = ("theta", "alpha", "beta")
-    rows = {
-        "RDIP_NX": NX, "RDIP_NE": NE, "RDIP_HOLD": 0, "RDIP_TRANSITION": 1,
-        "RDIP_DT": repr(SAMPLE_PERIOD), "RDIP_DELAY_STEPS": 1, "RDIP_ENCODER_CHECKS": 1,
-        **{f"RDIP_ENC_RES_{n.upper()}": repr(float(q)) for n, q in zip(names, ENCODER_RESOLUTION, strict=True)},
-        "RDIP_THETA_MARGIN": "0.5", "RDIP_NEIGHBOURHOOD": "1.0",
-        "RDIP_ENCODER_GATE": repr(float(S.ENCODER_GATE)), "RDIP_BRAKE_TAU": repr(S.BRAKE_TAU),
-        "RDIP_REST_RATE": repr(S.REST_RATE), "RDIP_MAX_DIR": MAX_DIR, "RDIP_LATENCY_MAX": 0, "RDIP_LATENCY_OFFSET": 0,
-        "RDIP_LATENCY_FORGET": repr(LAT.LATENCY_FORGET), "RDIP_LATENCY_SWITCH": repr(LAT.LATENCY_SWITCH), "RDIP_LATENCY_EVIDENCE": repr(LAT.LATENCY_EVIDENCE),
-        "RDIP_FRICTION_GATE": repr(FR.FRICTION_GATE), "RDIP_FRICTION_FORGET": repr(FR.FRICTION_FORGET), "RDIP_FRICTION_WIDTH": repr(FR.FRICTION_WIDTH),
-        **{f"RDIP_{n}": getattr(S, n) for n in ("GATE_SAMPLES", "GATE_WARMUP", "REST_SAMPLES", "RATE_WINDOW", "HISTORY", "FROZEN_SAMPLES", "DRIVE_WINDOW", "DRIVE_LATENCY", "NOISE_SAMPLES")},
-        **{f"RDIP_{n}": repr(float(getattr(S, n))) for n in ("STOP_LATENCY", "FROZEN_RATE", "FROZEN_ANGLE", "FROZEN_DRIFT", "DRIVE_GATE", "RETRUST_RATE", "NOISE_MAX", "ENCODER_SIGMAS", "DRIVE_SIGMAS", "RATE_NOISE_GAIN")},
-    }  # fmt: skip
-    lines = [f"#define {k} {v}" for k, v in rows.items()]
-    return (
-        "/* rdip_tables.h of the simulator's build: written by rdip.experiment.flight.compiled. */\n"
-        "#ifndef RDIP_TABLES_H\n#define RDIP_TABLES_H\n"
-        + "\n".join(lines)
-        + '\n#include "rdip_sim.h"\n#endif\n'
+    (the controller's settings TransitionController's defaults: each run sets its own), and the
+    table types (double)."""
+    parts = (
+        c_defines((NX_DEFINE, DT_DEFINE), "double", {"RDIP_DT": SAMPLE_PERIOD}),
+        controller_defines("double", _default_settings(), MAX_DIR),
+        tables_types("double"),
+        '#include "rdip_sim.h"',
     )
+    return (
+        "/* rdip_tables.h of the simulator's build: written by rdip.experiment.flight.compiled"
+        " from rdip.export.c_interface. */\n#ifndef RDIP_TABLES_H\n#define RDIP_TABLES_H\n\n"
+        + "\n\n".join(parts)
+        + "\n\n#endif\n"
+    )
+
+
+def _default_settings() -> types.SimpleNamespace:
+    """TransitionController's default settings, no latency estimate (the schedule's default)."""
+    sig = inspect.signature(TransitionController).parameters.values()
+    defaults = {p.name: p.default for p in sig if p.default is not p.empty}
+    return types.SimpleNamespace(**defaults, latency_max=0, latency_offset=0)
 
 
 @functools.cache
@@ -205,8 +156,8 @@ def _library(substeps: int, with_lag: bool) -> ctypes.CDLL:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         cg.generate(tmp + os.sep)
-        for src in (_C_SRC / "rdip_controller.c", _C_SRC / "rdip_controller.h"):
-            shutil.copy(src, d)
+        for name in CONTROLLER_SOURCES:
+            shutil.copy(C_SRC / name, d)
         for src in _HERE.joinpath("c_loop").glob("*.[ch]"):
             shutil.copy(src, d)
         (d / "rdip_tables.h").write_text(tables_header())
@@ -256,7 +207,7 @@ def _phase_tables(schedule: Schedule):
     arr = (_Phase * len(schedule.phases))()
     for i, ph in enumerate(schedule.phases):
         arr[i] = _Phase(
-            1 if ph.kind == "transition" else 0, ph.transition or 0, ph.equilibrium.index,
+            PHASE_KINDS.index(ph.kind), ph.transition or 0, ph.equilibrium.index,
             ph.start, ph.n, ph.K.shape[0], ph.u_max, ph.theta_max,
             *(ptr(a) for a in (ph.x_ref, ph.u_ref, ph.K, ph.Ad, ph.Bd, ph.L)),
             _adaptive(ph, keep), int(ph.friction is not None),
@@ -293,12 +244,7 @@ def _loop(schedule: Schedule, ctl: TransitionController, blas: bool):
     hooks = numpy_blas() if blas else None
     loop = _Loop(
         phases=ctypes.addressof(phases), n_phases=len(schedule.phases), n_steps=schedule.n_steps,
-        delay_steps=ctl.delay_steps, encoder_checks=int(ctl.encoder_gate is not None),
-        theta_margin=ctl.theta_margin, neighbourhood=ctl.neighbourhood,
-        encoder_gate=float(ctl.encoder_gate or 0.0), brake_tau=ctl.brake_tau,
-        rest_rate=ctl.rest_rate, latency_max=ctl.latency_max,
-        latency_offset=ctl.latency_offset,
-        ddot=hooks and hooks[0], dgemv=hooks and hooks[1],
+        **settings(ctl), ddot=hooks and hooks[0], dgemv=hooks and hooks[1],
     )  # fmt: skip
     return loop, [phases, keep]
 
@@ -384,8 +330,9 @@ def replay_compiled(
     return u, ns
 
 
-def _fault(f: _Fault, schedule: Schedule, ctl: TransitionController) -> FaultRecord | None:
-    """The controller's FaultRecord from the C record (rdip.export.c_controller's reading)."""
+def _fault(f, schedule: Schedule, ctl: TransitionController) -> FaultRecord | None:
+    """The controller's FaultRecord from the C record `f` (rdip_fault_t; rdip.export.
+    c_controller's reading)."""
     if f.reason == 0:
         return None
     ph = schedule.phases[f.phase]

@@ -52,7 +52,7 @@
  *             running: mode RDIP_MODE_STOPPED, u = 0, drive_enabled = 0 (disable the drive).
  *
  * No allocation, no libm, no globals besides the read-only tables: the state is the caller's
- * rdip_ctrl_t (3,152 bytes on x86-64 plus 4 x RDIP_MAX_DIR for the parameter estimate; static
+ * rdip_ctrl_t (3,148 bytes on x86-64 plus 4 x RDIP_MAX_DIR for the parameter estimate; static
  * storage on a microcontroller, not the stack).
  * Call rdip_ctrl_step once per step, k = 0, 1, 2, ... without gaps (the supervisor's arm rate
  * is built from consecutive samples).
@@ -82,92 +82,10 @@ typedef float rdip_real;
 #error "rdip_controller.c needs the estimator tables: compile rdip_tables.c without RDIP_NO_ESTIMATOR"
 #endif
 
-/* Modes (the indices of rdip.experiment.flight.loop.MODES). */
-#define RDIP_MODE_HOLD 0
-#define RDIP_MODE_TRANSITION 1
-#define RDIP_MODE_FAULT 2   /* the step the fault was found */
-#define RDIP_MODE_BRAKE 3   /* braking the arm to rest */
-#define RDIP_MODE_STOPPED 4 /* at rest: u = 0, disable the drive */
-
-/* Why the supervisor stopped (rdip_fault_t.reason); value[] / detail hold the figures. */
-#define RDIP_FAULT_NONE 0
-#define RDIP_FAULT_THETA 1      /* |theta| > limit + margin; value[0] = |theta| */
-#define RDIP_FAULT_THETA_STOP 2 /* would stop beyond it; value = theta, rate, |stop| */
-#define RDIP_FAULT_PENDULUM 3   /* detail 1 alpha, 2 beta; value[0] = |error| [rad] */
-#define RDIP_FAULT_ENCODER 4    /* detail = encoder 0..2; value[0] = counts, value[1] =
-                                   the gate^2 [counts^2]; samples */
-#define RDIP_FAULT_FROZEN 5     /* detail = samples unchanged; value = turned [rad], rate */
-#define RDIP_FAULT_DRIVE 6      /* value = rate change measured, commanded [rad/s] at the
-                                   closest latency (detail [samples]), the gate^2 */
-#define RDIP_FAULT_EXTERNAL 7   /* rdip_ctrl_stop: the caller's (a link, an operator) */
-
-typedef struct {
-    int32_t reason;        /* RDIP_FAULT_*; RDIP_FAULT_NONE while there is no fault */
-    int32_t step;          /* the step it was found at */
-    int32_t phase;         /* its phase (index for rdip_phase_table) */
-    int32_t brake_start;   /* the first step the brake command is applied over */
-    int32_t at_rest;       /* the step the arm was found at rest; -1 while braking */
-    int32_t detail;        /* see RDIP_FAULT_* */
-    int32_t samples;       /* RDIP_FAULT_ENCODER: samples running over the gate */
-    int32_t rate_source;   /* the brake's arm rate came first from 0 the theta encoder or
-                              1 dead reckoning ... */
-    int32_t rate_switches; /* ... and switched between the two this often since */
-    rdip_real u_max;           /* the brake's limit (the faulted phase's) [rad/s^2] */
-    rdip_real theta_limit;     /* theta_max + margin [rad] */
-    rdip_real rate_at_fault;   /* [rad/s] */
-    rdip_real value[3];
-} rdip_fault_t;
-
-/* The drive check reads the rate window's weighted sum and the drive window's sum of the last
- * RDIP_DRIVE_RING steps (its latency hypotheses look up to RDIP_DRIVE_LATENCY steps back). */
-#define RDIP_DRIVE_RING (RDIP_DRIVE_WINDOW + RDIP_DRIVE_LATENCY + 1)
-
-typedef struct {
-    rdip_real theta[RDIP_HISTORY]; /* ring of readings, newest at theta_head */
-    rdip_real u[RDIP_HISTORY];     /* ring of the commands returned, newest at u_head */
-    rdip_real s1s[RDIP_DRIVE_RING];  /* ring of the rate window's weighted sums, ... */
-    rdip_real sums[RDIP_DRIVE_RING]; /* ... and of the drive window's sums, newest at ring_head */
-    int32_t theta_len, theta_head, u_len, u_head, ring_head;
-    int32_t k, k_u, steps, run, win, drive, reckoned;
-    rdip_real rate, reck_w, reck_theta;
-#ifdef RDIP_SIM
-    rdip_real s0, s1, drive_sum; /* the Python ArmMonitor's running sums */
-#endif
-} rdip_arm_t;
-
-/* The latency estimate's scores and the commands in flight: latencies 0 .. RDIP_DRIVE_LATENCY. */
-#define RDIP_LATENCY_RING (RDIP_DRIVE_LATENCY + 1)
-
-typedef struct {
-    /* For the caller to read (logging): */
-    int32_t mode;            /* RDIP_MODE_* */
-    int32_t phase;           /* the phase of the last tracked step (rdip_phase_table) */
-    int32_t drive_enabled;   /* 0 once stopped */
-    rdip_real x_est[RDIP_NX];    /* the state estimate at the last step (after a fault: theta and
-                                theta_dot are the brake's) */
-    rdip_real x_ref[RDIP_NX];    /* the reference at the last tracked step */
-    rdip_fault_t fault;
-    /* Settings, set from rdip_tables.h by rdip_ctrl_init (change before the first step): */
-    int32_t delay_steps;     /* 0 or 1 */
-    int32_t encoder_checks;  /* checks (3)-(5) on (1) or off (0) */
-    rdip_real theta_margin, neighbourhood, encoder_gate, brake_tau, rest_rate;
-    int32_t latency_max;     /* > 0 (with delay_steps 1): estimate a latency of 0 .. this many
-                                samples beyond the known delay and predict over it ... */
-    int32_t latency_offset;  /* ... less this many (the drive lag's, which it also sees) */
-    /* Internal: */
-    rdip_real dx_pred[RDIP_NE], dx7, w, theta, gate[3];
-    rdip_real ms[3];       /* the innovations' running mean square [rad^2] ... */
-    rdip_real gate2[3];    /* ... the encoder gates^2 from it [rad^2] ... */
-    rdip_real drive_gate2; /* ... and the drive gate^2 [(rad/s)^2] */
-    int32_t n_noise[3];    /* samples in ms (up to RDIP_NOISE_SAMPLES) */
-    int32_t cur, over[3], first_over[3], reckoning, retrust_from, rest;
-    rdip_real c_dir[RDIP_MAX_DIR]; /* the parameter errors' estimate c (adaptive tracking) */
-    int32_t latency, sent_head;    /* the latency estimate [samples]; the newest in sent, the
-                                      commands returned (the last one: applied next) */
-    rdip_real lat_score[RDIP_LATENCY_RING], sent[RDIP_LATENCY_RING];
-    rdip_real friction;  /* joint 2's Coulomb friction [N m] as the holds estimate it */
-    rdip_arm_t arm;
-} rdip_ctrl_t;
+/* The state rdip_ctrl_t (rdip_fault_t, rdip_arm_t), the modes RDIP_MODE_* and the fault
+ * reasons RDIP_FAULT_*: generated from their one description, rdip.export.c_interface, which
+ * the Python bindings read too. */
+#include "rdip_controller_types.h"
 
 /* The state before step 0 (settings from rdip_tables.h). */
 void rdip_ctrl_init(rdip_ctrl_t *c);

@@ -8,46 +8,9 @@
 #include <stddef.h>
 #include <time.h>
 
-#include "rdip_controller.h"
+#include "rdip_loop.h"
 
-typedef long long casadi_int;
 int plant_step(const double **arg, double **res, casadi_int *iw, double *w, int mem);
-
-/* numpy's OpenBLAS (cblas, 64-bit integers), or NULL: then the order its kernels use. */
-typedef double (*ddot_fn)(casadi_int n, const double *x, casadi_int incx, const double *y,
-                          casadi_int incy);
-typedef void (*dgemv_fn)(int order, int trans, casadi_int m, casadi_int n, double alpha,
-                         const double *a, casadi_int lda, const double *x, casadi_int incx,
-                         double beta, double *y, casadi_int incy);
-
-typedef struct {
-    /* the schedule */
-    const rdip_phase_t *phases;
-    int32_t n_phases, n_steps;
-    /* the controller's settings (TransitionController's) */
-    int32_t delay_steps, encoder_checks;
-    double theta_margin, neighbourhood, encoder_gate, brake_tau, rest_rate;
-    int32_t latency_max, latency_offset; /* Schedule's */
-    /* the plant (PlantProfile, rig_params(...).vector()) */
-    const double *p;
-    double tau, accel_limit, gain;
-    int32_t with_lag, quantise, loop_delay; /* loop_delay: samples, PlantProfile.loop_delay */
-    double *ring;          /* (max(loop_delay, 1)) commands not yet applied, zeros */
-    const double *offset;  /* (3) encoder zero offsets [rad] or NULL */
-    const double *noise;   /* (n_steps, 3) [rad] or NULL */
-    double res[3];         /* encoder resolution [rad] */
-    int32_t n_push;        /* pushes, sorted by sample (stable): sample, state index, dv */
-    const int32_t *push_step, *push_index;
-    const double *push_dv;
-    double z[8];         /* x (7), u_actual: the start, then the end state */
-    double *w;           /* CasADi work vectors */
-    casadi_int *iw;
-    ddot_fn ddot;
-    dgemv_fn dgemv;
-    /* the log, (n_steps, .) each */
-    double *y, *x_true, *x_est, *x_ref, *u, *u_actual;
-    int8_t *mode;
-} rdip_loop_t;
 
 static _Thread_local const rdip_loop_t *cur; /* the run's tables (one run per thread) */
 
