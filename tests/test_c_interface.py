@@ -2,7 +2,7 @@
 made into C and ctypes by rdip.core.cdecl):
 
   current   the checked-in generated headers are what the descriptions make now
-            (`python -m rdip.core.cdecl --write` rewrites them)
+            (`python -m rdip.export.c_headers --write` rewrites them)
   layout    the C compiler lays every described struct out as its ctypes class does: sizes
             and offsets, in the float (export) and double (simulator) builds and the link's
   no copies no ctypes Structure or Union is declared by hand anywhere else
@@ -22,8 +22,8 @@ import pytest
 from rdip.core import cdecl
 from rdip.core.cbuild import compiler
 from rdip.experiment.flight import compiled
+from rdip.export import c_headers
 from rdip.export import c_interface as ci
-from rdip.export.c import C_SRC, CONTROLLER_SOURCES
 from rdip.link import c_interface as li
 from rdip.link import c_link
 
@@ -31,25 +31,27 @@ ROOT = Path(__file__).parents[1]
 
 
 def test_the_generated_headers_are_current():
-    files = cdecl.generated_files()
+    files = c_headers.generated_files()
     assert {p.name for p in files} == {
         "rdip_controller_types.h",
         "rdip_loop.h",
         "rdip_link_types.h",
     }
     for path, text in files.items():
-        assert path.read_text() == text, f"{path} is stale: python -m rdip.core.cdecl --write"
+        assert path.read_text() == text, f"{path} is stale: {cdecl.REGENERATE}"
         assert "do not edit" in text.splitlines()[0]
-    assert cdecl.main([]) == 0  # --check
+    assert c_headers.main([]) == 0  # --check
 
 
 def test_the_check_names_a_stale_header(tmp_path, monkeypatch, capsys):
     stale = tmp_path / "x.h"
     stale.write_text("old\n")
-    monkeypatch.setattr(cdecl, "generated_files", lambda: {stale: "new\n"})
-    assert cdecl.main(["--check"]) == 1
-    assert f"{stale} is not current: python -m rdip.core.cdecl --write" in capsys.readouterr().err
-    assert cdecl.main(["--write"]) == 0 and stale.read_text() == "new\n"
+    monkeypatch.setattr(c_headers, "generated_files", lambda: {stale: "new\n"})
+    assert c_headers.main(["--check"]) == 1
+    err = capsys.readouterr().err
+    assert f"{stale} is not current: python -m rdip.export.c_headers --write" in err
+    assert c_headers.main(["--write"]) == 0 and stale.read_text() == "new\n"
+    assert c_headers.main([]) == 0
 
 
 def test_no_struct_is_mirrored_by_hand():
@@ -113,8 +115,8 @@ def _run(tmp: Path, includes: str, structs, classes, flags=()) -> dict[str, int]
 
 def _controller_folder(tmp: Path, real: str, max_dir: int) -> None:
     """The controller's headers with a rdip_tables.h of the constants and table types only."""
-    for name in CONTROLLER_SOURCES:
-        shutil.copy(C_SRC / name, tmp)
+    for name in ci.CONTROLLER_SOURCES:
+        shutil.copy(ci.C_SRC / name, tmp)
     ctl = compiled._default_settings()
     tables = "\n\n".join(
         [

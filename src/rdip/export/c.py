@@ -24,16 +24,13 @@ from rdip.core.fileio import atomic_write_text
 from rdip.core.model import STATE_NAMES, STATE_UNITS
 from rdip.core.outputs import output_folder
 from rdip.export.c_estimator import header_part, source_part
-from rdip.export.c_interface import LAW_DEFINES
+from rdip.export.c_interface import C_SRC, CONTROLLER_SOURCES, LAW_DEFINES
 from rdip.export.estimator import EstimatorTables, load_estimator
 from rdip.export.tables import RunTables
 
 KIND = "export-c"  # the kind in the folder marker (rdip.core.outputs)
 HEADER_NAME = "rdip_tables.h"
 SOURCE_NAME = "rdip_tables.c"
-# The controller: static C sources of the package, copied next to the tables.
-CONTROLLER_SOURCES = ("rdip_controller.h", "rdip_controller_types.h", "rdip_controller.c")
-C_SRC = Path(__file__).with_name("c_src")
 
 
 def _floats(values) -> str:

@@ -12,8 +12,8 @@ Made from it (rdip.core.cdecl):
                                  .c_estimator), double in the simulator's build
                                  (rdip.experiment.flight.compiled), written with the tables
   FLOAT, DOUBLE                  the ctypes classes of each build, by C name
-`python -m rdip.core.cdecl --write` rewrites the checked-in headers; tests/test_c_interface.py
-fails while they are not current.
+`python -m rdip.export.c_headers --write` rewrites the checked-in headers;
+tests/test_c_interface.py fails while they are not current.
 """
 
 from __future__ import annotations
@@ -46,6 +46,9 @@ GENERATOR = __name__
 C_SRC = Path(__file__).with_name("c_src")
 C_LOOP = Path(__file__).parents[1] / "experiment" / "flight" / "c_loop"
 TYPES_HEADER = C_SRC / "rdip_controller_types.h"
+# The controller's C sources (c_src/), what every build of it compiles: the export copies them
+# next to its tables, the simulator's build next to its own.
+CONTROLLER_SOURCES = ("rdip_controller.h", TYPES_HEADER.name, "rdip_controller.c")
 LOOP_HEADER = C_LOOP / "rdip_loop.h"
 LENGTHS = {"RDIP_NX": NX, "RDIP_NE": NE}  # the array lengths the ctypes classes hold
 PHASE_KINDS = ("hold", "transition")  # rdip_phase_t.kind: RDIP_HOLD, RDIP_TRANSITION

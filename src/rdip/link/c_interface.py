@@ -1,9 +1,9 @@
 """The C interface of the link's rig side (rdip/link/c/rdip_link.{h,c}), declared once: the
 protocol's constants (their values from rdip.link.messages), the C API's error codes and
 states, and the structs the binding rdip.link.c_link passes to the C (messages, deframer, rig
-state). c/rdip_link_types.h is generated from it (checked in: `python -m rdip.core.cdecl
---write`; tests/test_c_interface.py fails while it is not current), and so are the ctypes
-classes (CLASSES, by C name).
+state). c/rdip_link_types.h is generated from it (checked in: `python -m
+rdip.export.c_headers --write`; tests/test_c_interface.py fails while it is not current), and
+so are the ctypes classes (CLASSES, by C name).
 """
 
 from __future__ import annotations

@@ -52,9 +52,10 @@ from rdip.core.hardware import ENCODER_RESOLUTION, SAMPLE_PERIOD
 from rdip.core.model import NX
 from rdip.core.params import Params
 from rdip.experiment.flight.loop import ExperimentLog, fault_record
-from rdip.export.c import C_SRC, CONTROLLER_SOURCES
 from rdip.export.c_controller import fault_sentence
 from rdip.export.c_interface import (
+    C_SRC,
+    CONTROLLER_SOURCES,
     DOUBLE,
     DT_DEFINE,
     NX_DEFINE,
