@@ -31,13 +31,13 @@ def _files(folder: Path) -> set[str]:
     return {str(p.relative_to(folder)) for p in folder.rglob("*")}
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.case for c in CASES])
-def test_bad_input_is_one_line_and_exit_code_2(case, tmp_path, monkeypatch):
+def run_in_process(case, folder: Path, monkeypatch):
+    """(exit code, stdout, stderr, warnings shown, files before) of the case run in `folder`."""
     for name, content in case.files.items():
-        (tmp_path / name).write_bytes(content if isinstance(content, bytes) else content.encode())
-    before = _files(tmp_path)
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv("RDIP_CACHE", str(tmp_path / "cache"))
+        (folder / name).write_bytes(content if isinstance(content, bytes) else content.encode())
+    before = _files(folder)
+    monkeypatch.chdir(folder)
+    monkeypatch.setenv("RDIP_CACHE", str(folder / "cache"))
     out, err = io.StringIO(), io.StringIO()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -46,6 +46,12 @@ def test_bad_input_is_one_line_and_exit_code_2(case, tmp_path, monkeypatch):
                 rc = main(list(case.args))
             except SystemExit as e:  # a parse error
                 rc = e.code
+    return rc, out, err, caught, before
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.case for c in CASES])
+def test_bad_input_is_one_line_and_exit_code_2(case, tmp_path, monkeypatch):
+    rc, out, err, caught, before = run_in_process(case, tmp_path, monkeypatch)
     lines = err.getvalue().splitlines()
     assert rc == 2, (rc, err.getvalue(), out.getvalue())
     assert len(lines) == 1 and lines[0].startswith("rdip: error: "), err.getvalue()
@@ -92,3 +98,24 @@ def test_markdown_table_escapes_cells():
     o = bad_inputs.Outcome(bad_inputs.Case("a | b", ("x",)), 2, "", "rdip: error: |u| <= 1\n")
     row = bad_inputs.markdown([o]).splitlines()[-1]
     assert row == "| a \\| b | `rdip x` | 2 | rdip: error: \\|u\\| <= 1 |"
+
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "reference" / "reliability.md"
+
+
+def test_the_docs_table_is_what_the_script_prints(tmp_path, monkeypatch):
+    """docs/reference/reliability.md's table of bad inputs is the one scripts/bad_inputs.py
+    prints: every case, in order, with what rdip says today (regenerate the section with the
+    script when a message changes)."""
+    outcomes = []
+    for i, case in enumerate(CASES):
+        folder = tmp_path / f"case{i:02d}"
+        folder.mkdir()
+        rc, out, err, _, _ = run_in_process(case, folder, monkeypatch)
+        outcomes.append(bad_inputs.Outcome(case, rc, out.getvalue(), err.getvalue()))
+    want = bad_inputs.markdown(outcomes).splitlines()
+    text = DOCS.read_text()
+    section = text[text.index("## Bad inputs") :]
+    got = [line for line in section.splitlines() if line.startswith("|")][: len(want)]
+    for g, w in zip(got, want, strict=True):
+        assert g == w
