@@ -1,4 +1,4 @@
-"""Benchmark of the Monte Carlo executors (rdip.experiment.studies.executors; docs/scaling.md).
+"""Benchmark of the Monte Carlo executors (rdip.experiment.studies.executors; docs/reference/scaling.md).
 
   throughput  tours per minute of `run_montecarlo` (+-5 %, the 65 s tour of --design, by default
               the default design, on the rig profile) on serial, the local process pool and a local Dask cluster, median of

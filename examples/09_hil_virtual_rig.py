@@ -5,7 +5,7 @@ the rig's samples, exactly as `rdip hil --port /dev/ttyACM0` flies a real rig.
     python examples/09_hil_virtual_rig.py [--out DIR]
 
 With a real rig: `rdip hil --port DEVICE --out DIR`; a virtual rig in its own process:
-`rdip virtual-rig --port pty` (docs/protocol.md).
+`rdip virtual-rig --port pty` (docs/reference/protocol.md).
 """
 
 import argparse

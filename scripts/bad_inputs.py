@@ -1,7 +1,7 @@
 """Every bad input the project has met (and more of the same kinds), replayed through the `rdip`
 command line in a fresh temporary folder; prints a Markdown table of what rdip said.
 
-    .venv/bin/python scripts/bad_inputs.py   # the section 'Bad inputs' of docs/reliability.md
+    .venv/bin/python scripts/bad_inputs.py   # the section 'Bad inputs' of docs/reference/reliability.md
 
 Each case writes its input files (parameter files, catalogues, recordings, command files), runs
 `rdip ARGS` there and records the exit code and stderr. Every case must exit with code 2 and one

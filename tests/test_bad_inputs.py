@@ -1,5 +1,5 @@
 """Every case of scripts/bad_inputs.py (the bad inputs of issue 11, item 5, and more of the same
-kinds; its table is in docs/reliability.md) exits with code 2 and exactly one line
+kinds; its table is in docs/reference/reliability.md) exits with code 2 and exactly one line
 `rdip: error: ...`, no traceback, no warning, nothing written.
 
 The cases run in-process (one import of rdip for all of them); a few also run as real processes,

@@ -150,7 +150,7 @@ def check_replay(flight: Flight) -> None:
     # raw encoder counts give the same commands
     uc, _, _ = replay(flight.folder, log.y, counts=True)
     assert (np.abs(uc - log.u) / u_max).max() <= U_REL
-    print(  # the figures docs/deployment.md quotes (pytest -s)
+    print(  # the figures docs/reference/deployment.md quotes (pytest -s)
         f"\nreplay of {sch.n_steps} steps: max |u_C - u_Py| = {np.abs(u - log.u).max():.3g} "
         f"rad/s^2 = {du.max():.2g} u_max (rms {np.sqrt(np.mean((u - log.u) ** 2)):.2g}); "
         f"counts: {np.abs(uc - log.u).max():.3g}; x_est: angles {de[:, :3].max():.2g} rad, "
@@ -303,8 +303,11 @@ def test_replay_of_the_65_s_tour(tour):
 
 @pytest.mark.slow
 def test_the_c_controller_flies_the_65_s_tour(tour):
+    # Two samples of the yardstick, as for the adaptive flights: over 65 s one sample of how far
+    # a float-level difference moves the flight is a noisy measure (numpy 2.4.6's OpenBLAS:
+    # theta 0.052 rad for the C flight against 0.024 for the rounded command alone).
     assert len(tour.res.metrics) == 12
-    check_closed_loop(tour)
+    check_closed_loop(tour, (RoundedCommand, RoundedUp))
 
 
 # ---- faults -------------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""The transition catalogue: the paper's 12 transitions (docs/model.md#the-transition-catalogue), the Eulerian
+"""The transition catalogue: the paper's 12 transitions (docs/reference/model.md#the-transition-catalogue), the Eulerian
 circuit, user catalogue files and every validation rule."""
 
 from __future__ import annotations

@@ -477,7 +477,7 @@ def _tables(ph, j):
 
 
 def reference_commands(schedule: Schedule, ys: np.ndarray, delay_steps: int):
-    """The controller written out from docs/feedback.md with the schedule's tables: a Kalman
+    """The controller written out from docs/reference/feedback.md with the schedule's tables: a Kalman
     filter on the error e = x - x* (angles wrapped), the integral of theta restarted at every
     phase, u = sat(u* - K e_hat); with a one-sample delay the command computed at k applies over
     [k+1, k+2), so e_hat is first predicted one step with (A_d, B_d) and the previous command.

@@ -1,4 +1,4 @@
-"""Independent SymPy derivation of the pendulum equations (docs/model.md), checked against
+"""Independent SymPy derivation of the pendulum equations (docs/reference/model.md), checked against
 the package's model.
 
 The Lagrangian is built here from the geometry alone, without using any of the package's h-terms:
@@ -246,7 +246,7 @@ def _zero_trig(e) -> bool:
 
 
 def _spec_terms(der, printed_d2: bool = False):
-    """The paper's mass-matrix form (with the corrected d2, docs/model.md) as SymPy expressions of the raw parameters."""
+    """The paper's mass-matrix form (with the corrected d2, docs/reference/model.md) as SymPy expressions of the raw parameters."""
     q = SimpleNamespace(**der.prm)
     h = {  # written out from the paper's equations, not taken from the package
         "h1": q.M1 * q.l1 * q.r1 + q.M2 * q.L1 * (q.R1 + q.r2) - q.Ixz1,

@@ -148,7 +148,7 @@ def test_jacobi_integral_conserved_with_turning_arm(frictionless):
 def _rhs_with_coulomb_dissipation(params: rdip.Params):
     """State augmented with D(t) = int_0^t P dt, P = c1 ad^2 + fc1 ad tanh(ad / w_eps) +
     c2 bd^2 + fc2 bd tanh(bd / w_eps): the power the joint friction takes (written out here,
-    independently of rdip.core.model, from the friction law of docs/model.md#joint-friction)."""
+    independently of rdip.core.model, from the friction law of docs/reference/model.md#joint-friction)."""
     from rdip.core.model import COULOMB_RATE as W
 
     p = params

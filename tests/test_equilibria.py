@@ -1,4 +1,4 @@
-"""Equilibria: binary naming (docs/model.md#equilibria), fixed points, linearisation, stability and
+"""Equilibria: binary naming (docs/reference/model.md#equilibria), fixed points, linearisation, stability and
 controllability, equivalence modulo 2 pi."""
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ from rdip.core.equilibria import (
 )
 
 PI = np.pi
-SPEC_TABLE = {  # the paper's equilibria (docs/model.md)
+SPEC_TABLE = {  # the paper's equilibria (docs/reference/model.md)
     "EP0": ("Down-Down", (0.0, -PI, 0.0)),
     "EP1": ("Down-Up", (0.0, -PI, -PI)),
     "EP2": ("Up-Down", (0.0, 0.0, -PI)),

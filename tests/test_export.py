@@ -119,9 +119,9 @@ def test_csv_folder_is_exact(run_dir, tables, tmp_path):
 
 # ---- C ------------------------------------------------------------------------------------------
 
-_LOOP_C = (Path(__file__).parents[1] / "docs" / "deployment.md").read_text()
+_LOOP_C = (Path(__file__).parents[1] / "docs" / "reference" / "deployment.md").read_text()
 _LOOP_C = _LOOP_C[_LOOP_C.index("static void rdip_phase") :]
-_LOOP_C = _LOOP_C[: _LOOP_C.index("```")]  # the loop of docs/deployment.md, as documented
+_LOOP_C = _LOOP_C[: _LOOP_C.index("```")]  # the loop of docs/reference/deployment.md, as documented
 
 _MAIN_C = (
     r"""

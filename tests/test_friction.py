@@ -130,7 +130,7 @@ def test_the_compensation_holds_the_ep3_hold_in_a_friction_it_cycles_without(two
     assert log.fault is None and metrics[0]["success"] and err < 0.05
     assert not metrics_off[0]["success"] and err_off > 1.3 * err
     assert np.all(est_off == 0.0)
-    # biased low (docs/feedback.md#coulomb-friction-in-the-holds: once the compensation
+    # biased low (docs/reference/feedback.md#coulomb-friction-in-the-holds: once the compensation
     # quiets the cycle, fewer and slower samples pass the gate); measured 0.67 x
     assert 0.4 * fc2 < judged < 1.1 * fc2
 

@@ -232,7 +232,7 @@ def plausible_rigs(draw) -> dict[str, float]:
 @FUZZ
 @given(plausible_rigs())
 def test_every_plausible_rig_is_accepted_and_linearises(values):
-    """Anywhere inside the ranges (docs/model.md#parameters) is a model: accepted, and its
+    """Anywhere inside the ranges (docs/reference/model.md#parameters) is a model: accepted, and its
     linearisation at every equilibrium finite (no LinAlgError, no overflow)."""
     from rdip.core.equilibria import analyse_equilibrium, equilibria
 

@@ -1,6 +1,6 @@
 """`rdip hil` against the virtual rig: the tour over UDP and a pseudo-terminal reproduces the
 simulation bit for bit in lockstep, and every link failure ends in the documented safe stop
-(docs/protocol.md#safe-stop) with the reason recorded and the run folder complete.
+(docs/reference/protocol.md#safe-stop) with the reason recorded and the run folder complete.
 
 Faults are injected on the rig's outgoing SAMPLE frames (`VirtualRig(tamper=...)`) during
 transition 1 (it runs over t = 5..7 s): sample FAULT_AT = 6000 is 1 s into it.

@@ -70,7 +70,7 @@ def test_single_pendulum_chirp_with_noise_and_input_from_theta():
     assert est.value("Ixx1") == pytest.approx(TRUE.Ixx1, rel=0.01)
     z = single_pendulum_coefficients(TRUE)
     # The differentiated input's errors bias the estimates beyond the (input-exact) standard
-    # errors: z1 still to 1e-4, the very light damping z2 only to ~10 % (docs/identification.md),
+    # errors: z1 still to 1e-4, the very light damping z2 only to ~10 % (docs/reference/identification.md),
     # and the estimator says so.
     assert est.derived["z1_1"][0] == pytest.approx(z["z1"], rel=1e-4)
     assert est.derived["z2_1"][0] == pytest.approx(z["z2"], rel=0.15)

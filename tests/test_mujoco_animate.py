@@ -70,7 +70,7 @@ def test_rig_points_geometry():
     seg = rig_points(p, 0.0, 0.0, 0.0)
     np.testing.assert_allclose(seg["pend2"][1], [p.R1 + p.r2, 0, p.L1 + 2 * p.l2])
     seg = rig_points(p, 0.0, 0.5, 0.0)
-    assert seg["pend1"][1][1] > 0  # positive alpha tilts toward +y (docs/model.md)
+    assert seg["pend1"][1][1] > 0  # positive alpha tilts toward +y (docs/reference/model.md)
 
 
 def test_window_and_frame_sampling(tmp_path):

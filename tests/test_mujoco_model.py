@@ -1,6 +1,6 @@
 """MuJoCo as a second opinion on the equations of motion (issue 5, items 1-2).
 
-The MJCF is built from the rig's geometry only (docs/model.md); these tests compare MuJoCo's
+The MJCF is built from the rig's geometry only (docs/reference/model.md); these tests compare MuJoCo's
 accelerations with `rdip.dynamics` and show the comparison would catch a flipped convention.
 """
 

@@ -1,4 +1,4 @@
-"""The robustness benchmark (rdip.experiment.studies.robustness*, docs/robustness.md): its axes give
+"""The robustness benchmark (rdip.experiment.studies.robustness*, docs/reference/robustness.md): its axes give
 the documented levels and change one thing each; the one-transition schedules fly the tour's
 gains; the nominal rig succeeds and a level that must break the controller fails; the score and
 tolerance are what their definitions say; the same seed gives the same results on every

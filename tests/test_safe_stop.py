@@ -1,4 +1,4 @@
-"""The safe stop (rdip.feedback.controller, docs/reliability.md): the brake law on its own
+"""The safe stop (rdip.feedback.controller, docs/reference/reliability.md): the brake law on its own
 against its braking distance and time, every fault-injection case of rdip.rig.faults (the
 supervisor's reaction, peak |theta| within the limit + margin, the arm at rest within the stated
 time), the run's fault record in summary.json, the schedule refusing another transition's

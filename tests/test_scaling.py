@@ -1,4 +1,4 @@
-"""Monte Carlo executors (rdip.experiment.studies.executors, docs/scaling.md): the same seeds give
+"""Monte Carlo executors (rdip.experiment.studies.executors, docs/reference/scaling.md): the same seeds give
 bit-identical trials on serial, the local process pool and a local Dask cluster; a malformed
 --scheduler is refused at parse time; a trial that raises is named in one line.
 

@@ -182,7 +182,7 @@ def add_scheduler(p: argparse.ArgumentParser, what: str = "tours") -> None:
         help=f"where the {what} run: local process pool of --workers (default), serial in this "
         "process, local-dask (a Dask cluster of --workers processes for this run), or a running "
         "Dask scheduler: tcp://HOST:PORT or its scheduler file (needs rdip[dask]; "
-        "docs/scaling.md). The same seeds give the same results on each",
+        "docs/reference/scaling.md). The same seeds give the same results on each",
     )
 
 
@@ -194,7 +194,7 @@ def add_design(p: argparse.ArgumentParser) -> None:
         metavar="NAME|FILE",
         help=f"design: a named design ({', '.join(design_names())}) or a design TOML file: "
         f"weights, margins, estimator, candidate rule, controller limits (default: "
-        f"{DEFAULT_DESIGN}; docs/design.md)",
+        f"{DEFAULT_DESIGN}; docs/reference/design.md)",
     )
     p.add_argument(
         "--set",

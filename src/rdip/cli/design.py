@@ -141,7 +141,7 @@ def cmd_design(args) -> int:
     """show a design (a name or a file), or write it as a design file to edit (--out)
 
     The file lists every field with its meaning, unit and accepted values; --fields prints the
-    schema itself as a table (the reference of docs/design.md).
+    schema itself as a table (the reference of docs/reference/design.md).
     """
     if args.fields:
         from rdip.design.schema import fields_table
@@ -166,7 +166,7 @@ def cmd_ablation(args) -> int:
     --perturb level (rdip montecarlo) and the robustness benchmark (rdip robustness) on the
     first of --seeds; the design itself on every one of --seeds, whose spread is the noise. A
     mechanism earns its place when removing it costs more than that noise on at least one
-    figure. Prints the table of docs/design.md#ablation; writes ablation.json and ablation.md
+    figure. Prints the table of docs/reference/design.md#ablation; writes ablation.json and ablation.md
     to --out.
     """
     from rdip.experiment.records.design_studies import ABLATION
@@ -315,7 +315,7 @@ def register(sub) -> None:
         metavar="K,K",
         help="the knobs to search, comma-separated (default all: "
         + ", ".join(KNOB_NAMES)
-        + "; docs/design.md#tuning-rdip-tune)",
+        + "; docs/reference/design.md#tuning-rdip-tune)",
     )
     p.add_argument(
         "--benchmark",

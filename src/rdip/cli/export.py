@@ -23,7 +23,7 @@ def cmd_export(args) -> int:
     must be re-run); the schedule; the limits; the sign convention u = u* - K (x - x*) and
     the parameter hash. mat and npz write one file, c and csv a folder; the output is
     complete or absent, never inside the run folder, and replaces an existing file or folder
-    only as --force allows. docs/deployment.md describes the layouts.
+    only as --force allows. docs/reference/deployment.md describes the layouts.
     """
     from rdip.export import check_output, export_run
 

@@ -1,4 +1,4 @@
-"""`rdip faults`: the fault-injection table of docs/reliability.md, flown on the simulated rig."""
+"""`rdip faults`: the fault-injection table of docs/reference/reliability.md, flown on the simulated rig."""
 
 from __future__ import annotations
 
@@ -87,7 +87,7 @@ def cmd_faults(args) -> int:
 
 
 def fault_table(results, number: int, seed: int) -> str:
-    """The Markdown table of docs/reliability.md#fault-injection."""
+    """The Markdown table of docs/reference/reliability.md#fault-injection."""
     head = (
         "| fault | injected | detected after [ms] | reason | peak \\|theta\\| after [rad] of "
         "limit + margin | arm at rest after [s] | brake's arm rate | verdict |"

@@ -30,7 +30,7 @@ def cmd_hil(args) -> int:
     answering each with its COMMAND. Missing, late, duplicated, out-of-order or corrupt frames
     end the run in a safe stop (the rig brakes the arm to rest, then is disabled). Writes the
     run folder of `rdip run` (from measured data) plus link_timing.json and the latency figure.
-    Exit code 1 if a transition fails or the run stopped. docs/protocol.md has the protocol.
+    Exit code 1 if a transition fails or the run stopped. docs/reference/protocol.md has the protocol.
     """
     from rdip.core.guards import check_output_folder
     from rdip.experiment.records import layout as rf

@@ -32,7 +32,7 @@ def cmd_identify(args) -> int:
     encoder angles by output-error least squares, with the measured mass and CoM distance
     fixed: the inertia Ixx, the viscous friction c and, where the record tells them apart, the
     Coulomb friction fc. Write a full parameter file with the estimates, standard errors,
-    correlations and fit RMS in [provenance] (docs/identification.md).
+    correlations and fit RMS in [provenance] (docs/reference/identification.md).
     """
     from rdip.core.params import Params
     from rdip.identify.coulomb import identify_with_coulomb
@@ -132,7 +132,7 @@ def cmd_identify(args) -> int:
         fixed={mass_name: args.mass, com_name: args.com},
         extra={
             "pendulum": k,
-            "prior": args.params or "built-in (the paper's rig, docs/model.md#parameters)",
+            "prior": args.params or "built-in (the paper's rig, docs/reference/model.md#parameters)",
         },
     )
     est.params.to_toml(out, provenance=prov)

@@ -48,16 +48,16 @@ def cmd_params(args) -> int:
         (n, f"{getattr(params, n):.6g}", params.accepted_text(n), u, d)
         for n, u, d in Params.fields()
     ]
-    source = args.params or "built-in (the paper's rig, docs/model.md#parameters)"
+    source = args.params or "built-in (the paper's rig, docs/reference/model.md#parameters)"
     print(f"parameters: {source}   content hash {params.content_hash()}")
     print(format_table(("field", "value", "accepted", "unit", "meaning"), rows, left=(0, 3, 4)))
     print(
         "accepted: where each field may lie given the others (plausible tabletop-to-lab rigs; "
-        "docs/model.md#parameters)"
+        "docs/reference/model.md#parameters)"
     )
     h = h_terms(params.vector())
     print(
-        "\nlumped terms (docs/model.md): "
+        "\nlumped terms (docs/reference/model.md): "
         + "  ".join(
             f"{k}={float(h[k]):.5g}" for k in ("h1", "h2", "h3", "h4", "h5", "h6", "h7", "h8", "h9")
         )

@@ -1,4 +1,4 @@
-"""`rdip robustness`: the per-axis robustness benchmark (docs/robustness.md)."""
+"""`rdip robustness`: the per-axis robustness benchmark (docs/reference/robustness.md)."""
 
 from __future__ import annotations
 

@@ -30,7 +30,7 @@ def _select(cat, args):
 def cmd_solve(args) -> int:
     """optimal feedforward trajectories by direct collocation
 
-    Solve the minimum-energy transitions (docs/feedforward.md), verify every solution
+    Solve the minimum-energy transitions (docs/reference/feedforward.md), verify every solution
     independently, refine the mesh until the dynamics error is below --tol, and write
     transition_KK.csv + .json sidecars, solve_summary.txt and figures 8 and 9 to --out.
     Solutions are cached by provenance.
@@ -85,7 +85,7 @@ def cmd_mesh_study(args) -> int:
 
     Solve one transition from the straight-line guess on several meshes and print a Markdown
     table of cost, dynamics error, collocation error and 10 ms window error
-    (docs/feedforward.md).
+    (docs/reference/feedforward.md).
     """
     from rdip.feedforward.catalogue import load_catalogue
     from rdip.feedforward.mesh_study import MARKDOWN_HEADER, mesh_study

@@ -4,7 +4,7 @@ For n links the state is `[theta, phi_1..phi_n, theta_dot, phi_dot_1..n, int_the
 link angles (phi_1 from the upward vertical, phi_k relative to link k-1). EP index bits name the
 links first-to-last, most significant first, Up = 1, Down = 0 (EP1 = Down-Up, EP2 = Up-Down).
 A link pointing down has absolute angle -pi; relative angles are wrapped into [-pi, pi), which
-reproduces the paper's equilibria (docs/model.md#equilibria) (EP1 = (0, -pi, -pi)).
+reproduces the paper's equilibria (docs/reference/model.md#equilibria) (EP1 = (0, -pi, -pi)).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The rig's equations of motion (docs/model.md, with the corrected `d2`), defined once.
+"""The rig's equations of motion (docs/reference/model.md, with the corrected `d2`), defined once.
 
 `pendulum_terms` is the one definition: the mass-matrix form
 
@@ -14,7 +14,7 @@ Angles: alpha from the upward vertical (0 = up), beta relative to pendulum 1.
 
 Joint friction (the damping term d): viscous c w plus Coulomb fc tanh(w / COULOMB_RATE) on each
 pendulum joint (w = alpha_dot, or the relative beta_dot). The tanh is the smooth stand-in for
-fc sign(w) that RK4, collocation and sensitivities need (docs/model.md#joint-friction); with
+fc sign(w) that RK4, collocation and sensitivities need (docs/reference/model.md#joint-friction); with
 fc = 0 the term is an exact 0 and every result is the viscous model's to the bit.
 """
 
@@ -38,7 +38,7 @@ _P_INDEX = Params.index()
 # around at tens of rad/s^2, so |w| < w_eps lasts ~1 ms per reversal, four 0.25 ms RK4 steps),
 # and fast enough that RK4 at 1 kHz x 4 substeps stays accurate and stable: the law's slope
 # fc / w_eps over the joints' effective inertia stays inside RK4's stability bound up to 37 % of
-# the pendulums' gravity torques (Params accepts 10 %; docs/model.md#joint-friction;
+# the pendulums' gravity torques (Params accepts 10 %; docs/reference/model.md#joint-friction;
 # tests/test_plant_imperfections.py checks the accuracy against 64 substeps).
 COULOMB_RATE = 0.01
 
@@ -48,7 +48,7 @@ def _unpack(p):
 
 
 def h_terms(p) -> dict:
-    """The lumped parameters h1..h9 (docs/model.md#equations-of-motion) plus c1, c2, fc1, fc2 and
+    """The lumped parameters h1..h9 (docs/reference/model.md#equations-of-motion) plus c1, c2, fc1, fc2 and
     the constant arm-axis inertia J0 of both pendulums at alpha = beta = 0. `p`: CasADi or NumPy
     vector (NP,)."""
     q = _unpack(p)

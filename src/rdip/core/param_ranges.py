@@ -44,7 +44,7 @@ DAMPING_RATIO_MAX = 100.0
 # pendulum held horizontal: with more, the pendulum stops anywhere within asin(0.1) = 5.7 deg of
 # hanging (no rig for swing-ups; a larger value is a slip, mN m for N m), and the smooth law's
 # slope nears RK4's stability limit at the simulated rig's 0.25 ms steps (reached at 37 % of the
-# paper's rig's gravity torques, 19 % at identification's 0.5 ms: docs/model.md#joint-friction).
+# paper's rig's gravity torques, 19 % at identification's 0.5 ms: docs/reference/model.md#joint-friction).
 COULOMB_RATIO_MAX = 0.1
 
 

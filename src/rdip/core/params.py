@@ -1,8 +1,8 @@
-"""Physical parameters of the rig (docs/model.md#parameters), their validation, TOML files and content hash.
+"""Physical parameters of the rig (docs/reference/model.md#parameters), their validation, TOML files and content hash.
 
 The default `Params()` is the paper's rig. Every field is in SI units; `Params.fields()` lists the
 unit and meaning of each, `Params.ranges()` the range it is accepted in. Conventions
-(docs/model.md#axes-and-inertia): arm frame x radial along the arm, z up; each pendulum's body
+(docs/reference/model.md#axes-and-inertia): arm frame x radial along the arm, z up; each pendulum's body
 frame has x parallel to the arm and z from its pivot through its centre of mass.
 
 Validation (every `Params`, however made): every field finite and within the plausible range of
@@ -281,7 +281,7 @@ class Params:
         lines = [
             "# rdip rig parameters, SI units. Edit the values for your own rig;",
             f"# every key is required but {', '.join(OPTIONAL_FIELDS)} (0 if absent).",
-            "# Conventions: docs/model.md in the rdip repository.",
+            "# Conventions: docs/reference/model.md in the rdip repository.",
             f"# content hash of these values: {self.content_hash()}",
             "",
         ]

@@ -1,4 +1,4 @@
-"""Designs: every choice the design of a tour makes, in one TOML file (docs/design.md).
+"""Designs: every choice the design of a tour makes, in one TOML file (docs/reference/design.md).
 
 A `Design` holds, by section, the hold and tracking weights, the terminal weight, the
 estimator's noise settings and adaptive tracking, the margins the feedforward keeps inside the

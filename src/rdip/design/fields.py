@@ -215,7 +215,7 @@ def check_section(obj: Section) -> None:
 
 def fields_table(fields: tuple[FieldInfo, ...]) -> str:
     """Every field as a Markdown table: key, default (the paper's), off value, unit, accepted
-    values, meaning (`rdip design --fields`; docs/design.md's reference)."""
+    values, meaning (`rdip design --fields`; docs/reference/design.md's reference)."""
 
     def show(v) -> str:
         if v is None:
@@ -274,7 +274,7 @@ def parse_section(cls: type, table: Any, source: str, retired: dict[str, Any]) -
             if v != old or type(v) is not type(old):
                 raise DesignError(
                     f"{source}: [{section}] {key} was retired (only {_toml(old)}, its off "
-                    "value, is still read; docs/design.md)"
+                    "value, is still read; docs/reference/design.md)"
                 )
             continue
         if key not in names:

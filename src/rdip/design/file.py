@@ -106,7 +106,7 @@ class Design:
         """The design file: every field of the schema with its meaning, unit and range as a
         comment (a field that does not count, `requires` off, is written as it is)."""
         lines = [
-            "# rdip design file: every choice the design of a tour makes (docs/design.md).",
+            "# rdip design file: every choice the design of a tour makes (docs/reference/design.md).",
             f"# State order of q: {', '.join(STATE_NAMES)}.",
             f"# content hash of these choices: {self.content_hash()}",
             f'format = "{FORMAT}"',

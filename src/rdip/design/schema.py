@@ -4,7 +4,7 @@ type, unit, range, off value and one-line meaning.
 Each section of a design file is a frozen dataclass below; each of its fields is declared by
 `spec(...)` with everything the code needs to know of it. Reading a file, writing one, the
 template `rdip design` writes, the validation, the canonical form the content hash is taken
-of, `--set SECTION.KEY=VALUE` and the reference table of docs/design.md all iterate these
+of, `--set SECTION.KEY=VALUE` and the reference table of docs/reference/design.md all iterate these
 declarations (`FIELDS`; the machinery: rdip.design.fields); nothing else spells a key. A field's `off` value switches its
 mechanism off (the paper's choice, the default); `written="set"` leaves a field at its off
 value out of the canonical form, and `requires` names the field of the same section it means
@@ -217,12 +217,12 @@ SECTIONS: dict[str, type] = {
     cls.SECTION: cls for cls in (Hold, Tracking, Estimator, Feedforward, Controller)
 }
 # Keys of earlier versions of the schema, with the one value still read (the mechanism off):
-# run folders and design files written with them load unchanged (docs/design.md).
+# run folders and design files written with them load unchanged (docs/reference/design.md).
 RETIRED = {"hold.robust_level": 0.0, "estimator.parameter_carry": False}
 FIELDS: tuple[FieldInfo, ...] = tuple(f for cls in SECTIONS.values() for f in fields_of(cls))
 FIELD = {f.key: f for f in FIELDS}
 
 
 def fields_table() -> str:
-    """Every field of the schema as a Markdown table (`rdip design --fields`; docs/design.md)."""
+    """Every field of the schema as a Markdown table (`rdip design --fields`; docs/reference/design.md)."""
     return _table(FIELDS)

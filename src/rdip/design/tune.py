@@ -78,7 +78,7 @@ def _scalar(key: str, factors: tuple[float, ...], applies=lambda d: True) -> Kno
     return Knob(key, *_field(key), factors, applies)
 
 
-# Named as the design file's keys (docs/design.md); a knob at 0 (off) is not searched.
+# Named as the design file's keys (docs/reference/design.md); a knob at 0 (off) is not searched.
 KNOBS = (
     _weight("tracking", "theta", (10.0, 0.1)),
     _weight("tracking", "int_theta", (10.0, 0.1)),

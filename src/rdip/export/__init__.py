@@ -7,7 +7,7 @@ folder once (through rdip.experiment.records, the owner of its layout) into `Run
 Every output is complete or absent: single files go through an atomic rename, folders (csv, c)
 are staged and renamed into place (`rdip.core.outputs.output_folder`); what `out` may replace
 is checked before the run folder is read (`check_output`; the rules: rdip.core.outputs).
-docs/deployment.md shows how to use the MATLAB file and the C tables.
+docs/reference/deployment.md shows how to use the MATLAB file and the C tables.
 
   mat   one .mat file (SciPy savemat, MATLAB 5 format): struct `rdip` + one struct per
         transition `trKK` with time vectors as columns

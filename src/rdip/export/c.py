@@ -1,7 +1,7 @@
 """C99 export: a folder with `rdip_tables.h` (the API) and `rdip_tables.c` (static const float
 tables and the lookup functions), and the controller that runs them, `rdip_controller.h/.c`
 (copied from c_src/; what it does: its header). No libm, no allocation, no globals besides the
-read-only tables. docs/deployment.md shows a control loop on the law alone and the controller.
+read-only tables. docs/reference/deployment.md shows a control loop on the law alone and the controller.
 
 The tables: per transition x*, u*, K (the run folder's rows), the hold gains, the flight order
 and limits (`rdip_lookup` and friends, unchanged since the first export), and for the

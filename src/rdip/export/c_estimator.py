@@ -89,7 +89,7 @@ def header_part(tables: RunTables, est: EstimatorTables) -> str:
         else ""
     )
     return f"""
-/* ---- The controller's tables (rdip_controller.h runs them; docs/deployment.md) -----------
+/* ---- The controller's tables (rdip_controller.h runs them; docs/reference/deployment.md) -----------
  * Every phase of the tour as rdip.feedback.schedule builds it for the Python controller
  * (rebuilt from the run's trajectories, parameters and measurement model; its gains checked
  * against the run's): hold, transition, hold, ... Phase i covers tour steps [start, start + n);
@@ -103,7 +103,7 @@ def header_part(tables: RunTables, est: EstimatorTables) -> str:
  *   L (6 x 3)           the Kalman update of the 6 estimated states (angles, rates) by the
  *                       innovation of the three angles: dx += L (y - x_ref - dx)[0..2]
  *   adaptive            a transition's parameter-error tables (rdip_adaptive_t; NULL: none,
- *                       every hold; docs/deployment.md): the filter also estimates c (n_dir),
+ *                       every hold; docs/reference/deployment.md): the filter also estimates c (n_dir),
  *                       the rig's parameter errors along n_dir directions [relative, 1 = 100 %]
 {_ADAPTIVE_DOC}
  * Read-only data (4-byte floats) for {sz["steps"]} transition steps:

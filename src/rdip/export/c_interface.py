@@ -269,7 +269,7 @@ CONTROLLER_DEFINES = (
     Real("RDIP_FRICTION_GATE", FR.FRICTION_GATE, "holds: joint 2 friction counted above [rad/s]"),
     Real("RDIP_FRICTION_FORGET", FR.FRICTION_FORGET, "... its estimate's forgetting per sample"),
     Real("RDIP_FRICTION_WIDTH", FR.FRICTION_WIDTH, "... compensated in full above [rad/s]"),
-    "The supervisor's constants (rdip.feedback.supervisor; docs/reliability.md).",
+    "The supervisor's constants (rdip.feedback.supervisor; docs/reference/reliability.md).",
     Int("RDIP_GATE_SAMPLES", S.GATE_SAMPLES, "samples running over the gate: a fault"),
     Int("RDIP_GATE_WARMUP", S.GATE_WARMUP, "samples before checks (3)-(5) start"),
     Int("RDIP_REST_SAMPLES", S.REST_SAMPLES, "samples at rest before the drive is disabled"),

@@ -1,5 +1,5 @@
 """Adaptive tracking: the estimator also estimates the rig's parameter errors along each
-transition, and the law compensates them (docs/feedback.md#adaptive-tracking).
+transition, and the law compensates them (docs/reference/feedback.md#adaptive-tracking).
 
 Why: with every parameter a few per cent off, the feedforward is wrong by a force the LQ
 tracking can only fight as an unknown disturbance; most of the tour's failures at +-5 % are
@@ -27,7 +27,7 @@ design is for put it (V orthonormal, so |c| <= |e|), whatever else the innovatio
 unknown command delay is such an error: the filter reads it as parameter errors, c runs to
 0.3-1.9 in the transitions it upsets (0.05-0.4 for any one parameter 10 % off), and the
 compensation, an integral action of the innovations, then erodes the loop's delay margin
-(docs/feedback.md#adaptive-tracking).
+(docs/reference/feedback.md#adaptive-tracking).
 """
 
 from __future__ import annotations

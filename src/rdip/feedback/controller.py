@@ -73,8 +73,8 @@ from rdip.feedback.supervisor import (
 
 
 class TransitionController:
-    """Runs the schedule: hold, transition, hold, ... (docs/feedback.md); on a fault, brakes the
-    arm to rest (docs/reliability.md)."""
+    """Runs the schedule: hold, transition, hold, ... (docs/reference/feedback.md); on a fault, brakes the
+    arm to rest (docs/reference/reliability.md)."""
 
     def __init__(
         self,

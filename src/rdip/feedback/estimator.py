@@ -1,4 +1,4 @@
-"""The controller's state estimator: a Kalman filter on the error dx = x - x* (docs/feedback.md).
+"""The controller's state estimator: a Kalman filter on the error dx = x - x* (docs/reference/feedback.md).
 
 Why a Kalman filter: velocities must come from quantised angles; at 1 kHz the 4,096 CPR
 encoder of pendulum 2 makes finite differences jump by 1.5 rad/s per count, and the hold gains

@@ -1,6 +1,6 @@
 """Coulomb friction in the second pendulum joint: estimated in the holds and compensated.
 
-Why (docs/feedback.md#coulomb-friction-in-the-holds): a Coulomb friction in joint 2 drives the
+Why (docs/reference/feedback.md#coulomb-friction-in-the-holds): a Coulomb friction in joint 2 drives the
 EP3 hold (both pendulums up) into a relay-like limit cycle whose amplitude grows in proportion
 to the friction (alpha +-0.09 rad at 0.7 % of the pendulum's gravity torque); no weight of the
 linear hold removes it. The arm cannot apply a torque at joint 2, but the hold can cancel the

@@ -1,7 +1,7 @@
 """LQ hold at an equilibrium: continuous LQR and its exact 1 kHz zero-order-hold counterpart.
 
 The 7-state linearisation includes the integral of theta, so the hold removes steady arm offsets.
-Weights (docs/feedback.md justifies them by closed-loop poles and margins):
+Weights (docs/reference/feedback.md justifies them by closed-loop poles and margins):
 
     Q_hold = diag(10, 300, 500, 1, 10, 40, 10),  R_hold = 1
 

@@ -3,8 +3,8 @@
 Why: the controller predicts its estimate over the one-sample computation delay it knows of
 (rdip.feedback.controller). A drive or bus that adds latency beyond it turns every command later
 than the law assumes; from 13 ms on, transitions into and out of EP3 go unstable (the
-robustness benchmark's delay axis, docs/robustness.md). Told the latency, the same gains fly
-all 12 transitions with 20 ms (docs/feedback.md#an-unknown-latency). The arm tells it: its
+robustness benchmark's delay axis, docs/reference/robustness.md). Told the latency, the same gains fly
+all 12 transitions with 20 ms (docs/reference/feedback.md#an-unknown-latency). The arm tells it: its
 acceleration is the command (theta_ddot = u), whatever the pendulums' parameters, so the rate
 change the theta encoder shows over DRIVE_WINDOW samples matches the sum of the commands applied
 L samples late only for the true L (the supervisor's drive check, `ArmMonitor.rate_change`).

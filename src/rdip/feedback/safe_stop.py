@@ -1,4 +1,4 @@
-"""The safe stop (docs/reliability.md#safe-stop): from a fault on, the arm is braked to rest.
+"""The safe stop (docs/reference/reliability.md#safe-stop): from a fault on, the arm is braked to rest.
 
 `Brake` holds what the brake acts on: the arm's rate and angle, from the theta encoder or,
 when that encoder is at fault, reckoned from the last reading it was trusted and the commands

@@ -1,4 +1,4 @@
-"""The experiment's schedule as precomputed 1 kHz phase tables (docs/feedback.md).
+"""The experiment's schedule as precomputed 1 kHz phase tables (docs/reference/feedback.md).
 
 The tour flies the catalogue in order, one transition per cycle: hold the first start until
 `FIRST_START` (5 s), transition 1, hold its end until the next cycle starts (`CYCLE` = 5 s

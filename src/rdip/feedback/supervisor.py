@@ -1,4 +1,4 @@
-"""The safety supervisor's parts (docs/reliability.md): the fault rules' constants, the fault
+"""The safety supervisor's parts (docs/reference/reliability.md): the fault rules' constants, the fault
 record, the supervisor's own view of the arm (`ArmMonitor`) and the brake law's distance and
 time. `rdip.feedback.controller.TransitionController` applies the rules and brakes.
 
@@ -29,7 +29,7 @@ GATE_SAMPLES = 2
 # once it has converged (its slowest rate gain, 29 /s on theta, has then cut an initial error
 # 20-fold).
 GATE_WARMUP = 100  # samples from the first step
-# The brake (docs/reliability.md#safe-stop has the measured choice of tau).
+# The brake (docs/reference/reliability.md#safe-stop has the measured choice of tau).
 BRAKE_TAU = 0.02  # s: the brake's time constant below saturation
 REST_RATE = 0.05  # rad/s: |arm rate| below which the arm is at rest (3 counts over the window)
 REST_SAMPLES = 20  # samples running below REST_RATE before the drive is disabled
@@ -79,7 +79,7 @@ DRIVE_LATENCY = 20  # samples (20 ms)
 # filter's start-up transient, do not widen the gate that is to find them), and the RMS is
 # capped at NOISE_MAX counts: a slow rise of the noise cannot widen the gates
 # beyond sqrt(20^2 + (5 x 15)^2) = 78 counts (a 200-count jump reads 149 counts on its second
-# sample, docs/reliability.md) and 2.9 rad/s; an encoder noisier than that faults on its noise.
+# sample, docs/reference/reliability.md) and 2.9 rad/s; an encoder noisier than that faults on its noise.
 # Measured at 10 counts of Gaussian noise on theta (rdip robustness, noise axis): innovation
 # RMS 10-12 counts, the samples nearly uncorrelated (lag-1 correlation -0.1 .. 0.1).
 # ENCODER_SIGMAS: two samples running beyond 5 sigma, P(|z| > 5) = 5.7e-7 each, is 3e-13 for

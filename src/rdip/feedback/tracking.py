@@ -1,4 +1,4 @@
-"""Time-varying LQ tracking along a feedforward trajectory (docs/feedback.md).
+"""Time-varying LQ tracking along a feedforward trajectory (docs/reference/feedback.md).
 
 Sign convention everywhere: u = u*(t) - K(t) (x - x*(t)).
 

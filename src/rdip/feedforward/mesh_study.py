@@ -1,4 +1,4 @@
-"""Cost and accuracy of one transition against the mesh size N (docs/feedforward.md).
+"""Cost and accuracy of one transition against the mesh size N (docs/reference/feedforward.md).
 
 Each row is one solve from the straight-line guess on a uniform mesh, with the figures of the
 independent verification: the largest knot-interval angle error, the largest collocation error

@@ -1,4 +1,4 @@
-"""The optimal control problem of one transition (docs/feedforward.md), independent of how it is
+"""The optimal control problem of one transition (docs/reference/feedforward.md), independent of how it is
 transcribed or solved.
 
     minimise   w_T T + w_E integral_0^T u^2 dt

@@ -1,4 +1,4 @@
-"""Parameter estimation for a user's own rig (paper section 2.3; docs/identification.md).
+"""Parameter estimation for a user's own rig (paper section 2.3; docs/reference/identification.md).
 
 Modules, one job each:
     reduced      the single- and double-pendulum models, both from rdip.core.model's one definition

@@ -4,7 +4,7 @@ Both take energy out of a swing, viscous friction c w in proportion to the rate,
 friction fc tanh(w / w_eps) (rdip.core.model) at a constant torque: a free decay's amplitude
 envelope falls exponentially under the first and linearly under the second. Over a record in
 which the amplitude hardly changes the two envelopes are the same line and only the total loss
-is seen; a long decay from a large deflection bends them apart (docs/identification.md#coulomb-friction).
+is seen; a long decay from a large deflection bends them apart (docs/reference/identification.md#coulomb-friction).
 
 `identify_with_coulomb` fits `free` plus the Coulomb fields; it keeps that fit when the record
 SEPARATES the two frictions of each joint: each of c w_rms and fc known to within REL_SE_WARN
@@ -76,5 +76,5 @@ def _inseparable(est: Estimate, fc: str, prior: Params) -> str | None:
         f"joint's friction torque {c_name} w + {fc} = {tau:.3g} N m at its RMS rate "
         f"w = {w:.3g} rad/s (correlation {r:+.3f}; at most {100 * REL_SE_WARN:g} % separates "
         f"them), so {c_name} carries any Coulomb loss; a longer free decay from a larger "
-        "deflection separates them (docs/identification.md#coulomb-friction)"
+        "deflection separates them (docs/reference/identification.md#coulomb-friction)"
     )

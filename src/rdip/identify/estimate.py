@@ -330,7 +330,7 @@ def identify(
         statements.append(
             "the arm moves and its acceleration was differentiated from the recorded theta: "
             "the light friction is sensitive to errors of that input (a few % in "
-            "docs/identification.md); for c prefer a free decay or --input COMMANDS"
+            "docs/reference/identification.md); for c prefer a free decay or --input COMMANDS"
         )
     p_hat = p0.copy()
     p_hat[list(free_params)] = values[:nfp]

@@ -2,7 +2,7 @@
 
 Format: a CSV file with the header `t,theta,alpha,beta` (any column order; `beta` optional for a
 single-pendulum recording; other columns are ignored; lines starting with `#` are comments).
-Units: t in seconds, angles in radians with the conventions of docs/model.md (alpha from the upward
+Units: t in seconds, angles in radians with the conventions of docs/reference/model.md (alpha from the upward
 vertical, so a hanging pendulum reads about -pi; beta relative to pendulum 1). With `cpr` the
 angle columns are integer encoder counts instead, converted as angle = 2 pi count / CPR.
 
@@ -308,7 +308,7 @@ def read_recording(path: str | Path, cpr: tuple[int, int, int] | None = None) ->
 
 def check_hanging(rec: Recording) -> None:
     """Identification experiments swing about the hanging position, alpha = -pi (alpha is
-    measured from the upward vertical, docs/model.md); a recording centred on 0 was zeroed
+    measured from the upward vertical, docs/reference/model.md); a recording centred on 0 was zeroed
     hanging and is refused with the fix."""
     centre = float(np.mean(rec.alpha))
     if abs(math.remainder(centre, 2 * math.pi)) < 1.0:

@@ -127,7 +127,7 @@ DOUBLE = ReducedModel("double", 7, ("alpha", "beta"), (1, 2), (4, 5), (0, 3))
 # Identifying pendulum k: the fields measured on the bench (mass, pivot-to-CoM distance), those
 # estimated from the recording by default (inertia about the arm axis, viscous joint friction)
 # and the joint's Coulomb friction, estimated beside them where the record separates it from
-# the viscous one (rdip.identify.estimate.identify's `optional`; docs/identification.md).
+# the viscous one (rdip.identify.estimate.identify's `optional`; docs/reference/identification.md).
 MEASURED_FIELDS = {1: ("M1", "l1"), 2: ("M2", "l2")}
 DEFAULT_FREE = {1: ("Ixx1", "c1"), 2: ("Ixx2", "c2")}
 COULOMB_FREE = {1: ("fc1",), 2: ("fc2",)}

@@ -50,7 +50,7 @@ def provenance(est: Estimate, data: str, fixed: dict[str, float], extra: dict) -
     `correlation` as rows in the order of `estimated`."""
     names = list(est.names)
     out: dict = {
-        "method": "output-error nonlinear least squares (rdip identify, docs/identification.md)",
+        "method": "output-error nonlinear least squares (rdip identify, docs/reference/identification.md)",
         "model": est.model,
         "data": data,
         "input": est.input_source,

@@ -1,4 +1,4 @@
-"""Accuracy study behind docs/identification.md: `python -m rdip.identify.study` prints the table
+"""Accuracy study behind docs/reference/identification.md: `python -m rdip.identify.study` prints the table
 (`python -m rdip.identify.study coulomb`: the Coulomb friction table).
 
 Recordings of a rig with known parameters (TRUE, deliberately not the paper's values) are made by

@@ -6,7 +6,7 @@ For every SAMPLE k: counts -> angles, u = controller.step(k, y), COMMAND(k, u, R
 applies it over its next period (the one-sample delay the controller compensates). After the
 last sample of the schedule the host sends DISABLE.
 
-The host stops safely (docs/protocol.md#safe-stop) on:
+The host stops safely (docs/reference/protocol.md#safe-stop) on:
   link      a corrupt frame, a sample lost (sequence gap), duplicated or out of order, a sample
             later than `late_s` after the previous, no sample for `lost_s` (the link is lost),
             a frame of another type: the controller records the fault (`stop`), the host

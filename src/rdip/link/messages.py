@@ -1,4 +1,4 @@
-"""The wire protocol's messages and frames (docs/protocol.md has the byte layouts).
+"""The wire protocol's messages and frames (docs/reference/protocol.md has the byte layouts).
 
 A frame on the wire is COBS(payload || CRC-16(payload), little-endian) followed by one 0x00;
 over UDP each datagram carries exactly one frame. Every integer and float is little-endian;

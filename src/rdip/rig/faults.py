@@ -1,4 +1,4 @@
-"""Fault injection on the simulated rig (docs/reliability.md#fault-injection).
+"""Fault injection on the simulated rig (docs/reference/reliability.md#fault-injection).
 
 Plant faults are wrappers implementing the `rdip.rig.plant.Plant` protocol around a real plant;
 each acts from step `at` on (step k is the k-th `measure()` / `step()` pair, t = k dt):

@@ -19,7 +19,7 @@ Profiles:
            every physical parameter perturbed uniformly within +-3 % (seeded), encoder zero
            offsets within +-RIG_ENCODER_OFFSET (seeded) and Coulomb friction RIG_COULOMB
 
-The rig's offsets and friction (docs/model.md#the-rig-profiles-imperfections):
+The rig's offsets and friction (docs/reference/model.md#the-rig-profiles-imperfections):
   - zero offsets: a real rig zeroes its pendulum encoders with the pendulums hanging at rest, so
     the zero is off by the reading's rounding (half a count) and by how well the pendulum came
     to rest (Coulomb friction lets it stop anywhere within fc / (M g l) of vertical, and it is

@@ -1,4 +1,4 @@
-"""Figures of the robustness benchmark (`rdip robustness`, docs/robustness.md), drawn from the
+"""Figures of the robustness benchmark (`rdip robustness`, docs/reference/robustness.md), drawn from the
 content of its robustness.json (rdip.experiment.records.robustness.robustness_doc), so the report
 can redraw them from the file alone:
 

@@ -8,7 +8,7 @@ applied (zeros at the start).
 A transition succeeds when, over the last second of its cycle (`Schedule.cycle`), |alpha - alpha_target| and
 |beta - beta_target| (modulo 2 pi) stay below 0.05 rad and the supervisor never faulted.
 
-On a fault the controller brakes the arm (rdip.feedback.controller, docs/reliability.md): the
+On a fault the controller brakes the arm (rdip.feedback.controller, docs/reference/reliability.md): the
 loop applies its brake commands like any other (through the same computation delay) and, once
 the controller has disabled the drive (`drive_enabled` False, mode 'stopped'), applies 0. The
 log's `fault` record says when and why, when the brake started and when the arm was at rest.

@@ -7,7 +7,7 @@ else spells them), its error, and the JSON primitives its readers share.
   transition_KK_gains_continuous.csv     continuous DRE gains at the same times (comparison)
   holds.json                             the hold LQR of every equilibrium: K_d (discrete, what
                                          the controller runs in a hold), K_c, Q, R, dt
-  design.toml                            the design the run flew (rdip.design; docs/design.md)
+  design.toml                            the design the run flew (rdip.design; docs/reference/design.md)
   params.toml, plant_params.toml         the controller's model and the simulated rig's
   experiment.csv, modes.json             every 1 ms: measured, estimated, reference, true
                                          states, u command and actual, mode, active transition;

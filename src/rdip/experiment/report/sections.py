@@ -184,7 +184,7 @@ def robustness_section(doc: dict, pngs: dict[str, bytes | None]) -> str:
         "around nominal in which every level succeeded on every transition (≥: nothing failed "
         f"in the sweep). Seed {H.esc(doc.get('seed', '-'))}, parameters "
         f"{H.esc(doc.get('params_hash', '-'))}, design {H.esc(design.get('name', '-'))} "
-        f"({H.esc(design.get('content_hash', '-'))}); docs/robustness.md."
+        f"({H.esc(design.get('content_hash', '-'))}); docs/reference/robustness.md."
         + (
             " <b>--quick</b>: three levels per axis, one trial: a smoke test."
             if doc.get("quick")
@@ -223,7 +223,7 @@ def robustness_section(doc: dict, pngs: dict[str, bytes | None]) -> str:
 
 
 def _design_text(summary: dict) -> str:
-    """The design a run flew and its feedforward's energy price (docs/design.md)."""
+    """The design a run flew and its feedforward's energy price (docs/reference/design.md)."""
     d = summary.get("design")
     if not isinstance(d, dict):
         return "paper (a run from before design files)"

@@ -148,7 +148,7 @@ class AblationStudy:
         }
 
     def table(self) -> str:
-        """The Markdown table of docs/design.md#ablation: one row per mechanism switched off,
+        """The Markdown table of docs/reference/design.md#ablation: one row per mechanism switched off,
         its figures, and whether it earns its place."""
         names = list(self.base[0].flat())
         head = "| switched off | " + " | ".join(n.replace("axis ", "") for n in names)

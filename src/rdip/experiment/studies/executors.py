@@ -1,4 +1,4 @@
-"""Where the Monte Carlo trials run (`rdip montecarlo --scheduler`; docs/scaling.md):
+"""Where the Monte Carlo trials run (`rdip montecarlo --scheduler`; docs/reference/scaling.md):
 
     local       a process pool on this machine, `workers` processes (the default)
     serial      one trial after another in this process (debugging, tests)
@@ -31,7 +31,7 @@ KEYWORDS = ("local", "serial", "local-dask")
 DASK_INSTALL = "pip install 'rdip[dask]' (or: pip install 'dask[distributed]>=2024.1')"
 _ADDRESS = re.compile(r"(tcp|tls|ws|wss)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):(\d{1,5})")
 # Batching: a trial costs ~2 s and a Dask task ~2-4 ms of scheduling and transfer
-# (docs/scaling.md), so even one trial per task wastes < 0.3 %. Batches of a few trials cut the
+# (docs/reference/scaling.md), so even one trial per task wastes < 0.3 %. Batches of a few trials cut the
 # task count for 1e5-trial studies; at least TASKS_PER_SLOT tasks per worker keep the load
 # balanced and the progress smooth, and MAX_BATCH (~15 s of work) bounds what a lost worker
 # takes with it.
@@ -39,7 +39,7 @@ MAX_BATCH = 8
 TASKS_PER_SLOT = 4
 # A Dask worker's statistical profiler samples the task thread's stack every 10 ms and its event
 # loop ticks every 20 ms, each taking the GIL from the trial; turning both off raised local-dask
-# from 0.72x to 0.82x the local pool's tours/min (docs/scaling.md). A cluster started for the run
+# from 0.72x to 0.82x the local pool's tours/min (docs/reference/scaling.md). A cluster started for the run
 # needs neither.
 LOCAL_DASK_CONFIG = {
     "distributed.worker.profile.enabled": False,

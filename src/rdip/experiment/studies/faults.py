@@ -1,4 +1,4 @@
-"""The fault-injection cases of `rdip faults` (docs/reliability.md#fault-injection) and their
+"""The fault-injection cases of `rdip faults` (docs/reference/reliability.md#fault-injection) and their
 flight: `FAULT_CASES` is the table `rdip faults` prints; `fly_fault_case` flies one case on the
 paper's rig (profile rig, seeded) through one transition and measures the supervisor's reaction,
 the peak |theta| after the fault and the time until the arm is at rest. The plant and file

@@ -3,7 +3,7 @@ uniformly within +-P % of nominal, the controller designed once for the nominal 
 
 Trial i at level P draws from numpy.random.default_rng([seed, round(P * 1000), i]): the result
 of any trial is reproducible on its own, whatever the number of workers or the executor
-(rdip.experiment.studies.executors: a local process pool, serial, or Dask; docs/scaling.md).
+(rdip.experiment.studies.executors: a local process pool, serial, or Dask; docs/reference/scaling.md).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The robustness benchmark (`rdip robustness`, docs/robustness.md): every transition flown on
+"""The robustness benchmark (`rdip robustness`, docs/reference/robustness.md): every transition flown on
 its own against one plant imperfection at a time (the axes and their levels:
 rdip.experiment.studies.robustness_axes), scored per axis (rdip.experiment.studies.robustness_score).
 

@@ -1,4 +1,4 @@
-"""The axes of the robustness benchmark (`rdip robustness`, docs/robustness.md) and what one of
+"""The axes of the robustness benchmark (`rdip robustness`, docs/reference/robustness.md) and what one of
 their levels does to the simulated rig.
 
 Each axis changes one thing of the plant and leaves everything else nominal: the `rig` profile
@@ -47,7 +47,7 @@ SWEPT_PARAMETERS = tuple(n for n in Params.names() if n not in NOT_SWEPT)
 # Noise: 10 counts of the theta encoder (3.1 mrad) is 4 alpha and 2 beta counts; the
 # supervisor's fixed encoder gate (20 counts on two samples running, 6.3 mrad on theta) would
 # then be 2 standard deviations away: its gates widen with the noise they see
-# (rdip.feedback.supervisor, docs/reliability.md "False alarms").
+# (rdip.feedback.supervisor, docs/reference/reliability.md "False alarms").
 NOISE_COUNTS = tuple(float(c) for c in range(11))
 # Friction: added to the rig's own (rdip.rig.plant.RIG_COULOMB, 0.01 and 0.005 mN m), a fraction
 # of each pendulum's gravity torque M g l held horizontal (rdip.core.param_ranges

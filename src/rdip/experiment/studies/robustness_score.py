@@ -1,4 +1,4 @@
-"""The robustness benchmark's figures of merit (docs/robustness.md#the-score), from its jobs'
+"""The robustness benchmark's figures of merit (docs/reference/robustness.md#the-score), from its jobs'
 results (rdip.experiment.studies.robustness):
 
   success rate   per axis, level and transition: the fraction of its trials that succeeded

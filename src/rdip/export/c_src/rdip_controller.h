@@ -1,6 +1,6 @@
 /* rdip_controller.h: the transition controller in portable C99, on the tables of
  * rdip_tables.{h,c} (written next to it by `rdip export --format c`). Copied by the exporter
- * from the rdip package (src/rdip/export/c_src); docs/deployment.md, "The C controller".
+ * from the rdip package (src/rdip/export/c_src); docs/reference/deployment.md, "The C controller".
  *
  * What it is: the Python controller rdip.feedback.controller.TransitionController in float
  * arithmetic. Every 1 ms, rdip_ctrl_step(c, k, y, &mode) takes the encoder angles

@@ -1,4 +1,4 @@
-"""The rig in MuJoCo: an independent physics engine as the plant (docs/mujoco.md).
+"""The rig in MuJoCo: an independent physics engine as the plant (docs/reference/mujoco.md).
 
 Modules, one job each:
     mjcf     the MJCF model generated from `Params` (geometry, masses, full inertia tensors)

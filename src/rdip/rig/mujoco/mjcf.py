@@ -1,11 +1,11 @@
-"""The rig as an MJCF model, generated from `Params` alone (docs/model.md).
+"""The rig as an MJCF model, generated from `Params` alone (docs/reference/model.md).
 
 Bodies and frames (world: z up, MuJoCo's gravity -g z):
 
-    arm    hinge `theta` about world +z at the origin; its frame is the arm frame of docs/model.md
+    arm    hinge `theta` about world +z at the origin; its frame is the arm frame of docs/reference/model.md
            (x radial along the arm, y the direction of positive theta motion, z up).
     pend1  at (R1, 0, 0) in the arm frame, hinge `alpha` about -x: positive alpha tilts the
-           pendulum toward +y. Body frame = the pendulum-1 axes of docs/model.md (x radial, z along the
+           pendulum toward +y. Body frame = the pendulum-1 axes of docs/reference/model.md (x radial, z along the
            link from the pivot, y completing), coinciding with the arm frame at alpha = 0.
            CoM at (r1 - R1, 0, l1), mass M1, inertia about the CoM in these axes
            [[Ixx1, 0, Ixz1], [0, Iyy1, 0], [Ixz1, 0, Izz1]] (MJCF `fullinertia`).
@@ -14,7 +14,7 @@ Bodies and frames (world: z up, MuJoCo's gravity -g z):
 
 Joint damping c1 (alpha) and c2 (beta); Coulomb friction fc1, fc2 as MuJoCo's `frictionloss` on
 the same joints (a soft constraint its solver resolves at every integrator stage, not the model's
-tanh law: docs/mujoco.md#coulomb-friction); no contacts. With friction loss two settings differ
+tanh law: docs/reference/mujoco.md#coulomb-friction); no contacts. With friction loss two settings differ
 from MuJoCo's defaults: `solreffriction` at the shortest time constant MuJoCo accepts, 2 x the
 time step (the default 0.02 s let the friction reverse ~10 ms before the joint does), and the
 solver tolerance 1e-15 (at the default 1e-8 the solver stopped before applying a friction of

@@ -12,7 +12,7 @@ to qvel at their sample. The delays live in the experiment loop, as for the buil
 Integration: MuJoCo's RK4 with timestep SAMPLE_PERIOD / substeps (default: the profile's `substeps`, i.e.
 0.25 ms, the built-in plant's RK4 step). RK4 because the pendulums are lightly damped
 (c ~ 1e-6 N m s/rad): the semi-implicit Euler integrator is first order and its energy error
-per 1 ms step is orders of magnitude larger than the physical damping (docs/mujoco.md), and
+per 1 ms step is orders of magnitude larger than the physical damping (docs/reference/mujoco.md), and
 the implicit integrators add numerical damping by design.
 
 The integral state int_theta is not a mechanical DOF: it is integrated in closed form over each
