@@ -4,7 +4,7 @@ with the default design, recorded in a run folder with its report.
     python examples/03_tour.py [--design NAME] [--out DIR]
 
 The first run solves the 12 transitions (a few minutes on 2 cores); later runs take them from
-the solve cache (~/.cache/rdip, or $RDIP_CACHE).
+the solve cache (~/.cache/rdip/trajectories, or $RDIP_CACHE).
 """
 
 import argparse

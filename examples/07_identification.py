@@ -4,7 +4,7 @@ friction are estimated back from the paper's values as the prior, with standard 
 
     python examples/07_identification.py [--out DIR]
 
-On a real rig: record the free decay (`rdip excite --kind free-decay`), then
+On a real rig: record the free decay (`rdip excite free-decay --out decay.csv`), then
 `rdip identify RECORDING.csv --pendulum 1 --mass ... --com ...` (docs/reference/identification.md).
 """
 

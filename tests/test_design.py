@@ -245,7 +245,7 @@ def test_set_changes_one_field_checked_as_the_file_is():
         ("controller.latency_max", "expected SECTION.KEY=VALUE"),
         ("controller.latency_max=0.5", "[controller] latency_max must be"),
         ("hold.q=[1, 2]", "[hold] q must be a list of 7 numbers"),
-        ("hold.r=1e-300", "[hold] r must be [1e-06, 1e+06]"),
+        ("hold.r=1e-300", "[hold] r must be in [1e-06, 1e+06]"),
     ):
         with pytest.raises(DesignError, match=re.escape(words)):
             with_sets(load_design("adaptive"), [bad])
@@ -581,3 +581,11 @@ def test_a_bad_set_is_one_line_with_exit_code_2(capsys):
     assert main(["design", "--set", "controller.latency_max=0.5"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "[controller] latency_max" in err
+
+
+def test_the_docs_table_of_fields_is_the_schema_s():
+    """docs/reference/design.md's table is `rdip design --fields` today."""
+    from pathlib import Path
+
+    docs = Path(__file__).resolve().parents[1] / "docs" / "reference" / "design.md"
+    assert fields_table() in docs.read_text()

@@ -11,7 +11,7 @@
 
 Defaults everywhere: the paper's rig (`Params()`), its 12-transition catalogue, the default
 design (`adaptive`), the solver's settings (`SolverSettings()`), the solve cache
-(`~/.cache/rdip` or $RDIP_CACHE; `cache=None` solves without it), every core. A `design` is a
+(`~/.cache/rdip/trajectories` or $RDIP_CACHE; `cache=None` solves without it), every core. A `design` is a
 name, a file or a `Design`; `sets` are `--set`'s SECTION.KEY=VALUE strings. The results are the
 objects the command line writes from: `RunResult.log` holds every 1 ms sample (t, y, x_true,
 x_est, x_ref, u, u_actual, mode, transition), `.metrics` each transition's figures,

@@ -280,7 +280,7 @@ def add_solver_options(p: argparse.ArgumentParser, hidden: bool = False) -> None
         "--workers", type=nonnegative_int, default=0, help="parallel processes (default: cores)"
     )
     p.add_argument(
-        "--cache", metavar="DIR", help="trajectory cache (default ~/.cache/rdip or $RDIP_CACHE)"
+        "--cache", metavar="DIR", help="trajectory cache (default ~/.cache/rdip/trajectories, or $RDIP_CACHE)"
     )
     p.add_argument("--no-cache", action="store_true", help="always solve")
 

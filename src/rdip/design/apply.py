@@ -1,7 +1,8 @@
 """What a `Design` does to the pipeline, in one place: the limits the feedforward is solved
 within, the rule that keeps one of several verified solutions, the LQ gains of the holds and
 of the tracking, and the controller's options of the schedule (`schedule_options`, which the
-tour, the benchmark, the exports and the fault cases all build their schedules with)."""
+tour, the benchmark and the exports all build their schedules with; the fault cases fly the
+paper's design)."""
 
 from __future__ import annotations
 
