@@ -65,11 +65,39 @@ def commands(u_at_5: float = 0.0) -> str:
 
 @dataclass(frozen=True)
 class Case:
-    """One bad input: `args` of `rdip` run in a folder holding `files` (name: text or bytes)."""
+    """One bad input: `args` of `rdip` run in a folder holding `files` (name: text or bytes),
+    `folders`, `fifos` (named pipes) and `links` (name: target), with `env` set (relative paths
+    taken in the folder)."""
 
     case: str
     args: tuple[str, ...]
     files: dict[str, str | bytes] = field(default_factory=dict)
+    folders: tuple[str, ...] = ()
+    fifos: tuple[str, ...] = ()
+    links: dict[str, str] = field(default_factory=dict)
+    env: dict[str, str] = field(default_factory=dict)
+
+    def lay_out(self, folder: Path) -> None:
+        """Make the case's inputs in `folder`."""
+        for name in self.folders:
+            (folder / name).mkdir(parents=True, exist_ok=True)
+        for name, content in self.files.items():
+            data = content if isinstance(content, bytes) else content.encode()
+            (folder / name).write_bytes(data)
+        for name in self.fifos:
+            os.mkfifo(folder / name)
+        for name, target in self.links.items():
+            (folder / name).symlink_to(target)
+
+
+def with_column(text: str, name: str, value: str = "0") -> str:
+    """A CSV with one more column `name`, `value` on every line."""
+    lines = text.splitlines()
+    return "\n".join([f"{lines[0]},{name}"] + [f"{ln},{value}" for ln in lines[1:]]) + "\n"
+
+
+def design_file(body: str) -> str:
+    return f'format = "rdip-design"\nversion = 1\n{body}\n'
 
 
 GOOD = recording()
@@ -277,6 +305,82 @@ CASES: tuple[Case, ...] = (
         ("identify", "rec.csv", *IDENTIFY),
         {"rec.csv": edit_line(GOOD, 2, lambda ln: "0.000,0,-180")},
     ),
+    # ---- work beyond any meaning, refused at parse time (rdip.cli.common) ----
+    Case("--trials 99999999999", ("montecarlo", "--trials", "99999999999", "--workers", "1")),
+    Case("--workers 100000", ("montecarlo", "--trials", "2", "--workers", "100000")),
+    Case("--starts 100000", ("solve", "--all", "--starts", "100000")),
+    # ---- design values the Riccati designs cannot take (rdip.design.schema) ----
+    Case(
+        "design: hold q = 1e308",
+        ("run", "--design", "d.toml", "--out", "o"),
+        {"d.toml": design_file("[hold]\nq = [1e308, 300.0, 500.0, 1.0, 10.0, 40.0, 10.0]")},
+    ),
+    Case(
+        "design: hold r = 1e-300",
+        ("run", "--design", "d.toml", "--out", "o"),
+        {"d.toml": design_file("[hold]\nr = 1e-300")},
+    ),
+    Case(
+        "design: rate_noise 1e300",
+        ("run", "--design", "d.toml", "--out", "o"),
+        {"d.toml": design_file("[estimator]\nrate_noise = [1e300, 0.03, 0.03]")},
+    ),
+    Case("design: empty file", ("run", "--design", "d.toml", "--out", "o"), {"d.toml": ""}),
+    Case(
+        "design: a key given twice",
+        ("run", "--design", "d.toml", "--out", "o"),
+        {"d.toml": design_file("[hold]\nr = 1.0\nr = 2.0")},
+    ),
+    Case("--set beyond its range", ("run", "--set", "hold.r=1e-300", "--out", "o")),
+    Case("--set of no field", ("run", "--set", "controller.latency=0", "--out", "o")),
+    # ---- endless inputs, devices and pipes (rdip.core.fileio.read_input) ----
+    Case("--params /dev/zero", ("equilibria", "--params", "/dev/zero")),
+    Case("--catalogue /dev/zero", ("transitions", "--catalogue", "/dev/zero")),
+    Case("identify /dev/zero", ("identify", "/dev/zero", *IDENTIFY)),
+    Case("--params a FIFO", ("equilibria", "--params", "pipe.toml"), fifos=("pipe.toml",)),
+    Case("--design a folder", ("run", "--design", "d.toml", "--out", "o"), folders=("d.toml",)),
+    # ---- outputs: paths that are not what they name, rdip's own caches (rdip.core.guards) ----
+    Case("--out ''", ("solve", "--transition", "11", "--out", "")),
+    Case("--write-template ''", ("params", "--write-template", "")),
+    Case(
+        "--force --out x/..",
+        ("solve", "--transition", "11", "--out", "x/..", "--force"),
+        folders=("x",),
+    ),
+    Case(
+        "--out linkparent/../newdir",
+        ("solve", "--transition", "11", "--out", "lp/../newdir"),
+        links={"lp": "/tmp"},
+    ),
+    Case(
+        "--out the compiled-code cache",
+        ("solve", "--transition", "11", "--out", "xdg/rdip/native", "--force"),
+        folders=("xdg/rdip/native",),
+        env={"XDG_CACHE_HOME": "xdg"},
+    ),
+    Case(
+        "--out the default solve cache (RDIP_CACHE elsewhere)",
+        ("solve", "--transition", "11", "--out", "xdg/rdip/trajectories", "--force"),
+        folders=("xdg/rdip/trajectories",),
+        env={"XDG_CACHE_HOME": "xdg"},
+    ),
+    # ---- the link (rdip.link.transport), checked before any work ----
+    Case("hil --port garbage", ("hil", "--port", "garbage!@#", "--out", "o")),
+    Case("hil --port /dev/null", ("hil", "--port", "/dev/null", "--out", "o")),
+    Case(
+        "hil --port a regular file", ("hil", "--port", "port.txt", "--out", "o"), {"port.txt": "x"}
+    ),
+    # ---- wording ----
+    Case(
+        "a run folder that is a file",
+        ("animate", "--run", "run.txt", "--out", "a.gif"),
+        {"run.txt": "x"},
+    ),
+    Case(
+        "a misspelt recording column",
+        ("identify", "rec.csv", *IDENTIFY),
+        {"rec.csv": with_column(GOOD, "bta")},
+    ),
 )
 
 COMMAND = "import sys; from rdip.cli import main; sys.argv[0] = 'rdip'; sys.exit(main())"
@@ -293,10 +397,8 @@ class Outcome:
 def run_case(case: Case, folder: Path, timeout: float = 120.0) -> Outcome:
     """`rdip ARGS` in `folder` (its own subfolder per case), with a private solve cache."""
     folder.mkdir(parents=True)
-    for name, content in case.files.items():
-        data = content if isinstance(content, bytes) else content.encode()
-        (folder / name).write_bytes(data)
-    env = {**os.environ, "RDIP_CACHE": str(folder / "cache"), "MPLBACKEND": "Agg"}
+    case.lay_out(folder)
+    env = {**os.environ, "RDIP_CACHE": str(folder / "cache"), "MPLBACKEND": "Agg", **case.env}
     proc = subprocess.run(
         [sys.executable, "-c", COMMAND, *case.args],
         cwd=folder,

@@ -33,11 +33,12 @@ def _files(folder: Path) -> set[str]:
 
 def run_in_process(case, folder: Path, monkeypatch):
     """(exit code, stdout, stderr, warnings shown, files before) of the case run in `folder`."""
-    for name, content in case.files.items():
-        (folder / name).write_bytes(content if isinstance(content, bytes) else content.encode())
+    case.lay_out(folder)
     before = _files(folder)
     monkeypatch.chdir(folder)
     monkeypatch.setenv("RDIP_CACHE", str(folder / "cache"))
+    for name, value in case.env.items():
+        monkeypatch.setenv(name, value)
     out, err = io.StringIO(), io.StringIO()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -438,7 +438,9 @@ def test_the_sensitivity_predicts_the_closed_loop_s_response_to_a_parameter_erro
 def test_the_tube_rule_scores_a_trajectory_by_its_sensitivity(transition_8):
     tr, _, plain, _ = transition_8
     d = load_design("paper")
-    rule = TubeRule(PARAMS, d.hold.q, d.hold.r, d.tracking.q, d.tracking.r, d.tracking.terminal_scale)
+    rule = TubeRule(
+        PARAMS, d.hold.q, d.hold.r, d.tracking.q, d.tracking.r, d.tracking.terminal_scale
+    )
     s = rule.score(tr, plain.trajectory)
     assert s["measure"] == pytest.approx(s["theta"] + s["pendulums"])
     t = np.linspace(0, tr.T, 2001)

@@ -235,6 +235,11 @@ def test_a_sidecar_of_the_wrong_shape_is_rejected_cleanly(cache, solved, change,
     assert items[0].from_cache and warnings == []
 
 
+def _replace(path: Path, make) -> None:
+    path.unlink()
+    make(path)
+
+
 @pytest.mark.parametrize(
     "damage, reason",
     [
@@ -242,7 +247,16 @@ def test_a_sidecar_of_the_wrong_shape_is_rejected_cleanly(cache, solved, change,
         (lambda e: (e / MARKER).write_text("{"), "unreadable"),
         (lambda e: (e / csv_name(11)).unlink(), "transition_11.csv: missing"),
         (lambda e: (e / csv_name(11)).write_bytes(b""), "transition_11.csv: changed"),
-        (lambda e: shutil.rmtree(e) or e.write_text("x"), "cannot be opened as a folder"),
+        (lambda e: shutil.rmtree(e) or e.write_text("x"), "not a cache entry folder"),
+        # a FIFO would block every later run in open(); a link is never followed
+        (
+            lambda e: _replace(e / csv_name(11), os.mkfifo),
+            "transition_11.csv: is not a regular file",
+        ),
+        (
+            lambda e: _replace(e / csv_name(11), lambda p: p.symlink_to("/etc/hostname")),
+            "transition_11.csv: is a symbolic link",
+        ),
     ],
 )
 def test_a_broken_entry_is_re_solved(cache, solved, damage, reason):
@@ -771,3 +785,26 @@ def test_fuzz_run_folders(two_transition, tmp_path, target, how, resign):
     finally:
         (folder / target).write_bytes(good)
         shutil.copy(source / MARKER, folder)
+
+
+@pytest.mark.parametrize(
+    "cut, match",
+    [
+        (
+            lambda rows: rows[:3001],
+            r"experiment\.csv: 3000 rows, but the 15 s tour of summary\.json has 15000 samples",
+        ),
+        (
+            lambda rows: rows[:5000] + rows[5010:],
+            r"experiment\.csv: row 5000 is at t = 5\.009 s, not 4\.999 s",
+        ),
+    ],
+    ids=["truncated to the opening hold", "ten rows missing"],
+)
+def test_a_re_signed_truncated_or_gapped_log_is_refused_naming_it(folder, cut, match):
+    """The log's time column must be the tour's whole 1 kHz grid (a run without a fault ends
+    where the tour does): `rdip animate` refuses one cut short or with a gap."""
+    path = folder / rf.EXPERIMENT
+    path.write_text("\n".join(cut(path.read_text().splitlines())) + "\n")
+    write_marker(folder, rf.KIND)
+    refused(folder, match, lambda d: load_run(d, lambda _m: None))

@@ -542,3 +542,20 @@ def test_rdip_faults_prints_and_writes_the_table(tmp_path):
         assert rc == 2 and stdout.getvalue() == ""
         lines = stderr.getvalue().strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("rdip: error: ") and words in lines[0]
+
+
+@pytest.mark.slow
+def test_the_docs_fault_table_is_what_rdip_faults_prints(tmp_path, solve_cache):
+    """docs/reference/reliability.md's fault-injection table is the output of `rdip faults`
+    today (every case on transition 11, seed 1)."""
+    from pathlib import Path
+
+    out = tmp_path / "faults"
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        rc = main(["faults", "--out", str(out), "--cache", str(solve_cache)])
+    assert rc == 0
+    want = [line for line in (out / "faults.md").read_text().splitlines() if line.startswith("|")]
+    docs = Path(__file__).resolve().parents[1] / "docs" / "reference" / "reliability.md"
+    text = docs.read_text()
+    section = text[text.index("## Fault injection") : text.index("Reading it:")]
+    assert [line for line in section.splitlines() if line.startswith("|")] == want

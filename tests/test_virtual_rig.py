@@ -311,3 +311,26 @@ def test_tick_stats_count_overruns_and_percentiles():
     d = st.as_dict()
     assert (d["ticks"], d["overruns"], d["overrun_threshold_us"]) == (100, 2, 500)
     assert d["late_max_us"] == 30000.0 and d["late_p99_us"] == pytest.approx(610, abs=10)
+
+
+def _ipv6_loopback() -> bool:
+    import socket
+
+    try:
+        with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as s:
+            s.bind(("::1", 0))
+        return True
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not _ipv6_loopback(), reason="no IPv6 loopback on this host")
+def test_the_ipv6_loopback_is_a_loopback():
+    """`udp://[::1]:0` is the loopback (the rig listens there without --allow-remote) and the
+    host reaches it."""
+    thread, host, res = rig("udp://[::1]:0", watchdog_ms=30)
+    assert host.hello().verdict == 0
+    host.command(0, mode=m.MODE_DISABLE)
+    while host.sample() is not None:
+        pass
+    assert finish(thread, host, res).exit_code == 0

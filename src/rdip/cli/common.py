@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import inspect
 import math
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -79,6 +80,14 @@ def integer(lo: int | None = None, hi: int | None = None, what: str = "an intege
 
 positive_int = integer(1)
 nonnegative_int = integer(0)
+# What a study may be asked for, refused at parse time beyond (docs/reference/reliability.md):
+# a million tours per level is weeks of one machine (and its job list alone ~100 MB), and more
+# processes than 4 per core only contend for the cores (each holds ~150 MB of CasADi).
+MAX_TRIALS = 1_000_000
+MAX_WORKERS = 4 * (os.cpu_count() or 1)
+trials_int = integer(1, MAX_TRIALS, "a number of tours")
+seeds_int = integer(1, 1000, "a number of seeds per level")  # the benchmark's random axes
+workers_int = integer(0, MAX_WORKERS, f"a number of processes (at most 4 per core: {MAX_WORKERS})")
 seed_int = integer(0, what="a seed (an integer)")  # NumPy's generators take seeds >= 0
 percentage = real(0.0, 100.0, "%", hi_open=True)
 # The solver's options: a CSV sampled at 100 Hz .. 100 kHz (the 10 ms window check needs a sample
@@ -272,15 +281,17 @@ def add_solver_options(p: argparse.ArgumentParser, hidden: bool = False) -> None
     )
     p.add_argument(
         "--starts",
-        type=nonnegative_int,
+        type=integer(0, 1000, "a number of starts"),
         default=d.starts,
         help=f"seeded extra starts per transition (default {d.starts})",
     )
     p.add_argument(
-        "--workers", type=nonnegative_int, default=0, help="parallel processes (default: cores)"
+        "--workers", type=workers_int, default=0, help="parallel processes (default: cores)"
     )
     p.add_argument(
-        "--cache", metavar="DIR", help="trajectory cache (default ~/.cache/rdip/trajectories, or $RDIP_CACHE)"
+        "--cache",
+        metavar="DIR",
+        help="trajectory cache (default ~/.cache/rdip/trajectories, or $RDIP_CACHE)",
     )
     p.add_argument("--no-cache", action="store_true", help="always solve")
 

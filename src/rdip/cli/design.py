@@ -18,7 +18,9 @@ from rdip.cli.common import (
     real,
     say,
     seed_int,
+    seeds_int,
     solve_inputs,
+    trials_int,
 )
 
 TUNING_SEED = 1000  # disjoint from the evaluation seed 0 of `rdip montecarlo` and the docs
@@ -251,14 +253,14 @@ def _add_study_options(p, trials: int) -> None:
     p.add_argument("--out", metavar="DIR", help="write the study's JSON and Markdown table here")
     add_force(p, "folder")
     p.add_argument(
-        "--trials", type=positive_int, default=trials, help=f"tours per level (default {trials})"
+        "--trials", type=trials_int, default=trials, help=f"tours per level (default {trials})"
     )
     p.add_argument(
         "--perturb", type=percentage, nargs="+", default=[5.0, 10.0], metavar="P",
         help="the tours' perturbation levels in percent (default 5 10)",
     )  # fmt: skip
     p.add_argument(
-        "--benchmark-trials", type=positive_int, default=3,
+        "--benchmark-trials", type=seeds_int, default=3,
         help="seeds per level on the benchmark's random axes (default 3, as rdip robustness)",
     )  # fmt: skip
     add_solver_options(p, hidden=True)
@@ -291,7 +293,7 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="FILE", required=True, help="the tuned design file to write")
     add_force(p, "file")
     p.add_argument("--name", help="name of the tuned design (default: BASE-tuned)")
-    p.add_argument("--trials", type=positive_int, default=200, help="tours per level (default 200)")
+    p.add_argument("--trials", type=trials_int, default=200, help="tours per level (default 200)")
     p.add_argument(
         "--perturb",
         type=percentage,
@@ -325,7 +327,7 @@ def register(sub) -> None:
     )
     p.add_argument(
         "--benchmark-trials",
-        type=positive_int,
+        type=seeds_int,
         default=3,
         help="seeds per level on the benchmark's random axes (default 3, as rdip robustness)",
     )

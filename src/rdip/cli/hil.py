@@ -36,9 +36,9 @@ def cmd_hil(args) -> int:
     from rdip.experiment.records import layout as rf
     from rdip.experiment.tour.hil import hil_summary_text, plan_for_hil, run_hil, write_hil
     from rdip.link.host import HostTimeouts
-    from rdip.link.transport import parse_address
+    from rdip.link.transport import check_reachable, parse_address
 
-    parse_address(args.port)  # a malformed address fails before any solving
+    check_reachable(parse_address(args.port))  # a bad address fails before any solving
     inp = solve_inputs(args)
     out = Path(args.out)
     check_output_folder(out, rf.KIND, args.force, protected_caches(args), _inputs(args))

@@ -132,7 +132,8 @@ def cmd_identify(args) -> int:
         fixed={mass_name: args.mass, com_name: args.com},
         extra={
             "pendulum": k,
-            "prior": args.params or "built-in (the paper's rig, docs/reference/model.md#parameters)",
+            "prior": args.params
+            or "built-in (the paper's rig, docs/reference/model.md#parameters)",
         },
     )
     est.params.to_toml(out, provenance=prov)

@@ -8,9 +8,11 @@ is printed as a traceback.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 
-from rdip.core.errors import RdipError
+from rdip.core.errors import RdipError, Terminated
 
 
 class _Parser(argparse.ArgumentParser):
@@ -59,10 +61,52 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate(signum, _frame):
+    raise Terminated(signum)
+
+
+def _catch_termination() -> None:
+    """SIGTERM and SIGHUP unwind the command like Ctrl-C (its outputs' stages removed on the
+    way); only the main thread may set handlers (an embedding caller keeps its own)."""
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+            if sig is not None and signal.getsignal(sig) in (signal.SIG_DFL, None):
+                signal.signal(sig, _terminate)
+
+
+def _quiet_shutdown() -> None:
+    """Ignore a further Ctrl-C while the interpreter shuts down (the worker pools' joins would
+    print a second one's traceback from threading._shutdown); SIGTERM and SIGHUP then end the
+    process at once."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+            if sig is not None:
+                signal.signal(sig, signal.SIG_DFL)
+
+
+OUTPUT_OPTIONS = ("out", "write_template", "link", "stats", "log")  # paths a command writes
+
+
+def _check_output_paths(args) -> None:
+    """Every output path given is one rdip may take as named: not empty, no `..` climbing back
+    out of a folder it names, no unexpanded `~` (rdip.core.guards.check_path)."""
+    from rdip.core.guards import check_path
+
+    for name in OUTPUT_OPTIONS:
+        value = getattr(args, name, None)
+        if isinstance(value, str):
+            check_path(value, f"--{name.replace('_', '-')}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    console = argv is None  # the `rdip` command itself, not a caller's main([...])
+    if console:
+        _catch_termination()
     try:
+        _check_output_paths(args)
         return int(args.func(args) or 0)
     except RdipError as e:
         print(f"rdip: error: {e}", file=sys.stderr)
@@ -71,12 +115,20 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.close()  # the reader (e.g. `head`) went away; that is not an error
         return 0
     except OSError as e:  # a file the command had to read or write: say which and why
-        where = e.filename if e.filename is not None else "a file"
+        where = e.filename if e.filename is not None else f"rdip {args.command}"
         print(f"rdip: error: {where}: {e.strerror or e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        if console:
+            _quiet_shutdown()
         print("rdip: interrupted; no partial output was kept", file=sys.stderr)
         return 130
+    except Terminated as e:
+        if console:
+            _quiet_shutdown()
+        name = signal.Signals(e.signum).name
+        print(f"rdip: stopped by {name}; no partial output was kept", file=sys.stderr)
+        return 128 + e.signum
 
 
 if __name__ == "__main__":

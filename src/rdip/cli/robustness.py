@@ -14,10 +14,10 @@ from rdip.cli.common import (
     add_solver_options,
     command,
     load_design_arg,
-    positive_int,
     protected_caches,
     say,
     seed_int,
+    seeds_int,
     solve_inputs,
 )
 
@@ -127,7 +127,7 @@ def register(sub) -> None:
     )
     p.add_argument(
         "--trials",
-        type=positive_int,
+        type=seeds_int,
         default=None,
         help=f"seeds per level on the random axes, noise and pushes (default {DEFAULT_TRIALS}; "
         "1 with --quick)",

@@ -17,11 +17,11 @@ from rdip.cli.common import (
     command,
     load_design_arg,
     percentage,
-    positive_int,
     protected_caches,
     say,
     seed_int,
     solve_inputs,
+    trials_int,
 )
 
 
@@ -198,7 +198,7 @@ def register(sub) -> None:
     add_params(p)
     add_catalogue(p)
     add_design(p)
-    p.add_argument("--trials", type=positive_int, default=100, help="tours per level (default 100)")
+    p.add_argument("--trials", type=trials_int, default=100, help="tours per level (default 100)")
     p.add_argument(
         "--perturb",
         type=percentage,

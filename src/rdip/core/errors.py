@@ -20,6 +20,15 @@ class OutputError(RdipError):
     wrote (missing, changed, unexpected)."""
 
 
+class Terminated(BaseException):
+    """The process was asked to stop (SIGTERM, SIGHUP): unwinds like Ctrl-C, so that what was
+    being written is removed on the way out (rdip.cli.main installs the handler)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
 class ChoiceError(RdipError, ValueError):
     """A name that is not one of the choices (a profile, a transcription, a format...)."""
 

@@ -28,7 +28,8 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from rdip.core.errors import OutputError
-from rdip.core.marker import MARKER, folder_problems, listed_files, read_marker
+from rdip.core.fileio import read_input
+from rdip.core.marker import MARKER, folder_problems, read_marker
 
 
 def _paths(paths: Path | str | Iterable[Path | str] | None) -> list[Path]:
@@ -43,6 +44,38 @@ def _paths(paths: Path | str | Iterable[Path | str] | None) -> list[Path]:
 def _within(path: Path, folder: Path) -> bool:
     """`path` is `folder` or lies inside it (both resolved)."""
     return path == folder or folder in path.parents
+
+
+def state_folders() -> list[Path]:
+    """Every folder rdip keeps state in, whichever is active: its cache folder
+    ($XDG_CACHE_HOME/rdip: the solve cache `trajectories`, the compiled code `native`), and
+    $RDIP_CACHE and $RDIP_JIT_CACHE when set. No output may be one, lie in one or hold one."""
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "rdip"
+    return [base] + [
+        Path(os.environ[v]) for v in ("RDIP_CACHE", "RDIP_JIT_CACHE") if os.environ.get(v)
+    ]
+
+
+def check_path(out, what: str = "--out") -> Path:
+    """`out` as a Path, refused in one line when it is empty, starts with a `~` the shell did
+    not expand, or climbs back out of a folder it named (`a/..`, `a/b/../c`: only leading `..`
+    are taken, so what the user named is what is written)."""
+    if str(out) == "":
+        raise OutputError(f"{what}: an empty path; give a file or folder name")
+    out = Path(out)
+    _literal_tilde(out)
+    parts = out.parts
+    lead = 0
+    while lead < len(parts) and parts[lead] == "..":
+        lead += 1
+    if ".." in parts[lead:]:
+        raise OutputError(
+            f"{out}: climbs back out of a folder it names ('..' after "
+            f"'{parts[parts.index('..', lead) - 1]}'); give the folder itself"
+        )
+    if lead == len(parts) and lead:
+        raise OutputError(f"{out}: is a folder above the current one; choose a new folder")
+    return out
 
 
 def _literal_tilde(out: Path) -> None:
@@ -70,13 +103,59 @@ def _protected(out: Path, cache_dir) -> str | None:
         return "is the home folder"
     if resolved in home.parents:
         return f"is a folder above the home folder ({home})"
-    for cache in _paths(cache_dir):
+    for cache in _paths([*_paths(cache_dir), *state_folders()]):
         if resolved == cache:
-            return f"is the solve cache {cache}"
+            return f"is rdip's cache {_shown(cache)}"
         if cache in resolved.parents:
-            return f"lies inside the solve cache {cache} (only the cache writes there)"
+            return f"lies inside rdip's cache {_shown(cache)} (only rdip writes there)"
         if resolved in cache.parents:
-            return f"holds the solve cache {cache}"
+            return f"holds rdip's cache {_shown(cache)}"
+    return None
+
+
+def _shown(path: Path) -> str:
+    """`path` relative to the current folder when it lies in it (as the user would type it)."""
+    try:
+        return str(path.relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
+FS_IOC_GETFLAGS = 0x80086601  # Linux: the inode flags (chattr's)
+FS_IMMUTABLE_FL, FS_APPEND_FL = 0x10, 0x20
+
+
+def _locked_flags(path: Path) -> str | None:
+    """'immutable' or 'append-only' when chattr set it on `path` (Linux), else None."""
+    try:
+        import array
+        import fcntl
+
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except (ImportError, OSError):
+        return None
+    try:
+        buf = array.array("l", [0])
+        fcntl.ioctl(fd, FS_IOC_GETFLAGS, buf, True)
+        flags = buf[0]
+    except OSError:  # not supported by this file system
+        return None
+    finally:
+        os.close(fd)
+    if flags & FS_IMMUTABLE_FL:
+        return "immutable"
+    return "append-only" if flags & FS_APPEND_FL else None
+
+
+def _unswappable(out: Path) -> str | None:
+    """Why the existing folder `out` could not be swapped for a new one by renames, or None:
+    a mount point, or it or its parent locked (chattr +i / +a)."""
+    if os.path.ismount(out):
+        return "is a mount point: rdip replaces a folder by renaming, which a mount point refuses"
+    for p, who in ((out, "it"), (out.parent, f"its parent {out.parent}")):
+        flag = _locked_flags(p)
+        if flag:
+            return f"{who} is {flag} (chattr): rdip could not replace it by renaming"
     return None
 
 
@@ -117,10 +196,8 @@ def _older_rdip_output(folder: Path) -> str | None:
         if i >= 50:
             break
         try:
-            if path.stat().st_size > 1 << 20:
-                continue
-            doc = json.loads(path.read_text())
-        except (OSError, ValueError, UnicodeDecodeError):
+            doc = json.loads(read_input(path, OutputError, "JSON file", 1 << 20).decode())
+        except (OutputError, ValueError):
             continue
         fmt = doc.get("format") if isinstance(doc, dict) else None
         if isinstance(doc, dict) and ("rdip_version" in doc or str(fmt).startswith("rdip")):
@@ -144,8 +221,7 @@ def check_output_folder(
     home folder or one above it, a root, the solve cache(s) `cache_dir` or anything in or
     above them, one of `inputs` or a folder holding or inside one, a place that cannot be
     created or written, and a path starting with an unexpanded `~`."""
-    out = Path(out)
-    _literal_tilde(out)
+    out = check_path(out)
     if out.is_symlink():
         raise OutputError(f"{out}: is a symbolic link; give the real folder")
     why = _protected(out, cache_dir)
@@ -165,6 +241,9 @@ def check_output_folder(
         )
     if not os.access(out.parent, os.W_OK | os.X_OK):
         raise OutputError(f"{out}: its parent folder {out.parent} is not writable")
+    why = _unswappable(out)
+    if why:
+        raise OutputError(f"{out}: {why}; choose a new folder")
     if force or not any(out.iterdir()):
         return
     marker = read_marker(out)
@@ -182,11 +261,12 @@ def check_output_folder(
         )
     if marker.get("kind") != kind:
         raise OutputError(
-            f"{out}: holds an rdip {marker.get('kind')} output, not a {kind}; choose a new "
+            f"{out}: holds rdip's {marker.get('kind')!r} output, not the {kind!r} this writes; choose a new "
             "folder, or pass --force to replace it"
         )
-    # Replace only what rdip wrote, unchanged: a file added or edited since is the user's.
-    added = [name for name in listed_files(out) if name not in marker["files"]]
+    # Replace only what rdip wrote, unchanged: anything added since (a file, a folder, a link,
+    # a FIFO) or edited is the user's.
+    added = _not_written_by_rdip(out, marker["files"])
     if added:
         raise OutputError(
             f"{out / added[0]}: was added after rdip wrote {out}; replacing the folder would "
@@ -198,6 +278,29 @@ def check_output_folder(
             f"{changed[0]}; replacing the folder would lose that: choose a new folder, or "
             "pass --force"
         )
+
+
+def _not_written_by_rdip(folder: Path, listed) -> list[str]:
+    """The entries of `folder` (any kind, at any depth; links not followed) that are neither
+    one of the `listed` files, nor the marker, nor a folder holding a listed file: sorted
+    relative paths."""
+    keep = set(listed) | {MARKER}
+    holders = {p.as_posix() for n in keep for p in Path(n).parents}
+    found = []
+
+    def walk(d: Path, rel: str) -> None:
+        with os.scandir(d) as it:
+            for e in sorted(it, key=lambda e: e.name):
+                r = f"{rel}{e.name}"
+                if e.is_file(follow_symlinks=False) and r in keep:
+                    continue
+                if e.is_dir(follow_symlinks=False) and r in holders:
+                    walk(Path(e.path), r + "/")
+                    continue
+                found.append(r)
+
+    walk(folder, "")
+    return found
 
 
 def _owning_folder(out: Path) -> tuple[Path, dict] | None:
@@ -229,8 +332,7 @@ def check_output_file(
     files of a folder rdip wrote (listed in its marker: a run folder's own files), anything
     inside the solve cache(s) `cache_dir`, a place that cannot be created or written, and a
     path starting with an unexpanded `~`."""
-    out = Path(out)
-    _literal_tilde(out)
+    out = check_path(out)
     if out.is_symlink():
         raise OutputError(f"{out}: is a symbolic link; rdip never writes through one")
     exists = out.exists()
@@ -247,9 +349,9 @@ def check_output_file(
     if why:
         raise OutputError(f"{out}: {why}; choose another file")
     resolved = out.resolve()
-    for cache in _paths(cache_dir):
+    for cache in _paths([*_paths(cache_dir), *state_folders()]):
         if _within(resolved, cache):
-            raise OutputError(f"{out}: lies inside the solve cache {cache}; write elsewhere")
+            raise OutputError(f"{out}: lies inside rdip's cache {_shown(cache)}; write elsewhere")
     owner = _owning_folder(out)
     if owner is not None:
         folder, marker = owner

@@ -64,9 +64,11 @@ def write_marker(
 
 def read_marker(folder: Path) -> dict | None:
     """The marker of `folder`, or None when it has none (or an unreadable one)."""
+    from rdip.core.fileio import read_input
+
     try:
-        doc = json.loads((Path(folder) / MARKER).read_text())
-    except (OSError, ValueError):
+        doc = json.loads(read_input(Path(folder) / MARKER, OutputError, "marker").decode())
+    except (OutputError, ValueError):
         return None
     if not isinstance(doc, dict) or doc.get("format") != MARKER_FORMAT:
         return None

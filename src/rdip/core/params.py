@@ -24,7 +24,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -227,17 +226,9 @@ class Params:
         """Read a parameter file. Every field must be given but the OPTIONAL_FIELDS (0 if
         absent); an optional `[provenance]` table is ignored here (it records how the values
         were obtained). Errors name the file and field."""
-        path = Path(path)
-        try:
-            data = tomllib.loads(path.read_bytes().decode("utf-8"))
-        except FileNotFoundError:
-            raise ParamsError(f"{path}: no such parameter file") from None
-        except OSError as e:
-            raise ParamsError(f"{path}: cannot read the parameter file ({e.strerror})") from None
-        except UnicodeDecodeError as e:
-            raise ParamsError(f"{path}: not valid UTF-8 ({e})") from None
-        except tomllib.TOMLDecodeError as e:
-            raise ParamsError(f"{path}: not valid TOML ({e})") from None
+        from rdip.core.fileio import read_toml
+
+        data = read_toml(path, ParamsError, "parameter file")
         return cls.from_mapping(data, source=str(path))
 
     @classmethod

@@ -114,7 +114,9 @@ def range_text(f: FieldInfo) -> str:
     if s.kind == "margins":
         return f"a table of transition numbers >= 1, each a table of {', '.join(s.keys)} in {rng}"
     off = s.off is not None and not (s.lo <= s.off <= s.hi and not (s.lo_open and s.off == s.lo))
-    return ("0 (off) or " if off and s.off == 0 else "") + ("" if s.kind == "count" else "in ") + rng
+    return (
+        ("0 (off) or " if off and s.off == 0 else "") + ("" if s.kind == "count" else "in ") + rng
+    )
 
 
 def _in_range(s: Spec, v: float) -> bool:

@@ -161,20 +161,14 @@ class Design:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Design:
+        from rdip.core.fileio import read_toml
+
         path = Path(path)
-        try:
-            data = tomllib.loads(path.read_bytes().decode("utf-8"))
-        except FileNotFoundError:
+        if not path.exists() and not path.is_symlink():
             raise DesignError(
                 f"{path}: no such design file (or a design name: {', '.join(design_names())})"
-            ) from None
-        except OSError as e:
-            raise DesignError(f"{path}: cannot read the design file ({e.strerror})") from None
-        except UnicodeDecodeError as e:
-            raise DesignError(f"{path}: not valid UTF-8 ({e})") from None
-        except tomllib.TOMLDecodeError as e:
-            raise DesignError(f"{path}: not valid TOML ({e})") from None
-        return cls.from_mapping(data, str(path))
+            )
+        return cls.from_mapping(read_toml(path, DesignError, "design file"), str(path))
 
 
 def _split(key: str) -> tuple[str, str]:

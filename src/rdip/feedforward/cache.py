@@ -39,6 +39,7 @@ import hashlib
 import json
 import os
 import shutil
+import stat
 import tempfile
 import time
 from collections.abc import Callable
@@ -46,8 +47,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from rdip._version import __version__
-from rdip.core.errors import RdipError
-from rdip.core.fileio import current_umask
+from rdip.core.errors import OutputError, RdipError
+from rdip.core.fileio import DATA_LIMIT, current_umask
 from rdip.core.marker import MARKER, MARKER_FORMAT, write_marker
 from rdip.core.params import Params
 from rdip.feedforward.catalogue import Transition
@@ -245,12 +246,12 @@ class SolveCache:
             return False
         try:
             self._store(key, Path(source_dir), number)
-        except OSError as e:
+        except (OSError, OutputError) as e:
             self.writable = False
-            where = e.filename or self.root
+            why = e.strerror if isinstance(e, OSError) and e.strerror else str(e).split(": ")[-1]
             self.progress(
-                f"warning: cannot store in {_named(self.root)} ({where}: "
-                f"{e.strerror or e}); continuing without storing solves"
+                f"warning: cannot store transition {number} in {_named(self.root)} (entry "
+                f"{self.root / key}: {why}); continuing without storing solves"
             )
             return False
         return True
@@ -295,16 +296,30 @@ def _snapshot(entry: Path, number: int) -> tuple[dict[str, bytes | None], int]:
     except FileNotFoundError:
         raise
     except OSError as e:  # a file, a link, or no permission
-        raise CacheEntryError(f"{entry}: cannot be opened as a folder ({e.strerror})") from None
+        why = "is a symbolic link" if e.errno == errno.ELOOP else f"cannot be opened ({e.strerror})"
+        raise CacheEntryError(f"{entry}: {why}, not a cache entry folder") from None
     try:
         contents = {}
         for name in (MARKER, csv_name(number), sidecar_name(number)):
+            flags = os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOFOLLOW", 0)
             try:
-                f = os.open(name, os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0), dir_fd=fd)
+                f = os.open(name, flags, dir_fd=fd)
             except FileNotFoundError:
                 contents[name] = None
                 continue
+            except OSError as e:  # a link (O_NOFOLLOW: ELOOP), or no permission
+                why = (
+                    "is a symbolic link"
+                    if e.errno == errno.ELOOP
+                    else f"cannot be read ({e.strerror})"
+                )
+                raise CacheEntryError(f"{entry / name}: {why}") from None
             with os.fdopen(f, "rb") as fh:
+                st = os.fstat(fh.fileno())
+                if not stat.S_ISREG(st.st_mode):  # a FIFO would block every later run
+                    raise CacheEntryError(f"{entry / name}: is not a regular file")
+                if st.st_size > DATA_LIMIT:
+                    raise CacheEntryError(f"{entry / name}: larger than any cache entry's file")
                 contents[name] = fh.read()
         return contents, os.fstat(fd).st_ino
     finally:

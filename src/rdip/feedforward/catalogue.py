@@ -174,24 +174,10 @@ def load_catalogue(path: str | Path | None = None) -> Catalogue:
     """Load a catalogue file, or the paper's when `path` is None. Raises CatalogueError."""
     if path is None:
         text = resources.files("rdip").joinpath("data/transitions.toml").read_text()
-        source = "built-in catalogue"
-    else:
-        source = str(path)
-        try:
-            text = Path(path).read_bytes().decode("utf-8")
-        except FileNotFoundError:
-            raise CatalogueError(f"{source}: no such catalogue file") from None
-        except OSError as e:
-            raise CatalogueError(
-                f"{source}: cannot read the catalogue file ({e.strerror})"
-            ) from None
-        except UnicodeDecodeError as e:
-            raise CatalogueError(f"{source}: not valid UTF-8 ({e})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise CatalogueError(f"{source}: not valid TOML ({e})") from None
-    return parse_catalogue(data, source)
+        return parse_catalogue(tomllib.loads(text), "built-in catalogue")
+    from rdip.core.fileio import read_toml
+
+    return parse_catalogue(read_toml(path, CatalogueError, "catalogue file"), str(path))
 
 
 def parse_catalogue(data: dict[str, Any], source: str) -> Catalogue:

@@ -196,10 +196,11 @@ def _parse_numeric_csv(text: str, path: Path, error: type[Exception]):
 def read_numeric_csv(path: Path, error: type[Exception], missing: str = "missing"):
     """(header line, data (rows, cols)) of a CSV with one header line and numbers below;
     `error(message)` is raised, naming the file, when it is absent or not numeric."""
-    try:
-        raw = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise error(f"{path}: {missing}") from None
+    from rdip.core.fileio import DATA_LIMIT, read_input
+
+    if not Path(path).exists() and not Path(path).is_symlink():
+        raise error(f"{path}: {missing}")
+    raw = read_input(path, error, "CSV file", DATA_LIMIT)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as e:
@@ -213,16 +214,14 @@ def read_trajectory(
     """Load a trajectory CSV and its sidecar, checked for structure and self-consistency (see
     above). With `params` / `transition` given, refuse a file solved for other parameters or
     another transition."""
+    from rdip.core.fileio import DATA_LIMIT, read_input
+
     csv_path = Path(csv_path)
     side = csv_path.with_suffix(".json")
-    try:
-        csv_bytes = csv_path.read_bytes()
-    except FileNotFoundError:
-        raise TrajectoryFileError(f"{csv_path}: no such trajectory file") from None
-    try:
-        side_bytes = side.read_bytes()
-    except FileNotFoundError:
-        raise TrajectoryFileError(f"{csv_path}: its sidecar {side.name} is missing") from None
+    if not side.exists() and not side.is_symlink() and csv_path.exists():
+        raise TrajectoryFileError(f"{csv_path}: its sidecar {side.name} is missing")
+    csv_bytes = read_input(csv_path, TrajectoryFileError, "trajectory file", DATA_LIMIT)
+    side_bytes = read_input(side, TrajectoryFileError, "trajectory sidecar", DATA_LIMIT)
     return parse_trajectory(csv_bytes, side_bytes, csv_path, params, transition)
 
 

@@ -1,7 +1,8 @@
 """Recorded encoder angles: the CSV format, its validation, and the arm input taken from it.
 
 Format: a CSV file with the header `t,theta,alpha,beta` (any column order; `beta` optional for a
-single-pendulum recording; other columns are ignored; lines starting with `#` are comments).
+single-pendulum recording; other columns are ignored, but one that looks like a misspelling of
+these is refused; lines starting with `#` are comments).
 Units: t in seconds, angles in radians with the conventions of docs/reference/model.md (alpha from the upward
 vertical, so a hanging pendulum reads about -pi; beta relative to pendulum 1). With `cpr` the
 angle columns are integer encoder counts instead, converted as angle = 2 pi count / CPR.
@@ -12,6 +13,7 @@ Every problem is reported as a `RecordingError` (an RdipError) naming the file, 
 from __future__ import annotations
 
 import csv
+import difflib
 import math
 import re
 from dataclasses import dataclass
@@ -93,15 +95,12 @@ def read_table(path: Path, required: tuple[str, ...], optional: tuple[str, ...] 
     A UTF-8 byte-order mark (a spreadsheet's "CSV UTF-8" export) is accepted. A file separated
     by semicolons or tabs, or with decimal commas (a spreadsheet in a European locale), a file
     without a header line and a header with a repeated name are each refused by name."""
+    from rdip.core.fileio import DATA_LIMIT, read_input
+
     path = Path(path)
+    raw = read_input(path, RecordingError, "CSV file", DATA_LIMIT)
     try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except FileNotFoundError:
-        raise RecordingError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise RecordingError(f"{path}: is a folder, not a CSV file") from None
-    except OSError as e:
-        raise RecordingError(f"{path}: cannot read ({e.strerror})") from None
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError:
         raise RecordingError(f"{path}: not a text (UTF-8) CSV file") from None
     want = ",".join(required) + "".join(f"[,{o}]" for o in optional)
@@ -132,7 +131,15 @@ def read_table(path: Path, required: tuple[str, ...], optional: tuple[str, ...] 
                 f"{path}: line {first}: missing column '{name}' (header is "
                 f"{_clip(','.join(header))}; expected {want})"
             )
-    repeated = sorted({h for h in header if header.count(h) > 1 and h in (*required, *optional)})
+    known = (*required, *optional)
+    for h in header:
+        near = difflib.get_close_matches(h.lower(), [k for k in known if k not in header], 1, 0.75)
+        if h not in known and near:  # a misspelt column would be ignored: say so instead
+            raise RecordingError(
+                f"{path}: line {first}: column '{h}' is none of {', '.join(known)} (did you "
+                f"mean '{near[0]}'? other columns are ignored)"
+            )
+    repeated = sorted({h for h in header if header.count(h) > 1 and h in known})
     if repeated:
         raise RecordingError(
             f"{path}: line {first}: column '{repeated[0]}' appears more than once in the header"

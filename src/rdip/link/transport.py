@@ -12,6 +12,7 @@ import ipaddress
 import os
 import select
 import socket
+import stat
 import time
 from dataclasses import dataclass
 
@@ -36,14 +37,30 @@ class Address:
     port: int = 0
 
     def __str__(self) -> str:
-        return self.path if self.kind == "serial" else f"udp://{self.host}:{self.port}"
+        return self.path if self.kind == "serial" else udp_text(self.host, self.port)
 
     @property
     def loopback(self) -> bool:
+        """Every address the host name resolves to is a loopback (127.0.0.0/8, ::1)."""
         try:
-            return ipaddress.ip_address(socket.gethostbyname(self.host)).is_loopback
+            infos = socket.getaddrinfo(self.host, self.port, type=socket.SOCK_DGRAM)
         except OSError:
             return False
+        return bool(infos) and all(ipaddress.ip_address(i[4][0]).is_loopback for i in infos)
+
+
+def udp_text(host: str, port: int) -> str:
+    """udp://HOST:PORT, an IPv6 literal in brackets."""
+    return f"udp://[{host}]:{port}" if ":" in host else f"udp://{host}:{port}"
+
+
+def _udp_socket(host: str, port: int, what: str) -> tuple[socket.socket, tuple]:
+    """A UDP socket of the family `host` resolves to (IPv4 or IPv6) and the address to use."""
+    try:
+        family, _, _, _, addr = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)[0]
+    except socket.gaierror as e:
+        raise LinkError(f"{udp_text(host, port)}: cannot {what} ({e.strerror or e})") from None
+    return socket.socket(family, socket.SOCK_DGRAM), addr
 
 
 def parse_address(text: str) -> Address:
@@ -58,6 +75,34 @@ def parse_address(text: str) -> Address:
     if not text:
         raise LinkError("the link address is empty: expected a device path or udp://HOST:PORT")
     return Address("serial", path=text)
+
+
+def check_reachable(a: Address) -> None:
+    """Before any work: a serial address must be a character device (a serial port, a
+    pseudo-terminal), a UDP host must resolve. LinkError naming the address otherwise."""
+    if a.kind == "serial":
+        try:
+            mode = os.stat(a.path).st_mode
+        except FileNotFoundError:
+            raise LinkError(f"{a.path}: no such device (expected a serial port or a pty)") from None
+        except OSError as e:
+            raise LinkError(f"{a.path}: cannot be opened ({e.strerror})") from None
+        if not stat.S_ISCHR(mode):
+            what = (
+                "a folder"
+                if stat.S_ISDIR(mode)
+                else "a regular file"
+                if stat.S_ISREG(mode)
+                else "not a device"
+            )
+            raise LinkError(f"{a.path}: is {what}, not a serial device (a character device)")
+        if a.path in ("/dev/null", "/dev/zero", "/dev/full", "/dev/random", "/dev/urandom"):
+            raise LinkError(f"{a.path}: is not a serial device")
+        return
+    try:
+        socket.getaddrinfo(a.host, a.port, type=socket.SOCK_DGRAM)
+    except socket.gaierror as e:
+        raise LinkError(f"{a}: the host does not resolve ({e.strerror or e})") from None
 
 
 class _Deframer:
@@ -240,23 +285,24 @@ class UdpLink(Link):
 
     @classmethod
     def connect(cls, host: str, port: int) -> UdpLink:
+        sock, peer = _udp_socket(host, port, "open")
         try:
-            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            peer = (socket.gethostbyname(host), port)
             sock.connect(peer)
         except OSError as e:
-            raise LinkError(f"udp://{host}:{port}: cannot open ({e.strerror or e})") from None
-        return cls(sock, peer, f"udp://{host}:{port}")
+            sock.close()
+            raise LinkError(f"{udp_text(host, port)}: cannot open ({e.strerror or e})") from None
+        return cls(sock, peer, udp_text(host, port))
 
     @classmethod
     def bind(cls, host: str, port: int) -> UdpLink:
+        sock, addr = _udp_socket(host, port, "listen")
         try:
-            sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            sock.bind((host, port))
+            sock.bind(addr)
         except OSError as e:
-            raise LinkError(f"udp://{host}:{port}: cannot listen ({e.strerror or e})") from None
-        host, port = sock.getsockname()
-        return cls(sock, None, f"udp://{host}:{port}")
+            sock.close()
+            raise LinkError(f"{udp_text(host, port)}: cannot listen ({e.strerror or e})") from None
+        host, port = sock.getsockname()[:2]
+        return cls(sock, None, udp_text(host, port))
 
     def waiting(self) -> bool:
         return bool(select.select([self._sock], [], [], 0)[0])

@@ -54,12 +54,14 @@ def load_run(run_dir: str | Path, warn: Callable[[str], None] | None = None) -> 
     no summary.json (an experiment log alone) shows the first transition flown."""
     from rdip.experiment.records import layout as rf
     from rdip.experiment.records import log as rlog
-    from rdip.experiment.records import run as rrun
     from rdip.experiment.records.run import open_run, run_manifest, verify_run_files
 
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
-        raise rf.RunFolderError(f"{run_dir}: no such run folder")
+        raise rf.RunFolderError(
+            f"{run_dir}: "
+            + ("is a file, not a run folder" if run_dir.exists() else "no such run folder")
+        )
     names = ("t", "transition", "theta_true", "alpha_true", "beta_true")
     if (run_dir / rf.SUMMARY).is_file():
         run = open_run(run_dir, warn)
@@ -70,7 +72,7 @@ def load_run(run_dir: str | Path, warn: Callable[[str], None] | None = None) -> 
         manifest = run_manifest(run_dir, warn)
         verify_run_files(run_dir, manifest, (rf.EXPERIMENT, rf.PLANT_PARAMS, rf.SUMMARY))
         c = rlog.read_experiment_columns(run_dir, names)
-        params = rrun.read_plant_params(run_dir) or Params()
+        params = rf.read_plant_params(run_dir) or Params()
         flown = c["transition"][c["transition"] != 0]
         showcase = int(flown[0]) if flown.size else None
     transition = c["transition"].astype(int)

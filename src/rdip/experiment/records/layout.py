@@ -1,5 +1,6 @@
 """The layout of a run folder (`rdip run --out DIR`): the name of every file in it (nobody
-else spells them), its error, and the JSON primitives its readers share.
+else spells them), its error, the JSON primitives its readers share, and the readers of its
+single files (parameters, a trajectory, the link's timing).
 
   transition_KK.csv / .json              feedforward (format: rdip.feedforward.files)
   transition_KK_gains.csv / .json        discrete 1 kHz TVLQR gains the controller runs
@@ -32,11 +33,16 @@ import io
 import json
 import math
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rdip.core.errors import RdipError
+from rdip.core.params import Params
 from rdip.feedforward import files as ff_files
+
+if TYPE_CHECKING:
+    from rdip.feedforward.files import StoredTrajectory
 
 KIND = "run"  # the kind in the folder marker (rdip.core.marker)
 PARAMS = "params.toml"
@@ -89,10 +95,13 @@ def is_num(v) -> bool:
 
 
 def read_json(path: Path, missing: str = "missing (is this a folder written by `rdip run`?)"):
+    from rdip.core.fileio import DATA_LIMIT, read_input
+
+    if not Path(path).exists() and not Path(path).is_symlink():
+        raise RunFolderError(f"{path}: {missing}")
+    data = read_input(path, RunFolderError, "JSON file", DATA_LIMIT)
     try:
-        return json.loads(Path(path).read_bytes().decode("utf-8"))
-    except FileNotFoundError:
-        raise RunFolderError(f"{path}: {missing}") from None
+        return json.loads(data.decode("utf-8"))
     except UnicodeDecodeError as e:
         raise RunFolderError(f"{path}: not UTF-8 text ({e.reason} at byte {e.start})") from None
     except (ValueError, RecursionError) as e:
@@ -118,8 +127,37 @@ def csv_text(header: str, cols: list[np.ndarray], fmt: str = "%.17g") -> str:
 
 def read_figure(run_dir: Path, name: str) -> bytes | None:
     """A PNG of the folder; None when absent or not a PNG."""
-    try:
-        data = (Path(run_dir) / name).read_bytes()
-    except FileNotFoundError:
+    from rdip.core.fileio import DATA_LIMIT, read_input
+
+    path = Path(run_dir) / name
+    if not path.is_file():
         return None
+    data = read_input(path, RunFolderError, "PNG figure", DATA_LIMIT)
     return data if data.startswith(PNG_SIGNATURE) else None
+
+
+def read_params(run_dir: Path) -> Params:
+    path = Path(run_dir) / PARAMS
+    if not path.is_file():
+        raise RunFolderError(f"{path}: missing (not a run folder?)")
+    return Params.from_toml(path)
+
+
+def read_plant_params(run_dir: Path) -> Params | None:
+    path = Path(run_dir) / PLANT_PARAMS
+    return Params.from_toml(path) if path.is_file() else None
+
+
+def read_trajectory(run_dir: Path, number: int, params: Params | None = None) -> StoredTrajectory:
+    """transition_KK.csv and its sidecar (rdip.feedforward.files, with its consistency checks);
+    no checksums (`RunRecord.trajectory` checks those too)."""
+    try:
+        return ff_files.read_trajectory(Path(run_dir) / trajectory_name(number), params)
+    except ff_files.TrajectoryFileError as e:
+        raise RunFolderError(str(e)) from None
+
+
+def read_link_timing(run_dir: Path) -> dict | None:
+    """link_timing.json of a run over a link (`rdip hil`), or None for a simulated run."""
+    path = Path(run_dir) / LINK_TIMING
+    return read_object(path) if path.is_file() else None

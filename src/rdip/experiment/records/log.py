@@ -4,6 +4,7 @@ the mode and the active transition) and modes.json (the names of the mode column
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -45,20 +46,22 @@ def log_files(log: ExperimentLog) -> dict[str, str]:
 
 def read_experiment_columns(run_dir: Path, names: tuple[str, ...]) -> dict[str, np.ndarray]:
     """The named columns of experiment.csv (as floats), read by header name."""
+    from rdip.core.fileio import DATA_LIMIT, read_input
+
     path = Path(run_dir) / EXPERIMENT
-    if not path.is_file():
+    if not path.exists() and not path.is_symlink():
         raise RunFolderError(f"{Path(run_dir)}: no {EXPERIMENT} (is it a folder of `rdip run`?)")
-    with path.open("rb") as fh:
-        try:
-            header = fh.readline().decode("utf-8").strip().split(",")
-        except UnicodeDecodeError as e:
-            raise RunFolderError(f"{path}: not UTF-8 text ({e.reason})") from None
+    raw = read_input(path, RunFolderError, "experiment log (CSV)", DATA_LIMIT)
+    try:
+        header = raw[: raw.find(b"\n")].decode("utf-8").strip().split(",")
+    except UnicodeDecodeError as e:
+        raise RunFolderError(f"{path}: not UTF-8 text ({e.reason})") from None
     missing = [c for c in names if c not in header]
     if missing:
         raise RunFolderError(f"{path}: missing column(s) {', '.join(missing)}")
     cols = [header.index(c) for c in names]
     try:
-        data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=cols, ndmin=2)
+        data = np.loadtxt(io.BytesIO(raw), delimiter=",", skiprows=1, usecols=cols, ndmin=2)
     except (ValueError, UnicodeDecodeError) as e:
         raise RunFolderError(f"{path}: not a numeric CSV ({str(e).splitlines()[0]})") from None
     if data.shape[0] < 1 or not np.all(np.isfinite(data)):

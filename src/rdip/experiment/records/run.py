@@ -32,6 +32,7 @@ import numpy as np
 
 from rdip.core.equilibria import equilibrium_by_name
 from rdip.core.fileio import atomic_write_text
+from rdip.core.hardware import SAMPLE_PERIOD
 from rdip.core.marker import MARKER, folder_problems, read_marker
 from rdip.core.outputs import output_folder
 from rdip.core.params import Params
@@ -49,7 +50,6 @@ from rdip.experiment.records.layout import (
     EXPERIMENT,
     HOLDS,
     KIND,
-    LINK_TIMING,
     PARAMS,
     PLANT_PARAMS,
     SUMMARY,
@@ -64,11 +64,13 @@ from rdip.experiment.records.layout import (
     read_figure,
     read_json,
     read_object,
+    read_params,
+    read_plant_params,
+    read_trajectory,
     trajectory_name,
     trajectory_sidecar_name,
 )
 from rdip.experiment.records.log import log_files, read_experiment_columns
-from rdip.feedforward import files as ff_files
 
 if TYPE_CHECKING:
     from rdip.experiment.tour.run import RunResult
@@ -213,33 +215,6 @@ def check_run_file(path: Path, warn: Callable[[str], None] | None = None) -> Non
 # ---- reading -----------------------------------------------------------------------------------
 
 
-def read_params(run_dir: Path) -> Params:
-    path = Path(run_dir) / PARAMS
-    if not path.is_file():
-        raise RunFolderError(f"{path}: missing (not a run folder?)")
-    return Params.from_toml(path)
-
-
-def read_plant_params(run_dir: Path) -> Params | None:
-    path = Path(run_dir) / PLANT_PARAMS
-    return Params.from_toml(path) if path.is_file() else None
-
-
-def read_trajectory(run_dir: Path, number: int, params: Params | None = None) -> StoredTrajectory:
-    """transition_KK.csv and its sidecar (rdip.feedforward.files, with its consistency checks);
-    no checksums (`RunRecord.trajectory` checks those too)."""
-    try:
-        return ff_files.read_trajectory(Path(run_dir) / trajectory_name(number), params)
-    except ff_files.TrajectoryFileError as e:
-        raise RunFolderError(str(e)) from None
-
-
-def read_link_timing(run_dir: Path) -> dict | None:
-    """link_timing.json of a run over a link (`rdip hil`), or None for a simulated run."""
-    path = Path(run_dir) / LINK_TIMING
-    return read_object(path) if path.is_file() else None
-
-
 @dataclass(frozen=True)
 class RunRecord:
     """The facts of a run folder every reader needs: summary.json, the controller's parameters
@@ -332,7 +307,8 @@ class RunRecord:
         """Columns of experiment.csv (checked); its transition column names only the summary's
         transitions."""
         self.verify(EXPERIMENT)
-        c = read_experiment_columns(self.path, names)
+        c = read_experiment_columns(self.path, tuple(dict.fromkeys(("t", *names))))
+        self._check_time(c["t"])
         if "transition" in c:
             flown = set(np.unique(c["transition"]).tolist()) - {0.0}
             unknown = sorted(flown - set(self.order))
@@ -342,6 +318,28 @@ class RunRecord:
                     f"{SUMMARY} does not list ({self.order})"
                 )
         return c
+
+    def _check_time(self, t: np.ndarray) -> None:
+        """experiment.csv's time column is the 1 kHz grid from 0, every sample of the tour (a
+        log may end early only where the summary records why: a fault, a stopped link)."""
+        path = self.path / EXPERIMENT
+        n_full = int(round(self.tour_duration_s / SAMPLE_PERIOD))
+        k = np.arange(t.size)
+        off = np.abs(t - k * SAMPLE_PERIOD)
+        if t.size and off.max() > 1e-6:
+            bad = int(np.argmax(off > 1e-6))
+            raise RunFolderError(
+                f"{path}: row {bad + 1} is at t = {t[bad]:.6g} s, not {bad * SAMPLE_PERIOD:.6g} s: "
+                f"the log is not the 1 kHz grid from 0 (rows missing or out of order)"
+            )
+        stopped = self.summary.get("fault") is not None or (self.summary.get("link") or {}).get(
+            "stop"
+        )
+        if t.size > n_full or (t.size < n_full and not stopped):
+            raise RunFolderError(
+                f"{path}: {t.size} rows, but the {self.tour_duration_s:g} s tour of {SUMMARY} "
+                f"has {n_full} samples (and records no fault that ended it early)"
+            )
 
     def figure(self, name: str) -> bytes | None:
         self.verify(name)
@@ -354,7 +352,10 @@ def open_run(run_dir: Path, warn: Callable[[str], None] | None = None) -> RunRec
     one) and cross-checked."""
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
-        raise RunFolderError(f"{run_dir}: no such run folder")
+        raise RunFolderError(
+            f"{run_dir}: "
+            + ("is a file, not a run folder" if run_dir.exists() else "no such run folder")
+        )
     manifest = run_manifest(run_dir, warn)
     verify_run_files(run_dir, manifest, (PARAMS, SUMMARY, PLANT_PARAMS))
     params = read_params(run_dir)

@@ -14,8 +14,7 @@ from rdip.core.guards import check_output_folder
 from rdip.core.marker import MARKER, read_marker, verify_folder, write_marker
 from rdip.core.outputs import output_folder
 from rdip.core.params import Params
-from rdip.experiment.records.layout import KIND, REPORT, SUMMARY, RunFolderError
-from rdip.experiment.records.run import read_params
+from rdip.experiment.records.layout import KIND, REPORT, SUMMARY, RunFolderError, read_params
 
 
 def is_run_folder(out: Path) -> bool:

@@ -28,7 +28,6 @@ from rdip.core.fileio import atomic_write_text
 from rdip.experiment.records import layout as rf
 from rdip.experiment.records import montecarlo as rmc
 from rdip.experiment.records import robustness as rrb
-from rdip.experiment.records import run as rrun
 from rdip.experiment.records.layout import PNG_SIGNATURE
 from rdip.experiment.records.robustness import read_robustness
 from rdip.experiment.records.run import open_run
@@ -65,7 +64,7 @@ def build_report(run_dir: Path, progress: Callable[[str], None] | None = None) -
     profile = summary.get("profile", {}).get("name", "?")
     fault = summary.get("fault")
     title = f"rdip run report: {ok}/{total} transitions succeeded"
-    link = rrun.read_link_timing(run.path)
+    link = rf.read_link_timing(run.path)
     where = (
         f"on the rig over the link {H.esc(link.get('address', '?'))}"
         if summary.get("plant") == "hil" and link is not None
