@@ -408,7 +408,12 @@ def run_case(case: Case, folder: Path, timeout: float = 120.0) -> Outcome:
         timeout=timeout,
         check=False,
     )
-    return Outcome(case, proc.returncode, proc.stdout, proc.stderr)
+    return Outcome(case, proc.returncode, proc.stdout, in_folder(proc.stderr, folder))
+
+
+def in_folder(text: str, folder: Path) -> str:
+    """`text` with the paths in the case's (temporary) folder as typed there."""
+    return text.replace(f"{folder.resolve()}/", "")
 
 
 def run_all(cases: tuple[Case, ...] = CASES, workers: int | None = None) -> list[Outcome]:

@@ -113,7 +113,8 @@ def test_the_docs_table_is_what_the_script_prints(tmp_path, monkeypatch):
         folder = tmp_path / f"case{i:02d}"
         folder.mkdir()
         rc, out, err, _, _ = run_in_process(case, folder, monkeypatch)
-        outcomes.append(bad_inputs.Outcome(case, rc, out.getvalue(), err.getvalue()))
+        said = bad_inputs.in_folder(err.getvalue(), folder)
+        outcomes.append(bad_inputs.Outcome(case, rc, out.getvalue(), said))
     want = bad_inputs.markdown(outcomes).splitlines()
     text = DOCS.read_text()
     section = text[text.index("## Bad inputs") :]

@@ -145,7 +145,7 @@ def check_params_outcome(path: Path, touched: set[str]) -> None:
     except ParamsError as e:
         msg = str(e)
         assert_one_line_naming(msg, path)
-        names = ("not valid TOML", "UTF-8", "unknown key", *Params.names(), *touched)
+        names = ("not valid TOML", "UTF-8", "unknown key", "is empty", *Params.names(), *touched)
         assert any(n in msg for n in names), msg
         event("refused")
         return
@@ -325,7 +325,9 @@ def check_catalogue_outcome(path: Path) -> None:
     except CatalogueError as e:
         msg = str(e)
         assert_one_line_naming(msg, path)
-        assert any(k in msg for k in (*SCHEMA_KEYS, "not valid TOML", "UTF-8", "unknown")), msg
+        assert any(
+            k in msg for k in (*SCHEMA_KEYS, "not valid TOML", "UTF-8", "unknown", "is empty")
+        ), msg
         event("refused")
         return
     event("accepted")

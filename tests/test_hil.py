@@ -15,6 +15,7 @@ import time
 import numpy as np
 import pytest
 
+from rdip.core.errors import Terminated
 from rdip.core.params import Params
 from rdip.experiment.flight.loop import MODES, run_experiment
 from rdip.experiment.records import layout as rf
@@ -225,3 +226,22 @@ def test_a_handshake_with_the_wrong_cpr_is_refused_before_anything_moves(design)
     report = finish(thread, result)
     assert report.exit_code == 3 and report.samples == 0
     assert report.verdict & m.BAD_CPR
+
+
+@pytest.mark.parametrize("signal", [KeyboardInterrupt, Terminated], ids=["INT", "TERM"])
+def test_an_interrupted_host_brakes_the_arm_to_rest_before_it_leaves(design, signal):
+    """Ctrl-C (or SIGTERM) in the host at t = 5 s, as transition 1 starts: the host answers with
+    BRAKE until the rig reports the arm at rest, disables it, then lets the interrupt go on."""
+
+    def interrupt(line):
+        if line.startswith("  t =    5 s"):
+            raise signal(15) if signal is Terminated else signal()
+
+    thread, address, result = rig()
+    with pytest.raises(signal):
+        run_hil(address, design, progress=interrupt)
+    report = finish(thread, result)
+    assert report.stop is not None and report.stop["kind"] == "brake", report.stop
+    assert report.exit_code == 0  # the host disabled the drive, with the arm at rest
+    assert abs(report.log.x_true[-1, 3]) < 0.05
+    assert 5.0 <= report.log.t[-1] < 5.0 + HostTimeouts().stop_s

@@ -102,7 +102,7 @@ def test_bad_files_give_clear_errors(tmp_path, mutate, message):
 
 
 def test_missing_and_binary_files(tmp_path):
-    with pytest.raises(RecordingError, match="no such file"):
+    with pytest.raises(RecordingError, match=r"no such (CSV )?file"):
         read_recording(tmp_path / "absent.csv")
     (tmp_path / "b.csv").write_bytes(b"\xff\xfe\x00")
     with pytest.raises(RecordingError, match="not a text"):

@@ -400,7 +400,9 @@ def test_a_read_only_cache_is_read_but_not_written(cache, solved, monkeypatch):
     monkeypatch.setattr(os, "rename", rename)
     items, lines, warnings = run(cache, (11, 12))
     assert [it.from_cache for it in items] == [True, False]
-    assert len(warnings) == 1 and "cannot store in the solve cache" in warnings[0], lines
+    assert len(warnings) == 1 and "cannot store transition 12 in the solve cache" in warnings[0], (
+        lines
+    )
     assert "Read-only file system" in warnings[0] and "continuing without storing" in warnings[0]
     assert sorted(p.name for p in cache.iterdir()) == [key_of(11)]  # nothing half-written
 

@@ -135,7 +135,8 @@ FOLDER_CASES = [
     ("home", lambda t: t / "home", "is the home folder", False),
     ("tilde", lambda t: Path("~"), "a literal '~' that the shell did not expand", False),
     ("tilde-run", lambda t: Path("~/run1"), "a literal '~'", False),
-    ("above-home", lambda t: t / "home" / "..", "above", False),
+    ("above-home", lambda t: t, "above", False),
+    ("climbs-out", lambda t: t / "home" / "..", "climbs back out of a folder it names", False),
     ("cache", lambda t: t / "var" / "cache", "is the solve cache", False),
     ("in-cache", lambda t: t / "var" / "cache" / "abc123", "lies inside the solve cache", False),
     ("holds-cache", lambda t: t / "var", "holds the solve cache", False),
@@ -280,7 +281,7 @@ def test_folder_rules(scratch):
     (out / "sub" / "b.csv").write_text("2\n")
     write_marker(out, "run")
     check_output_folder(out, "run")  # an unchanged output of the same kind
-    with pytest.raises(OutputError, match="holds an rdip run output, not a solve"):
+    with pytest.raises(OutputError, match="holds rdip's 'run' output, not the 'solve' this writes"):
         check_output_folder(out, "solve")
     check_output_folder(out, "solve", force=True)
     (out / "sub" / "b.csv").write_text("edited\n")

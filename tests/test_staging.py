@@ -159,11 +159,18 @@ def test_every_folder_rdip_keeps_state_in_is_refused(tmp_path, monkeypatch):
     points elsewhere."""
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     monkeypatch.setenv("RDIP_CACHE", str(tmp_path / "elsewhere"))
-    for p in ("xdg/rdip/native", "xdg/rdip/trajectories", "xdg/rdip", "xdg", "elsewhere/x"):
+    for p, words in (
+        ("xdg/rdip/native", "is the compiled-code cache"),
+        ("xdg/rdip/trajectories", "is the solve cache"),
+        ("xdg/rdip", "holds the solve cache"),
+        ("xdg/rdip/other", "lies inside rdip's cache folder"),
+        ("xdg", "holds the solve cache"),
+        ("elsewhere/x", "lies inside the solve cache"),
+    ):
         (tmp_path / p).mkdir(parents=True, exist_ok=True)
-        with pytest.raises(OutputError, match="rdip's cache"):
+        with pytest.raises(OutputError, match=words):
             check_output_folder(tmp_path / p, "solve", force=True)
-    with pytest.raises(OutputError, match="inside rdip's cache"):
+    with pytest.raises(OutputError, match="inside the compiled-code cache"):
         check_output_file(tmp_path / "xdg/rdip/native/x.so", force=True)
 
 
@@ -186,3 +193,35 @@ def test_a_full_disk_names_the_file_and_leaves_no_temporary(tmp_path, monkeypatc
         atomic_write_text(tmp_path / "summary.json", "{}")
     monkeypatch.setattr(os, "fsync", real)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_ctrl_c_stops_the_workers_at_once(tmp_path):
+    """Ctrl-C (SIGINT to the whole process group, twice) while two worker processes solve:
+    exit 130 within seconds, one message and no traceback, no output, no process left."""
+    import time
+
+    out = tmp_path / "S"
+    rdip = [sys.executable, "-c", "import sys; from rdip.cli.main import main; sys.exit(main())"]
+    p = subprocess.Popen(
+        [*rdip, "solve", "--all", "--no-cache", "--workers", "2", "--out", str(out)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own group: the signal is for it and its workers only
+    )
+    try:
+        assert "solving 12 transition(s)" in p.stderr.readline()
+        time.sleep(3)  # the workers are inside IPOPT now
+        os.killpg(p.pid, signal.SIGINT)
+        time.sleep(0.2)
+        os.killpg(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=30)
+        assert p.returncode == 130
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert "Traceback" not in err and "interrupted; no partial output was kept" in err
+    assert not out.exists() and _leftovers(tmp_path) == []
+    time.sleep(0.5)
+    with pytest.raises(ProcessLookupError):  # no worker outlives it
+        os.killpg(p.pid, 0)

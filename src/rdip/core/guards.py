@@ -46,14 +46,19 @@ def _within(path: Path, folder: Path) -> bool:
     return path == folder or folder in path.parents
 
 
-def state_folders() -> list[Path]:
-    """Every folder rdip keeps state in, whichever is active: its cache folder
-    ($XDG_CACHE_HOME/rdip: the solve cache `trajectories`, the compiled code `native`), and
-    $RDIP_CACHE and $RDIP_JIT_CACHE when set. No output may be one, lie in one or hold one."""
+def state_folders(cache_dir=None) -> list[tuple[Path, str]]:
+    """Every folder rdip keeps state in, whichever is active, resolved, with its name: the
+    solve caches (`cache_dir`, $RDIP_CACHE, the default $XDG_CACHE_HOME/rdip/trajectories),
+    the compiled-code cache ($RDIP_JIT_CACHE, the default .../rdip/native) and the cache folder
+    holding both. No output may be one, lie in one or hold one."""
     base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "rdip"
-    return [base] + [
-        Path(os.environ[v]) for v in ("RDIP_CACHE", "RDIP_JIT_CACHE") if os.environ.get(v)
-    ]
+    named = [(p, "the solve cache") for p in _paths(cache_dir)]
+    for var, default, name in (
+        ("RDIP_CACHE", base / "trajectories", "the solve cache"),
+        ("RDIP_JIT_CACHE", base / "native", "the compiled-code cache"),
+    ):
+        named += [(p, name) for p in _paths([os.environ.get(var), default])]
+    return [*named, (base.resolve(), "rdip's cache folder")]
 
 
 def check_path(out, what: str = "--out") -> Path:
@@ -103,22 +108,14 @@ def _protected(out: Path, cache_dir) -> str | None:
         return "is the home folder"
     if resolved in home.parents:
         return f"is a folder above the home folder ({home})"
-    for cache in _paths([*_paths(cache_dir), *state_folders()]):
+    for cache, name in state_folders(cache_dir):
         if resolved == cache:
-            return f"is rdip's cache {_shown(cache)}"
+            return f"is {name} {cache}"
         if cache in resolved.parents:
-            return f"lies inside rdip's cache {_shown(cache)} (only rdip writes there)"
+            return f"lies inside {name} {cache} (only rdip writes there)"
         if resolved in cache.parents:
-            return f"holds rdip's cache {_shown(cache)}"
+            return f"holds {name} {cache}"
     return None
-
-
-def _shown(path: Path) -> str:
-    """`path` relative to the current folder when it lies in it (as the user would type it)."""
-    try:
-        return str(path.relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)
 
 
 FS_IOC_GETFLAGS = 0x80086601  # Linux: the inode flags (chattr's)
@@ -349,9 +346,9 @@ def check_output_file(
     if why:
         raise OutputError(f"{out}: {why}; choose another file")
     resolved = out.resolve()
-    for cache in _paths([*_paths(cache_dir), *state_folders()]):
+    for cache, name in state_folders(cache_dir):
         if _within(resolved, cache):
-            raise OutputError(f"{out}: lies inside rdip's cache {_shown(cache)}; write elsewhere")
+            raise OutputError(f"{out}: lies inside {name} {cache}; write elsewhere")
     owner = _owning_folder(out)
     if owner is not None:
         folder, marker = owner

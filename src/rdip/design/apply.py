@@ -175,11 +175,11 @@ def _tracking(args):
 
 
 def _all_tracking(jobs, numbers, continuous, workers, design):
-    from concurrent.futures import ProcessPoolExecutor
+    from rdip.core.processes import process_pool
 
     try:
         if continuous and workers > 1:  # the DRE takes seconds per transition; the rest is cheap
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            with process_pool(workers) as pool:
                 return dict(zip(numbers, pool.map(_tracking, jobs), strict=True))
         out = {}
         for n, job in zip(numbers, jobs, strict=True):

@@ -11,7 +11,9 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Future, wait
+
+from rdip.core.processes import close_pool, open_pool
 
 
 class JobRunner:
@@ -27,7 +29,7 @@ class JobRunner:
         if workers > 1:
             if prepare is not None:
                 prepare()  # in the parent: inherited by every forked worker
-            self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=_mp_context())
+            self._pool = open_pool(workers)
 
     def submit(self, job) -> None:
         if self._pool is None:
@@ -52,14 +54,6 @@ class JobRunner:
     def __enter__(self) -> JobRunner:
         return self
 
-    def __exit__(self, *exc) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-
-
-def _mp_context():
-    import multiprocessing as mp
-
-    # fork is fastest (no re-import, the prepared NLPs inherited) where available; CasADi holds
-    # no threads at this point.
-    return mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    def __exit__(self, exc_type, *exc) -> None:
+        if self._pool is not None:  # on an interrupt or error: kill the workers, do not wait
+            close_pool(self._pool, failed=exc_type is not None)

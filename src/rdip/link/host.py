@@ -16,6 +16,8 @@ The host stops safely (docs/reference/protocol.md#safe-stop) on:
   rig       the rig stopped on its own (its watchdog or its limit): recorded, then as above;
   control   the controller's own supervisor: its brake commands go out as RUN commands, as
             in the simulation, and DISABLE once it reports the arm at rest.
+  operator  an interrupt (Ctrl-C, SIGTERM, SIGHUP): as a link fault, then the interrupt goes on
+            (a second one leaves the brake to the rig's watchdog).
 The log holds the samples received in order up to the stop's end (a gap ends it).
 """
 
@@ -26,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rdip.core.errors import Terminated
 from rdip.core.hardware import ENCODER_RESOLUTION
 from rdip.core.model import NX
 from rdip.experiment.flight.loop import MODES, ExperimentLog, fault_record
@@ -107,105 +110,118 @@ def fly(
         if by != "controller":
             controller.stop(k, reason)
 
+    interrupted: BaseException | None = None
     while True:
         try:
-            msg = link.recv(timeouts.lost_s)
-        except m.FrameError as e:
-            stats.corrupt += 1
-            halt("link", f"link: a corrupt frame after sample {expected - 1} ({e})", rows)
-            continue
-        except LinkError as e:
-            halt("link", f"link: {e}", rows)
-            break
-        now = time.perf_counter()
-        if msg is None:
-            halt(
-                "link",
-                f"link: no sample from the rig for {1e3 * timeouts.lost_s:.0f} ms after sample "
-                f"{expected - 1} (the link is lost)",
-                rows,
-            )
-            break
-        if not isinstance(msg, m.Sample):
-            stats.unexpected += 1
-            halt("link", f"link: a {type(msg).__name__} frame during the run", rows)
-            continue
-        k = msg.seq
-        if k < expected:
-            stats.out_of_order += 1
-            halt(
-                "link",
-                f"link: sample {k} arrived after sample {expected - 1} (duplicated or out of "
-                "order)",
-                rows,
-            )
-            continue  # not answered: the rig's watchdog sees only answers to its last sample
-        if k > expected:
-            stats.lost += k - expected
-            gap = True
-            halt("link", f"link: samples {expected}..{k - 1} were lost", rows)
-        if last_arrival is not None and stop is None:
-            interval = now - last_arrival
-            stats.interval_us.append(1e6 * interval)
-            if interval > timeouts.late_s:
-                stats.late += 1
+            try:
+                msg = link.recv(timeouts.lost_s)
+            except m.FrameError as e:
+                stats.corrupt += 1
+                halt("link", f"link: a corrupt frame after sample {expected - 1} ({e})", rows)
+                continue
+            except LinkError as e:
+                halt("link", f"link: {e}", rows)
+                break
+            now = time.perf_counter()
+            if msg is None:
                 halt(
                     "link",
-                    f"link: sample {k} arrived {1e3 * interval:.1f} ms after the one before "
-                    f"(late; the limit is {1e3 * timeouts.late_s:g} ms)",
+                    f"link: no sample from the rig for {1e3 * timeouts.lost_s:.0f} ms after sample "
+                    f"{expected - 1} (the link is lost)",
                     rows,
                 )
-        last_arrival = now
-        expected = k + 1
-        stats.samples += 1
-        st = msg.status
-        stats.rig_missed += bool(st & m.ST_MISSED)
-        stats.rig_bad_frames += bool(st & m.ST_BAD_FRAME)
-        if st & RIG_STOPS:
-            why = "its watchdog (no valid command in time)" if st & m.ST_WATCHDOG else "its limit"
-            halt("rig", f"rig: the rig stopped the arm on its own: {why}", rows)
-        if k >= n:  # the tour is over
-            link.send(m.Command(k, 0.0, m.MODE_DISABLE))
-            stats.commands += 1
-            break
-        y = np.asarray(msg.counts, dtype=float) * ENCODER_RESOLUTION
-        u = controller.step(k, y)
-        if not gap and k == rows:
-            y_log[k], xe[k], xr[k] = y, controller.x_est, controller.x_ref
-            u_log[k], ua_log[k], status[k] = u, msg.u_applied, st
-            mode[k] = mode_index[controller.mode]
-            ph, _ = schedule.at(k)
-            trn[k] = ph.transition or 0
-            rows = k + 1
-        if controller.fault is not None and stop is None:
-            halt("controller", controller.fault_reason or "controller fault", k)
-        finished = False
-        if stop is not None and stop["by"] != "controller":
-            cmd = m.Command(k, u, m.MODE_BRAKE)
-            if st & m.ST_AT_REST:
+                break
+            if not isinstance(msg, m.Sample):
+                stats.unexpected += 1
+                halt("link", f"link: a {type(msg).__name__} frame during the run", rows)
+                continue
+            k = msg.seq
+            if k < expected:
+                stats.out_of_order += 1
+                halt(
+                    "link",
+                    f"link: sample {k} arrived after sample {expected - 1} (duplicated or out of "
+                    "order)",
+                    rows,
+                )
+                continue  # not answered: the rig's watchdog sees only answers to its last sample
+            if k > expected:
+                stats.lost += k - expected
+                gap = True
+                halt("link", f"link: samples {expected}..{k - 1} were lost", rows)
+            if last_arrival is not None and stop is None:
+                interval = now - last_arrival
+                stats.interval_us.append(1e6 * interval)
+                if interval > timeouts.late_s:
+                    stats.late += 1
+                    halt(
+                        "link",
+                        f"link: sample {k} arrived {1e3 * interval:.1f} ms after the one before "
+                        f"(late; the limit is {1e3 * timeouts.late_s:g} ms)",
+                        rows,
+                    )
+            last_arrival = now
+            expected = k + 1
+            stats.samples += 1
+            st = msg.status
+            stats.rig_missed += bool(st & m.ST_MISSED)
+            stats.rig_bad_frames += bool(st & m.ST_BAD_FRAME)
+            if st & RIG_STOPS:
+                why = (
+                    "its watchdog (no valid command in time)" if st & m.ST_WATCHDOG else "its limit"
+                )
+                halt("rig", f"rig: the rig stopped the arm on its own: {why}", rows)
+            if k >= n:  # the tour is over
+                link.send(m.Command(k, 0.0, m.MODE_DISABLE))
+                stats.commands += 1
+                break
+            y = np.asarray(msg.counts, dtype=float) * ENCODER_RESOLUTION
+            u = controller.step(k, y)
+            if not gap and k == rows:
+                y_log[k], xe[k], xr[k] = y, controller.x_est, controller.x_ref
+                u_log[k], ua_log[k], status[k] = u, msg.u_applied, st
+                mode[k] = mode_index[controller.mode]
+                ph, _ = schedule.at(k)
+                trn[k] = ph.transition or 0
+                rows = k + 1
+            if controller.fault is not None and stop is None:
+                halt("controller", controller.fault_reason or "controller fault", k)
+            finished = False
+            if stop is not None and stop["by"] != "controller":
+                cmd = m.Command(k, u, m.MODE_BRAKE)
+                if st & m.ST_AT_REST:
+                    at_rest_k = k
+                    finished = True
+                elif time.monotonic() - stop_t > timeouts.stop_s:
+                    finished = True
+            elif not controller.drive_enabled:
                 at_rest_k = k
                 finished = True
-            elif time.monotonic() - stop_t > timeouts.stop_s:
-                finished = True
-        elif not controller.drive_enabled:
-            at_rest_k = k
-            finished = True
-        else:
-            cmd = m.Command(k, u, m.MODE_RUN)
-        if finished:
-            cmd = m.Command(k, 0.0, m.MODE_DISABLE)
-        elif behind and link.waiting():
-            # A newer sample is already queued (the host was held up): the rig accepts only
-            # the answer to its newest, so this one is skipped; the estimator saw it.
-            stats.skipped += 1
-            continue
-        link.send(cmd)
-        stats.commands += 1
-        stats.latency_us.append(1e6 * (time.perf_counter() - now))
-        if finished:
-            break
-        if progress is not None and k % every == 0:
-            progress(k, n)
+            else:
+                cmd = m.Command(k, u, m.MODE_RUN)
+            if finished:
+                cmd = m.Command(k, 0.0, m.MODE_DISABLE)
+            elif behind and link.waiting():
+                # A newer sample is already queued (the host was held up): the rig accepts only
+                # the answer to its newest, so this one is skipped; the estimator saw it.
+                stats.skipped += 1
+                continue
+            link.send(cmd)
+            stats.commands += 1
+            stats.latency_us.append(1e6 * (time.perf_counter() - now))
+            if finished:
+                break
+            if progress is not None and k % every == 0:
+                progress(k, n)
+        except (KeyboardInterrupt, Terminated) as e:
+            if interrupted is not None:  # a second one: leave the brake to the rig's watchdog
+                raise
+            # the operator stopped the host: the safe stop of a link fault (BRAKE until the
+            # rig reports the arm at rest, then DISABLE), then the interrupt goes on
+            interrupted = e
+            halt("operator", "the operator interrupted the host", rows)
+    if interrupted is not None:
+        raise interrupted
     if stop is not None and rows and at_rest_k is not None:
         mode[rows - 1] = mode_index["stopped"]
     log = _log(schedule, rows, y_log, xe, xr, u_log, ua_log, mode, trn, controller, stop, at_rest_k)

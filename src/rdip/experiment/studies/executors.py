@@ -18,6 +18,7 @@ Dask is an optional dependency (`pip install 'rdip[dask]'`), imported only when 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 import time
@@ -249,16 +250,14 @@ def _pool_batch(batch):
 
 
 def _run_pool(fn, shared, jobs, workers, describe, prog, batch, out) -> None:
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import as_completed
     from concurrent.futures.process import BrokenProcessPool
 
-    # fork: the workers inherit `shared` without pickling it (spawn pickles it once per worker)
-    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    from rdip.core.processes import process_pool
+
     size = batch or batch_size(len(jobs), workers)
-    with ProcessPoolExecutor(
-        workers, mp_context=ctx, initializer=_pool_init, initargs=(fn, shared)
-    ) as pool:
+    # fork: the workers inherit `shared` without pickling it (spawn pickles it once per worker)
+    with process_pool(workers, _pool_init, (fn, shared)) as pool:
         futures = {
             pool.submit(_pool_batch, _pairs(jobs, idx)): idx for idx in batches(len(jobs), size)
         }
@@ -320,6 +319,17 @@ def nbytes(obj) -> int:
     return len(head) + sum(b.raw().nbytes for b in extra)
 
 
+@contextlib.contextmanager
+def _ignoring_sigint():
+    import signal
+
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
 def _client(distributed, scheduler: Scheduler, workers: int, stack):
     """A Client for `scheduler` (for local-dask: of a LocalCluster started here), closed by
     `stack`."""
@@ -328,7 +338,9 @@ def _client(distributed, scheduler: Scheduler, workers: int, stack):
     if scheduler.kind == "local-dask":
         import dask
 
-        with dask.config.set(LOCAL_DASK_CONFIG):  # the nannies pass it on to their workers
+        # the workers start with SIGINT ignored (kept across their exec): a Ctrl-C is for this
+        # process, which closes the cluster; each worker would print a traceback of its own
+        with dask.config.set(LOCAL_DASK_CONFIG), _ignoring_sigint():
             cluster = stack.enter_context(
                 distributed.LocalCluster(
                     n_workers=workers,
