@@ -1,6 +1,7 @@
 """Helpers several test modules share (the fixtures built on them are in conftest.py): the
 short tour EP0 -> EP3 -> EP0 flown and written once per design, its plan and catalogue, a small
-host of the link protocol, child `rdip` processes, and the string constants of a module."""
+host of the link protocol, `rdip` commands in this process and as child processes, and the string
+constants of a module."""
 
 from __future__ import annotations
 
@@ -117,6 +118,20 @@ theta_max = 1.5
 theta_dot_max = 8.0
 u_max = 50.0
 """
+
+
+# The paper's pendulum 1 as `rdip record` / `rdip identify` are told of it: its mass [kg] and
+# centre-of-mass distance [m].
+PENDULUM_1 = ("--pendulum", "1", "--mass", "0.187", "--com", "0.072")
+
+
+def rdip_command(*argv: str) -> int:
+    """`rdip ARGV` in this process through the full parser; returns the command's exit code.
+    Errors propagate (RdipError; SystemExit for a bad option) instead of becoming exit codes."""
+    from rdip.cli.main import build_parser
+
+    args = build_parser().parse_args(list(argv))
+    return int(args.func(args) or 0)
 
 
 def rdip_process(*args, **kw):

@@ -2,49 +2,32 @@
 
 from __future__ import annotations
 
-import argparse
-
 import pytest
 
-from rdip.cli.identify import register
 from rdip.core.params import Params
-
-
-def _run(argv):
-    parser = argparse.ArgumentParser()
-    sub = parser.add_subparsers(dest="command", required=True)
-    register(sub)
-    args = parser.parse_args(argv)
-    return args.func(args)
+from support import PENDULUM_1, rdip_command
 
 
 def test_record_then_identify_recovers_pendulum_1(tmp_path):
     cmds, rec, out = tmp_path / "decay.csv", tmp_path / "rec1.csv", tmp_path / "p1.toml"
-    assert _run(["excite", "free-decay", "--duration", "8", "--out", str(cmds)]) == 0
+    assert rdip_command("excite", "free-decay", "--duration", "8", "--out", str(cmds)) == 0
     truth = Params().replace(Ixx1=1.1e-3, c1=3e-6)
     truth_file = tmp_path / "truth.toml"
     truth.to_toml(truth_file)
     assert (
-        _run(
-            ["record", str(cmds), "--pendulum", "1", "--params", str(truth_file), "--out", str(rec)]
+        rdip_command(
+            "record", str(cmds), "--pendulum", "1", "--params", str(truth_file), "--out", str(rec)
         )
         == 0
     )
     assert rec.read_text().splitlines()[-1].count(",") == 2  # t,theta,alpha: no beta column
     assert (
-        _run(
-            [
-                "identify",
-                str(rec),
-                "--pendulum",
-                "1",
-                "--mass",
-                "0.187",
-                "--com",
-                "0.072",
-                "--out",
-                str(out),
-            ]
+        rdip_command(
+            "identify",
+            str(rec),
+            *PENDULUM_1,
+            "--out",
+            str(out),
         )
         == 0
     )
@@ -55,10 +38,10 @@ def test_record_then_identify_recovers_pendulum_1(tmp_path):
 
 def test_record_refuses_to_overwrite(tmp_path):
     cmds, rec = tmp_path / "d.csv", tmp_path / "r.csv"
-    _run(["excite", "free-decay", "--duration", "2", "--out", str(cmds)])
+    rdip_command("excite", "free-decay", "--duration", "2", "--out", str(cmds))
     rec.write_text("keep me")
     from rdip.core.errors import RdipError
 
     with pytest.raises(RdipError, match="exists"):
-        _run(["record", str(cmds), "--pendulum", "1", "--out", str(rec)])
+        rdip_command("record", str(cmds), "--pendulum", "1", "--out", str(rec))
     assert rec.read_text() == "keep me"

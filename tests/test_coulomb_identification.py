@@ -7,7 +7,6 @@ simulated rig and from MuJoCo (whose `frictionloss` is another regularisation of
 
 from __future__ import annotations
 
-import argparse
 import math
 import tomllib
 
@@ -27,6 +26,7 @@ from rdip.identify import (
 )
 from rdip.identify.synthetic import synthesise
 from rdip.rig.plant import RIG_COULOMB
+from support import PENDULUM_1, rdip_command
 
 # A user's rig with the rig profile's Coulomb friction in both joints.
 TRUE = Params().replace(Ixx1=1.1e-3, c1=3.0e-6, Ixx2=9.3e-4, c2=1.5e-6, fc1=RIG_COULOMB[0])
@@ -120,23 +120,14 @@ def test_pendulum_2_coulomb_friction_from_a_double_pendulum_decay():
         assert est.std_error(n) < 0.03 * getattr(truth, n)
 
 
-def _cli(*argv: str) -> int:
-    from rdip.cli.identify import register
-
-    parser = argparse.ArgumentParser(prog="rdip")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(list(argv))
-    return args.func(args)
-
-
 def test_cli_excite_record_identify_writes_the_coulomb_friction(tmp_path, capsys):
     truth_file, cmd, rec, out = (tmp_path / n for n in ("t.toml", "c.csv", "r.csv", "p.toml"))
     TRUE.to_toml(truth_file)
-    assert _cli("excite", "free-decay", "--duration", "60", "--out", str(cmd)) == 0
+    assert rdip_command("excite", "free-decay", "--duration", "60", "--out", str(cmd)) == 0
     argv = ["record", str(cmd), "--pendulum", "1", "--alpha0", "1.5", "--params", str(truth_file)]
-    assert _cli(*argv, "--out", str(rec)) == 0
-    argv = ["identify", str(rec), "--pendulum", "1", "--mass", "0.187", "--com", "0.072"]
-    assert _cli(*argv, "--out", str(out)) == 0
+    assert rdip_command(*argv, "--out", str(rec)) == 0
+    argv = ["identify", str(rec), *PENDULUM_1]
+    assert rdip_command(*argv, "--out", str(out)) == 0
     text = capsys.readouterr().out
     assert "and fc1 where the record separates it" in text and "fc1" in text.split("correlation")[0]
     p = Params.from_toml(out)

@@ -5,7 +5,6 @@ jointly; `rdip identify` / `rdip excite` end to end."""
 
 from __future__ import annotations
 
-import argparse
 import math
 import tomllib
 
@@ -29,6 +28,7 @@ from rdip.identify import (
 )
 from rdip.identify.experiments import write_commands
 from rdip.identify.synthetic import synthesise
+from support import PENDULUM_1, rdip_command
 
 # "A user's rig": not the paper's values, which serve as the prior.
 TRUE = Params().replace(Ixx1=1.1e-3, c1=3.0e-6, Ixx2=9.3e-4, c2=1.5e-6)
@@ -211,20 +211,11 @@ def test_identification_recovers_the_parameters_of_a_mujoco_recording(name):
 # ---- command line -------------------------------------------------------------------------------
 
 
-def _cli(*argv: str) -> int:
-    from rdip.cli.identify import register
-
-    parser = argparse.ArgumentParser(prog="rdip")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(list(argv))
-    return args.func(args)
-
-
 @pytest.fixture(scope="module")
 def chirp_files(tmp_path_factory):
     folder = tmp_path_factory.mktemp("ident")
     assert (
-        _cli(
+        rdip_command(
             "excite",
             "chirp",
             "--duration",
@@ -254,15 +245,10 @@ def chirp_files(tmp_path_factory):
 
 def test_cli_identify_writes_a_usable_parameter_file(chirp_files, capsys):
     out = chirp_files / "rig.toml"
-    rc = _cli(
+    rc = rdip_command(
         "identify",
         str(chirp_files / "rec.csv"),
-        "--pendulum",
-        "1",
-        "--mass",
-        "0.187",
-        "--com",
-        "0.072",
+        *PENDULUM_1,
         "--input",
         str(chirp_files / "cmd.csv"),
         "--out",
@@ -294,15 +280,10 @@ def test_cli_identify_writes_a_usable_parameter_file(chirp_files, capsys):
     assert 0 < prov["fit_rms_alpha_rad"] < Q_ALPHA and prov["identifiable"] is True
     assert (chirp_files / "fit.png").read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(RdipError, match="exists"):
-        _cli(
+        rdip_command(
             "identify",
             str(chirp_files / "rec.csv"),
-            "--pendulum",
-            "1",
-            "--mass",
-            "0.187",
-            "--com",
-            "0.072",
+            *PENDULUM_1,
             "--out",
             str(out),
         )
@@ -314,14 +295,14 @@ def test_cli_identify_refuses_unidentifiable_and_bad_input(chirp_files, tmp_path
     base = ["identify", str(tmp_path / "decay.csv"), "--mass", "0.187", "--com", "0.072"]
     out = tmp_path / "p.toml"
     with pytest.raises(RdipError, match="no parameter file written: NOT IDENTIFIABLE"):
-        _cli(*base, "--pendulum", "1", "--free", "Ixx1,c1,M1,l1", "--out", str(out))
+        rdip_command(*base, "--pendulum", "1", "--free", "Ixx1,c1,M1,l1", "--out", str(out))
     assert not out.exists()
     with pytest.raises(RdipError, match="needs t,theta,alpha,beta"):
-        _cli(*base, "--pendulum", "2", "--out", str(out))
+        rdip_command(*base, "--pendulum", "2", "--out", str(out))
     with pytest.raises(RdipError, match="unknown parameter"):
-        _cli(*base, "--pendulum", "1", "--free", "Ixx9", "--out", str(out))
+        rdip_command(*base, "--pendulum", "1", "--free", "Ixx9", "--out", str(out))
     with pytest.raises(SystemExit) as stop:  # refused while the options are parsed
-        _cli(
+        rdip_command(
             "identify",
             str(tmp_path / "decay.csv"),
             "--pendulum",
@@ -337,15 +318,10 @@ def test_cli_identify_refuses_unidentifiable_and_bad_input(chirp_files, tmp_path
     shifted = type(rec)(rec.t, rec.theta, rec.alpha + math.pi, None)
     write_recording(tmp_path / "zero_down.csv", shifted)
     with pytest.raises(RdipError, match="subtract pi"):
-        _cli(
+        rdip_command(
             "identify",
             str(tmp_path / "zero_down.csv"),
-            "--pendulum",
-            "1",
-            "--mass",
-            "0.187",
-            "--com",
-            "0.072",
+            *PENDULUM_1,
             "--out",
             str(out),
         )
@@ -364,15 +340,10 @@ def test_cli_identify_reads_encoder_counts(tmp_path):
     (tmp_path / "counts.csv").write_text("\n".join(lines) + "\n")
     out = tmp_path / "p.toml"
     assert (
-        _cli(
+        rdip_command(
             "identify",
             str(tmp_path / "counts.csv"),
-            "--pendulum",
-            "1",
-            "--mass",
-            "0.187",
-            "--com",
-            "0.072",
+            *PENDULUM_1,
             "--cpr",
             "--out",
             str(out),
@@ -384,12 +355,12 @@ def test_cli_identify_reads_encoder_counts(tmp_path):
 
 def test_cli_excite_checks_limits(tmp_path, capsys):
     with pytest.raises(RdipError, match="exceeds the rig's limits"):
-        _cli(
+        rdip_command(
             "excite", "sine", "--amplitude", "0.5", "--freq", "2", "--out", str(tmp_path / "x.csv")
         )
     assert not (tmp_path / "x.csv").exists()
     assert (
-        _cli(
+        rdip_command(
             "excite",
             "sine",
             "--amplitude",
@@ -404,7 +375,10 @@ def test_cli_excite_checks_limits(tmp_path, capsys):
         == 0
     )
     assert "swing above the horizontal" in capsys.readouterr().out  # driving at resonance
-    assert _cli("excite", "free-decay", "--duration", "3", "--out", str(tmp_path / "fd.csv")) == 0
+    assert (
+        rdip_command("excite", "free-decay", "--duration", "3", "--out", str(tmp_path / "fd.csv"))
+        == 0
+    )
     write_commands(tmp_path / "fd2.csv", free_decay(3.0))
     assert (tmp_path / "fd.csv").read_text().splitlines()[-1] == (
         tmp_path / "fd2.csv"

@@ -67,35 +67,18 @@ DEFINES = (
     *(Text(f"RDIP_E_{n.upper()}", f"({ERROR_CODES[n]})", doc) for n, (_, doc) in ERRORS.items()),
 )  # fmt: skip
 
-_LIMITS = (
-    Field("version", "uint8_t"),
-    Field("period_us", "uint32_t"),
-    Field("cpr", "uint32_t", shape=(3,)),
-    Field("theta_limit", "float"),
-    Field("u_max", "float"),
-    Field("watchdog_ms", "uint16_t"),
-)
+# The messages' structs: their fields as rdip.link.messages.WIRE declares them (the payload
+# after its type byte).
 HELLO = Struct("rdip_hello_t", "host -> rig. period_us [us]; cpr: counts per revolution of "
                "(theta, alpha, beta); theta_limit [rad]; u_max [rad/s^2]; watchdog_ms [ms].",
-               _LIMITS)  # fmt: skip
+               m.WIRE[m.HELLO])  # fmt: skip
 RIG_INFO = Struct("rdip_rig_info_t", "rig -> host: the rig's own values, RDIP_FLAG_* and its "
-                  "verdict (RDIP_BAD_* bits, 0 = ok).",
-                  (*_LIMITS, Field("flags", "uint8_t"), Field("verdict", "uint8_t")))  # fmt: skip
+                  "verdict (RDIP_BAD_* bits, 0 = ok).", m.WIRE[m.RIG_INFO])  # fmt: skip
 SAMPLE = Struct("rdip_sample_t", "rig -> host every sample: seq = k (wraps), rig_time_us, "
                 "encoder counts, u_applied [rad/s^2] (binary64 on the wire), status (RDIP_ST_* "
-                "bits).", (
-    Field("seq", "uint32_t"),
-    Field("rig_time_us", "uint64_t"),
-    Field("counts", "int32_t", shape=(3,)),
-    Field("u_applied", "double"),
-    Field("status", "uint16_t"),
-))  # fmt: skip
+                "bits).", m.WIRE[m.SAMPLE])  # fmt: skip
 COMMAND = Struct("rdip_command_t", "host -> rig, the answer to SAMPLE seq: u [rad/s^2] "
-                 "(binary64), mode (RDIP_MODE_*).", (
-    Field("seq", "uint32_t"),
-    Field("u", "double"),
-    Field("mode", "uint8_t"),
-))  # fmt: skip
+                 "(binary64), mode (RDIP_MODE_*).", m.WIRE[m.COMMAND])  # fmt: skip
 BODY = Struct("rdip_message_body_t", "One decoded message's fields (rdip_message_t.type says "
               "which).", (
     Field("hello", "rdip_hello_t"),

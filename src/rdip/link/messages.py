@@ -15,7 +15,9 @@ the message type:
 
 The host answers SAMPLE k with COMMAND k; the rig applies it over its next sample period
 [t_(k+1), t_(k+2)) -- the one-sample computation delay the controller compensates. This module
-owns the formats; the C side (rdip/link/c/rdip_link.c) mirrors them frame for frame.
+owns the formats: each payload's fields are declared once (WIRE), and the struct layouts here
+and the C structs of rdip/link/c/rdip_link_types.h (rdip.link.c_interface) come from that
+declaration; the C side (rdip/link/c/rdip_link.c) mirrors the frames byte for byte.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import math
 import struct
 from dataclasses import dataclass
 
+from rdip.core.cdecl import Field
 from rdip.link.cobs import CobsError, cobs_decode, cobs_encode
 from rdip.link.crc import crc16
 
@@ -72,11 +75,35 @@ VERDICT_NAMES = {
     BAD_LIMITS: "limits",
 }
 
-_HELLO = struct.Struct("<BBI3IffH")  # type, version, period_us, cpr[3], theta_limit, u_max, wd_ms
-_RIG_INFO = struct.Struct("<BBI3IffHBB")  # ... + flags, verdict
-_SAMPLE = struct.Struct("<BIQ3idH")  # type, seq, rig_time_us, counts[3], u_applied, status
-_COMMAND = struct.Struct("<BIdB")  # type, seq, u (binary64), mode
-LAYOUTS = {HELLO: _HELLO, RIG_INFO: _RIG_INFO, SAMPLE: _SAMPLE, COMMAND: _COMMAND}  # by type
+# Each payload after its type byte, in wire order (little-endian, packed): the one declaration
+# of the wire format. Names are the message classes' field names.
+_LIMITS = (
+    Field("version", "uint8_t"),
+    Field("period_us", "uint32_t"),
+    Field("cpr", "uint32_t", shape=(3,)),
+    Field("theta_limit", "float"),
+    Field("u_max", "float"),
+    Field("watchdog_ms", "uint16_t"),
+)
+WIRE: dict[int, tuple[Field, ...]] = {
+    HELLO: _LIMITS,
+    RIG_INFO: (*_LIMITS, Field("flags", "uint8_t"), Field("verdict", "uint8_t")),
+    SAMPLE: (
+        Field("seq", "uint32_t"),
+        Field("rig_time_us", "uint64_t"),
+        Field("counts", "int32_t", shape=(3,)),
+        Field("u_applied", "double"),
+        Field("status", "uint16_t"),
+    ),
+    COMMAND: (Field("seq", "uint32_t"), Field("u", "double"), Field("mode", "uint8_t")),
+}
+_CODES = {"uint8_t": "B", "uint16_t": "H", "uint32_t": "I", "uint64_t": "Q", "int32_t": "i",
+          "float": "f", "double": "d"}  # fmt: skip
+LAYOUTS = {  # by type: the payload's struct, its type byte first
+    kind: struct.Struct("<B" + "".join(f"{f.shape[0] if f.shape else ''}{_CODES[f.type]}"
+                                       for f in fields))
+    for kind, fields in WIRE.items()
+}  # fmt: skip
 
 
 class FrameError(ValueError):
@@ -98,15 +125,7 @@ class Hello:
     version: int = PROTOCOL_VERSION
 
     def pack(self) -> bytes:
-        return _HELLO.pack(
-            HELLO,
-            self.version,
-            self.period_us,
-            *self.cpr,
-            self.theta_limit,
-            self.u_max,
-            self.watchdog_ms,
-        )
+        return _pack(HELLO, self)
 
 
 @dataclass(frozen=True)
@@ -124,17 +143,7 @@ class RigInfo:
     version: int = PROTOCOL_VERSION
 
     def pack(self) -> bytes:
-        return _RIG_INFO.pack(
-            RIG_INFO,
-            self.version,
-            self.period_us,
-            *self.cpr,
-            self.theta_limit,
-            self.u_max,
-            self.watchdog_ms,
-            self.flags,
-            self.verdict,
-        )
+        return _pack(RIG_INFO, self)
 
     @property
     def lockstep(self) -> bool:
@@ -154,9 +163,7 @@ class Sample:
     status: int
 
     def pack(self) -> bytes:
-        return _SAMPLE.pack(
-            SAMPLE, self.seq, self.rig_time_us, *self.counts, self.u_applied, self.status
-        )
+        return _pack(SAMPLE, self)
 
 
 @dataclass(frozen=True)
@@ -168,7 +175,7 @@ class Command:
     mode: int
 
     def pack(self) -> bytes:
-        return _COMMAND.pack(COMMAND, self.seq, self.u, self.mode)
+        return _pack(COMMAND, self)
 
 
 Message = Hello | RigInfo | Sample | Command
@@ -220,38 +227,28 @@ def unpack(payload: bytes) -> Message:
         raise FrameError(
             f"message type {kind:#04x} of {len(payload)} bytes (expected {layout.size})"
         )
-    f = layout.unpack(payload)
-    if kind == HELLO:
-        return Hello(
-            period_us=f[2],
-            cpr=tuple(f[3:6]),
-            theta_limit=_finite("theta_limit", f[6]),
-            u_max=_finite("u_max", f[7]),
-            watchdog_ms=f[8],
-            version=f[1],
-        )
-    if kind == RIG_INFO:
-        return RigInfo(
-            period_us=f[2],
-            cpr=tuple(f[3:6]),
-            theta_limit=_finite("theta_limit", f[6]),
-            u_max=_finite("u_max", f[7]),
-            watchdog_ms=f[8],
-            flags=f[9],
-            verdict=f[10],
-            version=f[1],
-        )
-    if kind == SAMPLE:
-        return Sample(
-            seq=f[1],
-            rig_time_us=f[2],
-            counts=tuple(f[3:6]),
-            u_applied=_finite("u_applied", f[6]),
-            status=f[7],
-        )
-    if f[3] not in MODE_NAMES:
-        raise FrameError(f"COMMAND mode {f[3]} (expected one of {sorted(MODE_NAMES)})")
-    return Command(seq=f[1], u=_finite("u", f[2]), mode=f[3])
+    values = iter(layout.unpack(payload)[1:])
+    fields = {
+        f.name: tuple(next(values) for _ in range(f.shape[0])) if f.shape else next(values)
+        for f in WIRE[kind]
+    }
+    if kind == COMMAND and fields["mode"] not in MODE_NAMES:  # checked first, as the C does
+        raise FrameError(f"COMMAND mode {fields['mode']} (expected one of {sorted(MODE_NAMES)})")
+    for f in WIRE[kind]:
+        if f.type in ("float", "double"):
+            _finite(f.name, fields[f.name])
+    return _CLASSES[kind](**fields)
+
+
+_CLASSES = {HELLO: Hello, RIG_INFO: RigInfo, SAMPLE: Sample, COMMAND: Command}
+
+
+def _pack(kind: int, msg) -> bytes:
+    values = []
+    for f in WIRE[kind]:
+        v = getattr(msg, f.name)
+        values += list(v) if f.shape else [v]
+    return LAYOUTS[kind].pack(kind, *values)
 
 
 def status_text(status: int) -> str:

@@ -285,24 +285,26 @@ class UdpLink(Link):
 
     @classmethod
     def connect(cls, host: str, port: int) -> UdpLink:
-        sock, peer = _udp_socket(host, port, "open")
-        try:
-            sock.connect(peer)
-        except OSError as e:
-            sock.close()
-            raise LinkError(f"{udp_text(host, port)}: cannot open ({e.strerror or e})") from None
+        """The host's end: a socket connected to the rig at host:port."""
+        sock, peer = cls._open(host, port, "open", "connect")
         return cls(sock, peer, udp_text(host, port))
 
     @classmethod
     def bind(cls, host: str, port: int) -> UdpLink:
-        sock, addr = _udp_socket(host, port, "listen")
-        try:
-            sock.bind(addr)
-        except OSError as e:
-            sock.close()
-            raise LinkError(f"{udp_text(host, port)}: cannot listen ({e.strerror or e})") from None
+        """The rig's end: a socket listening on host:port (0: any free port)."""
+        sock, _ = cls._open(host, port, "listen", "bind")
         host, port = sock.getsockname()[:2]
         return cls(sock, None, udp_text(host, port))
+
+    @staticmethod
+    def _open(host: str, port: int, verb: str, call: str):
+        sock, addr = _udp_socket(host, port, verb)
+        try:
+            getattr(sock, call)(addr)
+        except OSError as e:
+            sock.close()
+            raise LinkError(f"{udp_text(host, port)}: cannot {verb} ({e.strerror or e})") from None
+        return sock, addr
 
     def waiting(self) -> bool:
         return bool(select.select([self._sock], [], [], 0)[0])
