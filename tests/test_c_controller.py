@@ -9,7 +9,8 @@ driven through rdip.export.c_controller) against the Python controller it ports
                flight stays when its command is merely rounded to float32
   faults       injected faults make the C supervisor fault on the same step, for the same
                reason, and brake the arm to rest within REST_SLACK samples of the Python one
-  strict C99   the exported folder compiles with -std=c99 -pedantic -Wall -Wextra -Werror
+  strict C99   the exported folder compiles with -std=c99 -pedantic -Wall -Wextra -Werror,
+               and in one program with the link's rig side (no name defined twice)
 
 On the shared two-transition run (tests/test_export_runfolder.py, a 15 s tour) by default; the
 paper's 65 s, 12-transition tour (`rdip run`'s headline flight, seed 1) is marked slow: its cold
@@ -515,3 +516,21 @@ def test_the_export_is_strict_c99(small, tmp_path):
     p = subprocess.run([cc, *flags, "-DRDIP_NO_ESTIMATOR", "-c", str(small.folder / "rdip_controller.c"), "-o", str(tmp_path / "z.o")], capture_output=True, text=True)  # fmt: skip
     assert p.returncode != 0 and "needs the estimator tables" in p.stderr
     assert shutil.which(cc)
+
+
+@pytest.mark.parametrize("first", ["controller", "link"])
+def test_a_target_includes_the_controller_and_the_link_together(small, tmp_path, first):
+    """A rig's firmware runs the exported controller behind the link: their headers share no
+    macro or enumerator name (the controller's modes RDIP_MODE_*, the link's COMMAND modes
+    RDIP_CMD_* and rig states RDIP_RIG_*), in either order of inclusion."""
+    from rdip.link.c_link import HEADERS
+
+    includes = ['#include "rdip_controller.h"', '#include "rdip_link.h"']
+    if first == "link":
+        includes.reverse()
+    src = tmp_path / "firmware.c"
+    src.write_text("\n".join([*includes, "int main(void) { return RDIP_MODE_HOLD + RDIP_CMD_RUN; }", ""]))
+    flags = [f for f in STRICT_C99 if f != "-O2"]
+    inc = ["-I", str(small.folder), "-I", str(HEADERS[0].parent)]
+    p = subprocess.run([compiler(), *flags, *inc, "-c", str(src), "-o", str(tmp_path / "f.o")], capture_output=True, text=True)  # fmt: skip
+    assert p.returncode == 0, p.stderr

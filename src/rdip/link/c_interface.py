@@ -27,7 +27,7 @@ from rdip.link import messages as m
 
 GENERATOR = __name__
 HEADER = Path(__file__).parent / "c" / "rdip_link_types.h"
-STATES = ("idle", "run", "hold", "brake", "rest", "disabled")  # rdip_rig_t.state: RDIP_IDLE, ...
+STATES = ("idle", "run", "hold", "brake", "rest", "disabled")  # rdip_rig_t.state: RDIP_RIG_IDLE, ...
 # rdip_unpack's negative results (RDIP_E_*: -1, -2, ...), one per FrameError case of
 # messages.decode_frame and messages.unpack, in the order Python checks them: (what the
 # binding calls it, what the header says).
@@ -39,7 +39,7 @@ ERRORS = {
     "type": ("unknown type", "unknown message type"),
     "length": ("wrong length", "wrong payload length for its type"),
     "nonfinite": ("non-finite float", "a float field is inf or NaN"),
-    "mode": ("bad mode", "a COMMAND mode outside RDIP_MODE_*"),
+    "mode": ("bad mode", "a COMMAND mode outside RDIP_CMD_*"),
 }
 ERROR_CODES = {name: -1 - i for i, name in enumerate(ERRORS)}
 
@@ -54,8 +54,8 @@ DEFINES = (
     "Message types (the first payload byte) and payload sizes [bytes].",
     *(Hex(f"RDIP_{n}", getattr(m, n)) for n in ("HELLO", "RIG_INFO", "SAMPLE", "COMMAND")),
     *(Uint(f"RDIP_{n}_SIZE", m.LAYOUTS[getattr(m, n)].size) for n in ("HELLO", "RIG_INFO", "SAMPLE", "COMMAND")),
-    "COMMAND modes.",
-    *(Uint(f"RDIP_MODE_{n}", getattr(m, f"MODE_{n}")) for n in ("DISABLE", "RUN", "HOLD", "BRAKE")),
+    "COMMAND modes (the exported controller's own modes are RDIP_MODE_*).",
+    *(Uint(f"RDIP_CMD_{n}", getattr(m, f"MODE_{n}")) for n in ("DISABLE", "RUN", "HOLD", "BRAKE")),
     "SAMPLE status bits (messages.ST_*).",
     *(Bit(f"RDIP_ST_{n}", getattr(m, f"ST_{n}")) for n in _STATUS),
     "RIG_INFO flags and verdict bits.",
@@ -78,7 +78,7 @@ SAMPLE = Struct("rdip_sample_t", "rig -> host every sample: seq = k (wraps), rig
                 "encoder counts, u_applied [rad/s^2] (binary64 on the wire), status (RDIP_ST_* "
                 "bits).", m.WIRE[m.SAMPLE])  # fmt: skip
 COMMAND = Struct("rdip_command_t", "host -> rig, the answer to SAMPLE seq: u [rad/s^2] "
-                 "(binary64), mode (RDIP_MODE_*).", m.WIRE[m.COMMAND])  # fmt: skip
+                 "(binary64), mode (RDIP_CMD_*).", m.WIRE[m.COMMAND])  # fmt: skip
 BODY = Struct("rdip_message_body_t", "One decoded message's fields (rdip_message_t.type says "
               "which).", (
     Field("hello", "rdip_hello_t"),
@@ -114,7 +114,7 @@ RIG = Struct("rdip_rig_t", "The rig state machine (rig_side.RigSide); fields are
     Field("bad_frames", "uint32_t"),
     Field("stop_flags", "uint16_t", "RDIP_ST_WATCHDOG / RDIP_ST_LIMIT once the rig latched a "
           "stop"),
-    Field("state", "uint8_t", "RDIP_IDLE, ..."),
+    Field("state", "uint8_t", "RDIP_RIG_IDLE, ..."),
     Field("has_sent", "uint8_t"),
     Field("has_answered", "uint8_t"),
     Field("bad", "uint8_t", "a bad frame since the last sample"),
@@ -126,7 +126,7 @@ CLASSES = ctypes_structs(STRUCTS, ctypes.c_float, {"RDIP_MAX_FRAME": m.MAX_FRAME
 
 def header() -> str:
     """c/rdip_link_types.h."""
-    states = ", ".join(f"RDIP_{s.upper()}" for s in STATES)
+    states = ", ".join(f"RDIP_RIG_{s.upper()}" for s in STATES)
     body = "\n\n".join(
         [
             c_defines(DEFINES, "float"),

@@ -260,7 +260,7 @@ int rdip_unpack(const uint8_t *frame, size_t n, rdip_message_t *out)
     case RDIP_COMMAND: {
         rdip_command_t *c = &out->body.command;
         if (m != RDIP_COMMAND_SIZE) return RDIP_E_LENGTH;
-        if (p[13] > RDIP_MODE_BRAKE) return RDIP_E_MODE; /* before u: messages.unpack's order */
+        if (p[13] > RDIP_CMD_BRAKE) return RDIP_E_MODE; /* before u: messages.unpack's order */
         if (!finite64(p + 5)) return RDIP_E_NONFINITE;
         c->seq = get_u32(p + 1);
         c->u = get_f64(p + 5);
@@ -335,12 +335,12 @@ static float brake(const rdip_rig_t *rig, float w)
 
 static int latched(uint8_t state)
 {
-    return state == RDIP_BRAKE || state == RDIP_REST || state == RDIP_DISABLED;
+    return state == RDIP_RIG_BRAKE || state == RDIP_RIG_REST || state == RDIP_RIG_DISABLED;
 }
 
 static void latch(rdip_rig_t *rig, uint16_t flag)
 {
-    rig->state = RDIP_BRAKE;
+    rig->state = RDIP_RIG_BRAKE;
     rig->stop_flags = (uint16_t)(rig->stop_flags | flag);
     rig->rest = 0;
 }
@@ -356,7 +356,7 @@ void rdip_rig_init(rdip_rig_t *rig, float theta_limit, float u_max, uint16_t wat
     rig->rest_rate = rest_rate;
     rig->rest_samples = rest_samples;
     rig->last_valid_us = start_us;
-    rig->state = RDIP_IDLE;
+    rig->state = RDIP_RIG_IDLE;
 }
 
 void rdip_rig_sent(rdip_rig_t *rig, uint32_t seq, uint32_t now_us)
@@ -376,8 +376,8 @@ int rdip_rig_receive(rdip_rig_t *rig, const rdip_command_t *cmd, uint32_t now_us
 {
     /* DISABLE is obeyed whenever it comes: switching the drive off is always safe, and a
      * host that answers late must still be able to end the run. */
-    if (cmd->mode == RDIP_MODE_DISABLE && rig->has_sent) {
-        rig->state = RDIP_DISABLED;
+    if (cmd->mode == RDIP_CMD_DISABLE && rig->has_sent) {
+        rig->state = RDIP_RIG_DISABLED;
         return 1;
     }
     /* Otherwise only the answer to the last SAMPLE, once: a late or repeated command must not
@@ -390,17 +390,17 @@ int rdip_rig_receive(rdip_rig_t *rig, const rdip_command_t *cmd, uint32_t now_us
     rig->answered = cmd->seq;
     rig->has_answered = 1;
     rig->last_valid_us = now_us;
-    if (cmd->mode == RDIP_MODE_DISABLE) {
-        rig->state = RDIP_DISABLED;
+    if (cmd->mode == RDIP_CMD_DISABLE) {
+        rig->state = RDIP_RIG_DISABLED;
     } else if (latched(rig->state)) {
         /* a latched stop ends only with DISABLE */
-    } else if (cmd->mode == RDIP_MODE_RUN) {
-        rig->state = RDIP_RUN;
+    } else if (cmd->mode == RDIP_CMD_RUN) {
+        rig->state = RDIP_RIG_RUN;
         /* Clipped in double: converting a finite binary64 beyond the float range is undefined
          * behaviour in C; within +-u_max it is a plain rounding. */
         rig->u_cmd = (float)clip_d(cmd->u, -(double)rig->u_max, (double)rig->u_max);
-    } else if (cmd->mode == RDIP_MODE_HOLD) {
-        rig->state = RDIP_HOLD;
+    } else if (cmd->mode == RDIP_CMD_HOLD) {
+        rig->state = RDIP_RIG_HOLD;
     } else {
         latch(rig, 0);
     }
@@ -429,25 +429,25 @@ float rdip_rig_control(rdip_rig_t *rig, uint32_t now_us, float theta, float w, i
     }
     st = rig->stop_flags;
     switch (rig->state) {
-    case RDIP_RUN:
+    case RDIP_RIG_RUN:
         u = rig->u_cmd;
         st |= RDIP_ST_DRIVE_ENABLED | RDIP_ST_RUNNING;
         break;
-    case RDIP_IDLE:
-    case RDIP_HOLD:
+    case RDIP_RIG_IDLE:
+    case RDIP_RIG_HOLD:
         u = brake(rig, w);
         st |= RDIP_ST_DRIVE_ENABLED | RDIP_ST_HOLDING;
         break;
-    case RDIP_BRAKE:
+    case RDIP_RIG_BRAKE:
         rig->rest = ((w < 0.0f ? -w : w) < rig->rest_rate) ? rig->rest + 1u : 0u;
         if (rig->rest < rig->rest_samples) {
             u = brake(rig, w);
             st |= RDIP_ST_DRIVE_ENABLED | RDIP_ST_BRAKING;
             break;
         }
-        rig->state = RDIP_REST; /* rest_samples at rest: the drive goes off */
+        rig->state = RDIP_RIG_REST; /* rest_samples at rest: the drive goes off */
         /* fall through */
-    case RDIP_REST:
+    case RDIP_RIG_REST:
         st |= RDIP_ST_AT_REST;
         break;
     default:

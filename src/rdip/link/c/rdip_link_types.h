@@ -26,11 +26,11 @@
 #define RDIP_SAMPLE_SIZE 35u
 #define RDIP_COMMAND_SIZE 14u
 
-/* COMMAND modes. */
-#define RDIP_MODE_DISABLE 0u
-#define RDIP_MODE_RUN 1u
-#define RDIP_MODE_HOLD 2u
-#define RDIP_MODE_BRAKE 3u
+/* COMMAND modes (the exported controller's own modes are RDIP_MODE_*). */
+#define RDIP_CMD_DISABLE 0u
+#define RDIP_CMD_RUN 1u
+#define RDIP_CMD_HOLD 2u
+#define RDIP_CMD_BRAKE 3u
 
 /* SAMPLE status bits (messages.ST_*). */
 #define RDIP_ST_DRIVE_ENABLED (1u << 0)
@@ -61,7 +61,7 @@
 #define RDIP_E_TYPE (-5)                /* unknown message type */
 #define RDIP_E_LENGTH (-6)              /* wrong payload length for its type */
 #define RDIP_E_NONFINITE (-7)           /* a float field is inf or NaN */
-#define RDIP_E_MODE (-8)                /* a COMMAND mode outside RDIP_MODE_* */
+#define RDIP_E_MODE (-8)                /* a COMMAND mode outside RDIP_CMD_* */
 
 /* host -> rig. period_us [us]; cpr: counts per revolution of (theta, alpha, beta); theta_limit
  * [rad]; u_max [rad/s^2]; watchdog_ms [ms]. */
@@ -96,7 +96,7 @@ typedef struct {
     uint16_t status;
 } rdip_sample_t;
 
-/* host -> rig, the answer to SAMPLE seq: u [rad/s^2] (binary64), mode (RDIP_MODE_*). */
+/* host -> rig, the answer to SAMPLE seq: u [rad/s^2] (binary64), mode (RDIP_CMD_*). */
 typedef struct {
     uint32_t seq;
     double u;
@@ -124,7 +124,7 @@ typedef struct {
 } rdip_deframer_t;
 
 /* The rig's states (rdip_rig_t.state). */
-enum { RDIP_IDLE, RDIP_RUN, RDIP_HOLD, RDIP_BRAKE, RDIP_REST, RDIP_DISABLED };
+enum { RDIP_RIG_IDLE, RDIP_RIG_RUN, RDIP_RIG_HOLD, RDIP_RIG_BRAKE, RDIP_RIG_REST, RDIP_RIG_DISABLED };
 
 /* The rig state machine (rig_side.RigSide); fields are read-only to callers. */
 typedef struct {
@@ -142,7 +142,7 @@ typedef struct {
     uint32_t missed;        /* samples whose command had not arrived in time */
     uint32_t bad_frames;
     uint16_t stop_flags;    /* RDIP_ST_WATCHDOG / RDIP_ST_LIMIT once the rig latched a stop */
-    uint8_t state;          /* RDIP_IDLE, ... */
+    uint8_t state;          /* RDIP_RIG_IDLE, ... */
     uint8_t has_sent;
     uint8_t has_answered;
     uint8_t bad;            /* a bad frame since the last sample */
