@@ -134,6 +134,17 @@ def rdip_command(*argv: str) -> int:
     return int(args.func(args) or 0)
 
 
+def as_from_a_terminal() -> None:
+    """`preexec_fn` of a child that a test signals: SIGINT, SIGTERM and SIGHUP at their
+    defaults, as a shell in a terminal starts a command. A test session started in the
+    background (`cmd &`: SIGINT ignored) or under nohup (SIGHUP ignored) would otherwise hand
+    its children those signals ignored, and rdip keeps an ignored signal ignored."""
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def rdip_process(*args, **kw):
     """`rdip ARGS` as a child process (its stdout and stderr piped, text)."""
     exe = Path(sys.executable).with_name("rdip")

@@ -40,7 +40,7 @@ from rdip.feedback.controller import TransitionController
 from rdip.rig import faults as F
 from rdip.rig.kinds import make_plant
 from rdip.rig.plant import perturbed_params
-from support import two_transition_result
+from support import TIGHT_BOUND, two_transition_result
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler (cc or $CC)")
 
@@ -273,12 +273,17 @@ def test_the_rebuilt_adaptive_tables_are_checked_against_the_design(tmp_path_fac
     design = design_of_summary(open_run(run_dir).summary, "summary.json")
     for change, words in (
         ({"estimator.parameter_directions": 6}, "transition 11: adaptive tables rebuilt with 12 directions, design 'adaptive' estimates 6"),
-        ({"estimator.parameter_bound": 0.3}, "transition 11: the estimate is bounded at 0.2, design 'adaptive' has parameter_bound = 0.3"),
+        ({"estimator.parameter_bound": 0.3}, "transition 11: the estimate is not bounded, design 'adaptive' has parameter_bound = 0.3"),
         ({"estimator.parameter_directions": 0}, "transition 11 has adaptive tables design 'adaptive' has not"),
     ):  # fmt: skip
         bad = design.with_values(change)
         with pytest.raises(RunFolderError, match=re.escape(words)):
             _check_adaptive(est.schedule, bad, "summary.json")
+    # a bounded estimate says its bound
+    _, tight_dir = two_transition_result(tmp_path_factory, "adaptive-tight")
+    tight = load_estimator(load_run_folder(tight_dir))
+    with pytest.raises(RunFolderError, match=re.escape(f"the estimate is bounded at {TIGHT_BOUND:g}, design 'adaptive' has parameter_bound = 0")):  # fmt: skip
+        _check_adaptive(tight.schedule, design, "summary.json")
 
 
 def test_the_export_clips_where_the_run_clipped(tmp_path_factory):

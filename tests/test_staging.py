@@ -18,6 +18,7 @@ from rdip.core.errors import OutputError
 from rdip.core.guards import check_output_file, check_output_folder, check_path
 from rdip.core.marker import write_marker
 from rdip.core.outputs import STAGE_OWNER, output_folder, sweep_stages
+from support import as_from_a_terminal
 
 # A writer that stages a folder and then waits in its write phase until it is signalled.
 WRITER = """
@@ -35,7 +36,10 @@ with output_folder(Path(sys.argv[1]), "solve") as stage:
 
 def _writer(out: Path) -> subprocess.Popen:
     p = subprocess.Popen(
-        [sys.executable, "-c", WRITER, str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+        [sys.executable, "-c", WRITER, str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        preexec_fn=as_from_a_terminal,
     )
     assert p.stdout.readline().strip() == b"writing", p.stderr.read()
     return p
@@ -208,6 +212,7 @@ def test_ctrl_c_stops_the_workers_at_once(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,  # its own group: the signal is for it and its workers only
+        preexec_fn=as_from_a_terminal,
     )
     try:
         assert "solving 12 transition(s)" in p.stderr.readline()

@@ -172,7 +172,8 @@ def _check_adaptive(schedule: Schedule, design, where) -> tuple[int, ...]:
             )
         if ad.bound != est.parameter_bound:
             raise RunFolderError(
-                f"{where}: {ph.label}: the estimate is bounded at {ad.bound:g}, design "
+                f"{where}: {ph.label}: the estimate is "
+                f"{f'bounded at {ad.bound:g}' if ad.bound > 0 else 'not bounded'}, design "
                 f"'{design.name}' has parameter_bound = {est.parameter_bound:g}"
             )
         n = ph.K.shape[0]
