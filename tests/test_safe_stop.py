@@ -10,6 +10,7 @@ import contextlib
 import dataclasses
 import io
 import json
+import re
 
 import numpy as np
 import pytest
@@ -558,4 +559,32 @@ def test_the_docs_fault_table_is_what_rdip_faults_prints(tmp_path, solve_cache):
     docs = Path(__file__).resolve().parents[1] / "docs" / "reference" / "reliability.md"
     text = docs.read_text()
     section = text[text.index("## Fault injection") : text.index("Reading it:")]
-    assert [line for line in section.splitlines() if line.startswith("|")] == want
+    have = [line for line in section.splitlines() if line.startswith("|")]
+    assert len(have) == len(want)
+    for doc_line, line in zip(have, want, strict=True):
+        doc, now = _cells(doc_line), _cells(line)
+        if not _blind_hold(now):
+            assert doc_line == line
+            continue
+        # A frozen encoder in the upright hold: the arm creeps unseen until the reckoned motion
+        # crosses the rule's threshold, so when that happens depends on the last bits of the
+        # arithmetic (the BLAS kernels: docs/reference/reliability.md). Same fault, place,
+        # kind of reason, brake and verdict; within the limit and the stop bound.
+        assert [doc[i] for i in (0, 1, 6, 7)] == [now[i] for i in (0, 1, 6, 7)]
+        assert _shape(doc[3]) == _shape(now[3])
+        peak, limit = (float(v) for v in now[4].split(" of "))
+        assert peak < limit and float(now[5]) <= FC.STOP_BOUND_S
+
+
+def _cells(line: str) -> list[str]:
+    """A Markdown table row's cells (an escaped \\| stays inside its cell)."""
+    return [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+
+
+def _blind_hold(cells: list[str]) -> bool:
+    return cells[0].endswith("encoder frozen") and "(hold " in cells[1]
+
+
+def _shape(reason: str) -> str:
+    """A reason with its numbers taken out."""
+    return re.sub(r"[-+]?\d+(\.\d+)?", "#", reason)

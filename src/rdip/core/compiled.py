@@ -74,8 +74,11 @@ def native(fn: ca.Function):
             )
             if proc.returncode != 0:
                 return None
-            shutil.copyfile(tmp_lib, str(lib_path) + ".tmp")
-            os.replace(str(lib_path) + ".tmp", lib_path)
+            # a name of this process's own: two processes building the same function at once
+            # would otherwise write into one temporary and swap in a half-written library
+            tmp_dst = lib_path.with_name(f"{lib_path.name}.{os.getpid()}.tmp")
+            shutil.copyfile(tmp_lib, tmp_dst)
+            os.replace(tmp_dst, lib_path)
     try:
         return NativeFunction(fn, ctypes.CDLL(str(lib_path)))
     except OSError:
