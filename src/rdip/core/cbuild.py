@@ -1,8 +1,8 @@
 """Build portable C99 sources (the rig side of the link, the exported controller) into a shared
 library with the machine's C compiler, to exercise them from Python through ctypes.
 
-The library is cached by the SHA-256 of the sources and flags (under the native-code cache of
-rdip.core.compiled), so a test suite compiles each source set once. The flags hold the code to
+The library is cached by the SHA-256 of the sources and flags (under the native-code cache,
+`cache_dir`), so a test suite compiles each source set once. The flags hold the code to
 strict C99 (`-std=c99 -pedantic -Wall -Wextra -Werror`): what a microcontroller toolchain
 accepts.
 """
@@ -17,7 +17,6 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from rdip.core.compiled import _cache_dir
 from rdip.core.errors import RdipError
 
 STRICT_C99 = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2")
@@ -25,6 +24,12 @@ STRICT_C99 = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2")
 
 class BuildError(RdipError):
     """The C compiler is missing or rejected the sources (its first lines of output)."""
+
+
+def cache_dir() -> Path:
+    """The native-code cache: $RDIP_JIT_CACHE, else $XDG_CACHE_HOME/rdip/native."""
+    base = os.environ.get("XDG_CACHE_HOME", str(Path.home() / ".cache"))
+    return Path(os.environ.get("RDIP_JIT_CACHE", Path(base) / "rdip" / "native"))
 
 
 def compiler() -> str | None:
@@ -48,7 +53,7 @@ def build_library(
         for hdr in sorted(s.parent.glob("*.h")):
             h.update(hdr.name.encode())
             h.update(hdr.read_bytes())
-    lib_path = _cache_dir() / f"lib{name}_{h.hexdigest()[:16]}.so"
+    lib_path = cache_dir() / f"lib{name}_{h.hexdigest()[:16]}.so"
     if not lib_path.exists():
         lib_path.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory() as tmp:

@@ -84,28 +84,16 @@ class Define:
     doc: str = ""
 
 
-def Int(name: str, value: object = None, doc: str = "") -> Define:
-    return Define(name, "int", value, doc)
+def _maker(kind: str):
+    def make(name: str, value: object = None, doc: str = "") -> Define:
+        return Define(name, kind, value, doc)
+
+    make.__name__ = make.__qualname__ = kind.capitalize()
+    make.__doc__ = f"A {kind} #define: `name`, its value (None: written at export), a comment."
+    return make
 
 
-def Uint(name: str, value: object = None, doc: str = "") -> Define:
-    return Define(name, "uint", value, doc)
-
-
-def Hex(name: str, value: object = None, doc: str = "") -> Define:
-    return Define(name, "hex", value, doc)
-
-
-def Bit(name: str, value: object = None, doc: str = "") -> Define:
-    return Define(name, "bit", value, doc)
-
-
-def Real(name: str, value: object = None, doc: str = "") -> Define:
-    return Define(name, "real", value, doc)
-
-
-def Text(name: str, value: object = None, doc: str = "") -> Define:
-    return Define(name, "text", value, doc)
+Int, Uint, Hex, Bit, Real, Text = map(_maker, ("int", "uint", "hex", "bit", "real", "text"))
 
 
 def literals(a) -> list[str]:

@@ -10,20 +10,18 @@ a compiler (or with RDIP_NO_COMPILE=1) the interpreted Function is used: same nu
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import os
-import shutil
-import subprocess
 import tempfile
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from rdip.core.cbuild import BuildError, build_library, compiler
 
-def _cache_dir() -> Path:
-    base = os.environ.get("XDG_CACHE_HOME", str(Path.home() / ".cache"))
-    return Path(os.environ.get("RDIP_JIT_CACHE", Path(base) / "rdip" / "native"))
+# the flags the plant and identification functions have always been built with (CasADi's
+# generated code is not held to cbuild.STRICT_C99)
+NATIVE_FLAGS = ("-O2", "-lm")
 
 
 class NativeFunction:
@@ -53,33 +51,16 @@ class NativeFunction:
 
 
 def native(fn: ca.Function):
-    """A fast callable for `fn` (NativeFunction), or None when no C compiler is available."""
-    if os.environ.get("RDIP_NO_COMPILE") or shutil.which("cc") is None:
+    """A fast callable for `fn` (NativeFunction), or None when no C compiler is available or
+    it rejects the code (rdip.core.cbuild builds and caches the library)."""
+    if os.environ.get("RDIP_NO_COMPILE") or compiler() is None:
         return None
     cg = ca.CodeGenerator(fn.name() + ".c", {"with_header": False, "casadi_int": "long long"})
     cg.add(fn)
     with tempfile.TemporaryDirectory() as tmp:
-        src = Path(tmp) / (fn.name() + ".c")
         cg.generate(tmp + os.sep)
-        code = src.read_text()
-        key = hashlib.sha256(code.encode()).hexdigest()[:16]
-        lib_path = _cache_dir() / f"{fn.name()}_{key}.so"
-        if not lib_path.exists():
-            lib_path.parent.mkdir(parents=True, exist_ok=True)
-            tmp_lib = Path(tmp) / "lib.so"
-            proc = subprocess.run(
-                ["cc", "-O2", "-shared", "-fPIC", str(src), "-o", str(tmp_lib), "-lm"],
-                capture_output=True,
-                text=True,
-            )
-            if proc.returncode != 0:
-                return None
-            # a name of this process's own: two processes building the same function at once
-            # would otherwise write into one temporary and swap in a half-written library
-            tmp_dst = lib_path.with_name(f"{lib_path.name}.{os.getpid()}.tmp")
-            shutil.copyfile(tmp_lib, tmp_dst)
-            os.replace(tmp_dst, lib_path)
-    try:
-        return NativeFunction(fn, ctypes.CDLL(str(lib_path)))
-    except OSError:
-        return None
+        try:
+            lib = build_library([Path(tmp) / (fn.name() + ".c")], fn.name(), NATIVE_FLAGS)
+        except (BuildError, OSError):
+            return None
+    return NativeFunction(fn, lib)
