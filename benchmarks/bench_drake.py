@@ -1,5 +1,5 @@
 """Peer benchmark (issue 13): Drake's DirectCollocation + IPOPT on the same 12 transitions as
-`rdip solve --all --no-cache`, side by side, for the paper's rig and for the 10 %-off rig
+`rdip solve --all --no-cache --search full`, side by side, for the paper's rig and for the 10 %-off rig
 (benchmarks/off_rig.py). Needs pydrake (`pip install drake`); without it, says so and exits 0.
 
 The Drake problem is rdip's (rdip.feedforward.problem): the catalogue's boundary states and
@@ -14,7 +14,7 @@ Hessian: Drake passes no second derivatives; IPOPT's tol 1e-8). One solve per tr
 refinement, as in the issue's measurement.
 
 Each run is a fresh process (cold); the runs alternate in each repetition (per rig: the plain
-baseline of bench_solve.py, `rdip solve --all --no-cache --workers 2` as bench_solve.py runs it,
+baseline of bench_solve.py, `rdip solve --all --no-cache --search full --workers 2` as bench_solve.py runs it,
 Drake), so the load of a shared machine falls on all alike. Reported, per rig: median wall and
 CPU time (the process and its workers), solved counts, the ratio rdip / Drake, and per
 transition the costs and the Drake solution's accuracy by rdip.feedforward.verify (limits
@@ -218,7 +218,7 @@ def bench(repeats: int, workers: int, n_knots: int, save: str | None) -> None:
 def timing_table(runs: dict, files: dict, workers: int, n_knots: int) -> None:
     what = {
         "baseline": "plain HS N=100, straight line, not verified",
-        "pipeline": f"`rdip solve --all --no-cache --workers {workers}`, verified",
+        "pipeline": f"`rdip solve --all --no-cache --search full --workers {workers}`, verified",
         "drake": f"Drake DirectCollocation + IPOPT, N={n_knots}, straight line, not refined",
     }
     print(

@@ -8,8 +8,9 @@ process and its workers; steadier than wall time when other jobs share the cores
   baseline  plain Hermite-Simpson, N = 100, straight-line guess, one solve per transition, no
             verification, no refinement (what a first CasADi + IPOPT script does; it misses the
             1 kHz accuracy target);
-  pipeline  `rdip solve --all --no-cache --workers 2` (exploration, multi-start, polish,
-            refinement to the 1 kHz accuracy target, independent verification, reverse pass);
+  pipeline  `rdip solve --all --no-cache --search full --workers 2` (exploration, multi-start,
+            polish, refinement to the 1 kHz accuracy target, independent verification, reverse
+            pass; the library of verified motions not used: benchmarks/bench_library.py);
 their ratio, how many transitions each solved (the pipeline: verified), and each pipeline cost
 against the reference: the costs of the pipeline before the speed work (commit f31d0d2, the
 same command; goal: each within +0.5 %).
@@ -90,13 +91,16 @@ from rdip.feedforward.pipeline import SolverSettings
 t0 = time.perf_counter()
 params = Params.from_toml(sys.argv[1])
 workers, min_time = int(sys.argv[2]), sys.argv[3] == "min-time"
-items = solve_transitions(list(load_catalogue()), params, SolverSettings(), None, workers,
-                          progress=lambda m: None, min_time=min_time)
+search = sys.argv[4] if len(sys.argv) > 4 else "full"
+items = solve_transitions(list(load_catalogue()), params, SolverSettings(search=search), None,
+                          workers, progress=lambda m: None, min_time=min_time)
 print(json.dumps({
     "wall": time.perf_counter() - t0,
     "ok": sum(i.stored.meta["verification"]["passed"] for i in items),
     "costs": {i.stored.number: i.stored.meta["energy"] for i in items},
     "T": {i.stored.number: i.stored.knots.T for i in items},
+    "paths": {i.stored.number: (i.source if i.from_cache else
+              i.stored.meta.get("path", {}).get("search", "full")) for i in items},
 }))
 """
 
@@ -148,7 +152,7 @@ def solve_goal(repeats: int, workers: int) -> None:
         bw, bc = _median(base, "wall"), _median(base, "cpu")
         for _kind, rs, what in (
             ("baseline", base, "plain HS N=100, straight line, not verified"),
-            ("pipeline", pipe, f"`rdip solve --all --no-cache --workers {workers}`, verified"),
+            ("pipeline", pipe, f"`rdip solve --all --no-cache --search full --workers {workers}`, verified"),
         ):
             w, c = _median(rs, "wall"), _median(rs, "cpu")
             print(

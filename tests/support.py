@@ -46,8 +46,9 @@ def two_transition_result(tmp_path_factory, design: str = "tube"):
     cat = load_catalogue()
     tour = Catalogue("EP0-EP3-EP0", (cat.get(11), cat.get(12)), "test tour")
     # one start, one transcription and a loose mesh tolerance: N = 80, enough for these tests
+    # (searched, not continued from the library's finer motions: the flights the tests measure)
     loose = Tolerances(dynamics_tol=2e-3, window_tol=2e-3)
-    settings = SolverSettings(explore=("hermite-simpson",), starts=0, tol=loose)
+    settings = SolverSettings(explore=("hermite-simpson",), starts=0, tol=loose, search="full")
     # The rig without its Coulomb friction and encoder offsets: the C controller's float32
     # tests compare fault steps against the Python controller within +-3 samples, measured
     # on this plant (with them, the two part by 4 samples at rest).
@@ -87,7 +88,7 @@ def two_transition_plan(solve_cache):
         cat = load_catalogue()
         tour = Catalogue("EP0-EP3-EP0", (cat.get(11), cat.get(12)), "test tour")
         loose = Tolerances(dynamics_tol=2e-3, window_tol=2e-3)
-        settings = SolverSettings(explore=("hermite-simpson",), starts=0, tol=loose)
+        settings = SolverSettings(explore=("hermite-simpson",), starts=0, tol=loose, search="full")
         # A quicker design than the adaptive default (its loops: tests/test_fastloop.py).
         _PLAN["d"] = plan_tour(
             Params(), tour, settings, solve_cache, 1, quantised=True, continuous_gains=False,

@@ -101,7 +101,7 @@ def first_fault(log) -> int | None:
 
 @pytest.fixture(scope="module")
 def trajectories():
-    settings = SolverSettings(starts=1)
+    settings = SolverSettings(starts=1, search="full")
     return {
         k: solve_transition(TransitionProblem(CAT.get(k), PARAMS), settings).trajectory
         for k in (3, 11)

@@ -29,7 +29,7 @@ from support import record_estimates
 
 CAT = load_catalogue()
 PARAMS = Params()
-FAST = SolverSettings(starts=1)
+FAST = SolverSettings(starts=1, search="full")
 
 
 # ---- the file -----------------------------------------------------------------------------------
@@ -451,7 +451,7 @@ def test_the_tube_rule_scores_a_trajectory_by_its_sensitivity(transition_8):
 def test_the_tube_rule_keeps_the_least_sensitive_solution_within_its_energy_cap():
     from types import SimpleNamespace as NS
 
-    from rdip.feedforward.pipeline import _keep
+    from rdip.feedforward.pipeline import keep_best
 
     class Rule:  # the measure of each stand-in trajectory is its label
         def __init__(self, cap):
@@ -465,13 +465,13 @@ def test_the_tube_rule_keeps_the_least_sensitive_solution_within_its_energy_cap(
 
     verified = [step(100.0, 5.0), step(125.0, 3.0), step(180.0, 1.0)]
     problem = NS(transition=None)
-    assert _keep(problem, verified, None)[0] is verified[0]  # the energy rule: the cheapest
+    assert keep_best(problem, verified, None)[0] is verified[0]  # the energy rule: the cheapest
     # ... also when a rival refined after the first is cheaper (the coarse order is not the
     # refined one: rdip.feedforward.pipeline._rival)
-    assert _keep(problem, verified[::-1], None)[0] is verified[0]
-    assert _keep(problem, verified, Rule(1.0))[0] is verified[2]  # all within 2 x: the least
-    assert _keep(problem, verified, Rule(0.3))[0] is verified[1]  # 180 is beyond 1.3 x 100
-    assert _keep(problem, verified, Rule(0.0))[0] is verified[0]
+    assert keep_best(problem, verified[::-1], None)[0] is verified[0]
+    assert keep_best(problem, verified, Rule(1.0))[0] is verified[2]  # all within 2 x: the least
+    assert keep_best(problem, verified, Rule(0.3))[0] is verified[1]  # 180 is beyond 1.3 x 100
+    assert keep_best(problem, verified, Rule(0.0))[0] is verified[0]
 
 
 @pytest.mark.slow

@@ -55,7 +55,10 @@ from rdip.viz.animation import load_run
 
 CAT = load_catalogue()
 LOOSE = SolverSettings(
-    explore=("hermite-simpson",), starts=0, tol=Tolerances(dynamics_tol=2e-3, window_tol=2e-3)
+    explore=("hermite-simpson",),
+    starts=0,
+    tol=Tolerances(dynamics_tol=2e-3, window_tol=2e-3),
+    search="full",
 )
 # Small by default (the three fuzz tests add ~20 s); RDIP_FUZZ_EXAMPLES=2000 for a deep run.
 FUZZ = settings(

@@ -46,7 +46,10 @@ DT = 1e-3
 FAULT, BRAKE, STOPPED = (MODES.index(m) for m in ("fault", "brake", "stopped"))
 # The quick solves of the shared two-transition run (tests/support.py).
 LOOSE = SolverSettings(
-    explore=("hermite-simpson",), starts=0, tol=Tolerances(dynamics_tol=2e-3, window_tol=2e-3)
+    explore=("hermite-simpson",),
+    starts=0,
+    tol=Tolerances(dynamics_tol=2e-3, window_tol=2e-3),
+    search="full",
 )
 
 

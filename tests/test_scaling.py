@@ -40,7 +40,7 @@ def study(solve_cache, tmp_path_factory):
     cat, params = load_catalogue(path), Params()
     # one start, one transcription, a loose mesh: as support.two_transition_result
     loose = Tolerances(dynamics_tol=2e-3, window_tol=2e-3)
-    settings = SolverSettings(explore=("hermite-simpson",), starts=0, tol=loose)
+    settings = SolverSettings(explore=("hermite-simpson",), starts=0, tol=loose, search="full")
     items = solve_transitions(list(cat), params, settings, solve_cache, 1, progress=lambda m: None)
     trajs = {it.stored.number: it.stored.knots for it in items}
     schedule = build_schedule(cat, trajs, params, quantised=True)

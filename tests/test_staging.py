@@ -207,7 +207,18 @@ def test_ctrl_c_stops_the_workers_at_once(tmp_path):
     out = tmp_path / "S"
     rdip = [sys.executable, "-c", "import sys; from rdip.cli.main import main; sys.exit(main())"]
     p = subprocess.Popen(
-        [*rdip, "solve", "--all", "--no-cache", "--workers", "2", "--out", str(out)],
+        [
+            *rdip,
+            "solve",
+            "--all",
+            "--no-cache",
+            "--search",
+            "full",
+            "--workers",
+            "2",
+            "--out",
+            str(out),
+        ],  # the search: the workers solve (the library's motions need none)
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,

@@ -29,7 +29,7 @@ from rdip.feedforward.pipeline import SolverSettings, solve_transition
 from rdip.feedforward.problem import TransitionProblem
 
 HEADER = "t,theta,alpha,beta,theta_dot,alpha_dot,beta_dot,int_theta,u"
-SETTINGS = SolverSettings(starts=1)
+SETTINGS = SolverSettings(starts=1, search="full")
 
 
 @pytest.fixture(scope="module")
@@ -171,7 +171,7 @@ def test_refuses_a_missing_file(tmp_path):
 
 @pytest.fixture(scope="module")
 def cli_runs(tmp_path_factory):
-    """`rdip solve --transition 11` twice into two folders with one cache. The second run must
+    """`rdip solve --transition 11 --search full` twice into two folders with one cache. The second run must
     not solve: `rdip.feedforward.batch.solve_transition` is replaced by a function that fails the test."""
     root = tmp_path_factory.mktemp("cli")
     cache, d1, d2 = root / "cache", root / "D1", root / "D2"
@@ -187,6 +187,7 @@ def cli_runs(tmp_path_factory):
 
                 mp.setattr(rdip.feedforward.batch, "solve_transition", no_solve)
             argv = ["solve", "--transition", "11", "--out", str(out), "--cache", str(cache)]
+            argv += ["--search", "full"]  # the first run searches, the second takes the cache
             cap = _Capture()
             with cap:
                 rc = main([*argv, "--workers", "1"])

@@ -246,7 +246,7 @@ def add_catalogue(p: argparse.ArgumentParser) -> None:
 def add_solver_options(p: argparse.ArgumentParser, hidden: bool = False) -> None:
     """The options that decide how trajectories are solved (and so their cache key).
     `hidden`: accepted but not listed (commands that only fly the solutions)."""
-    from rdip.feedforward.pipeline import SolverSettings
+    from rdip.feedforward.pipeline import SEARCH_MODES, SolverSettings
     from rdip.feedforward.transcription import TRANSCRIPTIONS
 
     d = SolverSettings()
@@ -293,7 +293,17 @@ def add_solver_options(p: argparse.ArgumentParser, hidden: bool = False) -> None
         metavar="DIR",
         help="trajectory cache (default ~/.cache/rdip/trajectories, or $RDIP_CACHE)",
     )
-    p.add_argument("--no-cache", action="store_true", help="always solve")
+    p.add_argument(
+        "--no-cache", action="store_true", help="always solve (the motion library stays in use)"
+    )
+    p.add_argument(
+        "--search",
+        choices=SEARCH_MODES,
+        default=d.search,
+        help="where each solve starts: auto (default) continues the nearest verified motions "
+        "of the library and searches only where none verifies; library only continues; full "
+        "only searches",
+    )
 
 
 def add_plant(p: argparse.ArgumentParser) -> None:
@@ -322,6 +332,7 @@ def settings_from_args(args, seed: int = 0):
         seed=seed,
         sample_rate=args.sample_rate,
         tol=Tolerances(dynamics_tol=args.tol),
+        search=getattr(args, "search", d.search),
     )
 
 

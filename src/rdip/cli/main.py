@@ -32,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
         hil,
         identify,
         info,
+        library,
         robustness,
         solve,
         tour,
@@ -47,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     for group in (
         info,
         solve,
+        library,
         tour,
         robustness,
         design,
@@ -85,6 +87,20 @@ def _quiet_shutdown() -> None:
                 signal.signal(sig, signal.SIG_DFL)
 
 
+def _quiet_unraisable() -> None:
+    """A Ctrl-C (or SIGTERM, SIGHUP) that lands inside a finaliser or a weak reference's
+    callback cannot propagate, and Python would print its traceback as "Exception ignored in
+    ...": the command stops at the next interrupt check anyway, so that one is not printed.
+    Every other unraisable exception is reported as before."""
+    default = sys.unraisablehook
+
+    def hook(unraisable) -> None:
+        if not isinstance(unraisable.exc_value, KeyboardInterrupt | Terminated):
+            default(unraisable)
+
+    sys.unraisablehook = hook
+
+
 OUTPUT_OPTIONS = ("out", "write_template", "link", "stats", "log")  # paths a command writes
 
 
@@ -105,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     console = argv is None  # the `rdip` command itself, not a caller's main([...])
     if console:
         _catch_termination()
+        _quiet_unraisable()
     try:
         _check_output_paths(args)
         return int(args.func(args) or 0)

@@ -19,6 +19,7 @@ from pathlib import Path
 from rdip.core.params import Params
 from rdip.feedforward.cache import cache_key, open_cache
 from rdip.feedforward.catalogue import Transition
+from rdip.feedforward.continuation import continue_from_library
 from rdip.feedforward.files import (
     StoredTrajectory,
     build_sidecar,
@@ -26,6 +27,7 @@ from rdip.feedforward.files import (
     read_trajectory,
     write_trajectory,
 )
+from rdip.feedforward.library import index_record, open_library
 from rdip.feedforward.pipeline import SolveError, SolverSettings, solve_transition
 from rdip.feedforward.problem import TransitionProblem
 from rdip.feedforward.trajectory import Trajectory
@@ -46,6 +48,7 @@ class SolveJob:
     guesses: tuple = ()
     ceiling: float | None = None
     choose: object | None = None  # the candidate rule (rdip.feedforward.pipeline.solve_transition)
+    seeds: tuple = ()  # (Motion, distance) pairs of the library to continue first
 
 
 @dataclass(frozen=True)
@@ -61,11 +64,13 @@ class SolveOutcome:
 
 @dataclass(frozen=True)
 class BatchItem:
-    """One transition's outcome. `from_cache`: no solve was needed."""
+    """One transition's outcome. `from_cache`: no solve was needed (`source`: "cache" or
+    "library"; "solved" when it was solved in this batch)."""
 
     stored: StoredTrajectory
     from_cache: bool
     wall_time: float
+    source: str = "solved"
 
 
 def _log(msg: str) -> None:
@@ -75,17 +80,38 @@ def _log(msg: str) -> None:
 def _solve_one(job: SolveJob) -> SolveOutcome:
     problem = _problem(job.transition, job.params, job.min_time)
     settings = job.settings
+    progress = _log if job.verbose else (lambda _m: None)
+    path = {"search": "full"}
+    result = None
+    if job.seeds:
+        found, tried = continue_from_library(problem, job.seeds, settings, _log, job.choose)
+        if found is not None:
+            result, motion = found
+            path = {
+                "search": "continued",
+                "from": motion.key,
+                "from_shipped": motion.shipped,
+                "from_params_hash": motion.record["params_hash"],
+                "from_energy": motion.record["energy"],
+            }
+        elif settings.search == "library":
+            raise SolveError(
+                f"transition {job.transition.label}: none of the {len(tried)} library "
+                "motion(s) with its boundary states continues to this problem; solve it with "
+                "--search auto or --search full"
+            )
     if job.guesses:  # the reverse pass: only the given starting points
         settings = dataclasses.replace(settings, explore=(), starts=0)
     try:
-        result = solve_transition(
-            problem,
-            settings,
-            progress=_log if job.verbose else (lambda _m: None),
-            guesses=job.guesses,
-            ceiling=None if job.choose is not None else job.ceiling,
-            choose=job.choose,
-        )
+        if result is None:
+            result = solve_transition(
+                problem,
+                settings,
+                progress=progress,
+                guesses=job.guesses,
+                ceiling=None if job.choose is not None else job.ceiling,
+                choose=job.choose,
+            )
     except SolveError:
         if (
             job.guesses
@@ -93,6 +119,7 @@ def _solve_one(job: SolveJob) -> SolveOutcome:
             return SolveOutcome(job.transition.number, None, None)
         raise
     sidecar = build_sidecar(result, job.settings.as_dict(), job.key)
+    sidecar["path"] = path
     if job.choose is not None:
         sidecar["candidate_measure"] = job.choose.score(job.transition, result.trajectory)
     return SolveOutcome(job.transition.number, sidecar, result.sampled)
@@ -125,7 +152,7 @@ def _reverse_job(job: SolveJob, first: dict, by_edge: dict, params) -> SolveJob 
     rev = first[partner.number].stored.knots.time_reversed(params)
     label = f"time-reversed solution of transition {partner.number}"
     ceiling = _objective(first[tr.number].stored.meta)
-    return dataclasses.replace(job, guesses=((label, rev),), ceiling=ceiling)
+    return dataclasses.replace(job, guesses=((label, rev),), ceiling=ceiling, seeds=())
 
 
 def _prepare(todo: list[SolveJob]):
@@ -160,6 +187,7 @@ def solve_transitions(
     progress=_log,
     min_time: bool = False,
     choose=None,
+    library_dir: Path | None = None,
 ) -> list[BatchItem]:
     """Solve (or take from the cache) every transition. `choose`: the candidate rule (None:
     the lowest cost; else an object with `score` and `key()`, part of the cache key). Raises
@@ -169,25 +197,54 @@ def solve_transitions(
     (solving without it). Returns the items in the given order."""
     t0 = time.perf_counter()
     cache = open_cache(cache_dir, progress)
+    candidate = None if choose is None else choose.key()
+    library = None
+    if settings.search != "full":
+        library = open_library(cache.root if cache else None, progress, library_dir)
     items: dict[int, BatchItem] = {}
     todo = []
     for tr in transitions:
-        extra = {} if choose is None else {"candidate": choose.key()}
+        extra = {} if candidate is None else {"candidate": candidate}
         key = cache_key(params, tr, {**settings.as_dict(), "min_time": min_time, **extra})
-        hit = cache.lookup(key, _problem(tr, params, min_time), settings) if cache else None
+        problem = _problem(tr, params, min_time)
+        hit = cache.lookup(key, problem, settings) if cache else None
+        if hit is not None and settings.search == "full" and _path(hit.meta) != "full":
+            hit = None  # the full search asked: a continued solve is no answer
         if hit is not None:
-            items[tr.number] = BatchItem(hit, True, 0.0)
+            items[tr.number] = BatchItem(hit, True, 0.0, "cache")
             progress(
                 f"transition {tr.label}: from cache (key {key}; checksums and re-check "
                 f"{1e3 * cache.last_check_s:.0f} ms)"
             )
-        else:
-            todo.append(SolveJob(tr, params, settings, key, verbose, min_time, choose=choose))
+            continue
+        if library is not None:
+            t1 = time.perf_counter()
+            hit = library.exact(key, problem, settings, _rechecker(key, problem, settings))
+            if hit is not None:
+                items[tr.number] = BatchItem(hit, True, 0.0, "library")
+                progress(
+                    f"transition {tr.label}: from the shipped motion library (key {key}; "
+                    f"checksums and re-check {1e3 * (time.perf_counter() - t1):.0f} ms)"
+                )
+                if cache is not None:  # a first run fills the user's cache (and library)
+                    _store_stored(cache, key, hit, candidate)
+                continue
+        seeds = tuple(library.seeds(problem, candidate)) if library is not None else ()
+        if settings.search == "library" and not seeds:
+            raise SolveError(
+                f"transition {tr.label}: no library motion joins its boundary states in "
+                f"{'minimum' if min_time else 'fixed'}-time mode; solve it with --search auto "
+                "or --search full"
+            )
+        todo.append(
+            SolveJob(tr, params, settings, key, verbose, min_time, choose=choose, seeds=seeds)
+        )
     keys = {job.transition.number: job.key for job in todo}
 
     def store(scratch: Path, number: int) -> None:
         if cache is not None:
-            cache.store(keys[number], scratch, number)
+            meta = items[number].stored.meta
+            cache.store(keys[number], scratch, number, index_record(meta, candidate))
 
     by_edge = {(j.transition.start.index, j.transition.end.index): j.transition for j in todo}
     jobs = {j.transition.number: j for j in todo}
@@ -200,6 +257,7 @@ def solve_transitions(
         scratch = Path(scratch)
         first: dict[int, BatchItem] = {}  # the first pass: the reversed guesses come from it
         reverse: set[int] = set()
+        skipped: set[int] = set()
         for job in order:
             runner.submit(job)
         for job, out in runner.results():
@@ -211,7 +269,9 @@ def solve_transitions(
                     read_trajectory(scratch / csv_name(number)), False, out.seconds
                 )
                 store(scratch, number)
-                for k in sorted(jobs.keys() - reverse):  # this solve may complete a pair
+                if _path(out.sidecar) != "full":
+                    skipped.add(number)  # a continued motion: the library offered the others
+                for k in sorted(jobs.keys() - reverse - skipped):  # this may complete a pair
                     rj = _reverse_job(jobs[k], first, by_edge, params)
                     if rj is not None:
                         reverse.add(k)
@@ -250,6 +310,25 @@ def solve_transitions(
         f"({sum(1 for i in items.values() if i.from_cache)} from cache)"
     )
     return [items[tr.number] for tr in transitions]
+
+
+def _path(meta: dict) -> str:
+    """How a sidecar's solution was found: "full" (the multi-start search) or "continued"."""
+    path = meta.get("path")
+    return path.get("search", "full") if isinstance(path, dict) else "full"
+
+
+def _rechecker(key: str, problem, settings):
+    """The solve cache's checks of an entry, for a library motion taken as the answer."""
+    from rdip.feedforward.cache import check_stored
+
+    return lambda stored: check_stored(stored, key, problem, settings, stored.meta)
+
+
+def _store_stored(cache, key: str, stored: StoredTrajectory, candidate) -> None:
+    with tempfile.TemporaryDirectory(prefix="rdip-library-") as scratch:
+        write_trajectory(Path(scratch), stored.number, stored.sampled, stored.meta)
+        cache.store(key, Path(scratch), stored.number, index_record(stored.meta, candidate))
 
 
 def write_items(directory: Path, items: list[BatchItem]) -> None:

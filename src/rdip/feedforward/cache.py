@@ -61,6 +61,7 @@ from rdip.feedforward.files import (
     sidecar_name,
     transition_record,
 )
+from rdip.feedforward.library import index_record
 
 KIND = "cache-entry"  # the kind in an entry's marker
 _ATTEMPTS = 20  # reads of an entry that another writer replaced while it was read
@@ -166,8 +167,6 @@ class SolveCache:
     def _checked(
         self, entry: Path, contents: dict, key: str, problem, settings
     ) -> StoredTrajectory:
-        from rdip.feedforward.verify import verify
-
         number = problem.transition.number
         names = (csv_name(number), sidecar_name(number))
         if contents[MARKER] is None:
@@ -204,48 +203,24 @@ class SolveCache:
         csv_path = entry / names[0]
         side = entry / names[1]
         stored = parse_trajectory(contents[names[0]], contents[names[1]], csv_path, problem.params)
-        meta = stored.meta
-        if meta["cache_key"] != key:
-            raise CacheEntryError(f"{side}: the solve of key {meta['cache_key']!r}, not {key!r}")
-        rec, want = dict(meta["transition"]), transition_record(problem.transition)
-        if problem.free_time:  # minimum time: T is the solver's; it must lie in the bounds
-            lo, hi = problem.T_bounds
-            if not lo <= rec["T"] <= hi:
-                raise CacheEntryError(f"{side}: T = {rec['T']} s outside {problem.T_bounds}")
-            rec["T"] = want["T"]
-        if rec != want:
-            raise CacheEntryError(
-                f"{side}: solved for another transition spec than transition {number}"
-            )
-        if meta["sample_rate_hz"] != settings.sample_rate:
-            raise CacheEntryError(
-                f"{side}: sampled at {meta['sample_rate_hz']} Hz, the settings ask for "
-                f"{settings.sample_rate} Hz"
-            )
-        weights = objective_weights(meta)
-        expected = (problem.time_weight, problem.energy_weight)
-        if any(
-            abs(a - b) > COST_RTOL * max(1.0, abs(b))
-            for a, b in zip(weights, expected, strict=True)
+        motion = marker.get("motion")
+        if motion is not None and (
+            not isinstance(motion, dict)
+            or motion != index_record(stored.meta, motion.get("candidate"))
         ):
-            raise CacheEntryError(f"{side}: the cost of another objective {weights}")
-        if meta["verification"]["passed"] is not True:
-            raise CacheEntryError(f"{side}: its verification did not pass")
-        v = verify(stored.knots, problem, settings.tol, stored.sampled)
-        if not v.passed:
-            raise CacheEntryError(f"{entry}: fails the re-check: {v.reasons[0]}")
-        return stored
+            raise CacheEntryError(f"{entry / MARKER}: its motion record does not match {side.name}")
+        return check_stored(stored, key, problem, settings, side)
 
     # ---- store -------------------------------------------------------------------------------
 
-    def store(self, key: str, source_dir: Path, number: int) -> bool:
+    def store(self, key: str, source_dir: Path, number: int, record: dict | None = None) -> bool:
         """Store the solve of transition `number` (its CSV and sidecar in `source_dir`) as the
         entry `key`, replacing any entry there. A failure (a read-only cache) is one warning
         line and ends storing for this cache; False then."""
         if not self.writable:
             return False
         try:
-            self._store(key, Path(source_dir), number)
+            self._store(key, Path(source_dir), number, record)
         except (OSError, OutputError) as e:
             self.writable = False
             why = e.strerror if isinstance(e, OSError) and e.strerror else str(e).split(": ")[-1]
@@ -256,12 +231,15 @@ class SolveCache:
             return False
         return True
 
-    def _store(self, key: str, source_dir: Path, number: int) -> None:
+    def _store(self, key: str, source_dir: Path, number: int, record: dict | None) -> None:
         stage = Path(tempfile.mkdtemp(dir=self.root, prefix=f".{key}.", suffix=".partial"))
         try:
             for name in (sidecar_name(number), csv_name(number)):
                 shutil.copyfile(source_dir / name, stage / name)
-            write_marker(stage, KIND, {"key": key, "transition": number})
+            extra = {"key": key, "transition": number}
+            if record is not None:  # the entry's index in the user's motion library
+                extra["motion"] = record
+            write_marker(stage, KIND, extra)
             os.chmod(stage, 0o777 & ~current_umask())  # mkdtemp makes it 0700
             self._swap_in(stage, self.root / key)
         finally:
@@ -285,6 +263,45 @@ class SolveCache:
                 pass  # another writer moved it first
             finally:
                 shutil.rmtree(aside, ignore_errors=True)
+
+
+def check_stored(stored: StoredTrajectory, key: str, problem, settings, side) -> StoredTrajectory:
+    """The checks of an entry (or of a library motion taken as the answer) against the problem
+    asked: the solve of `key`, for this transition, sample rate and objective, verified, and
+    passing the independent re-check again. `side` names the sidecar in messages."""
+    from rdip.feedforward.verify import verify
+
+    number = problem.transition.number
+    meta = stored.meta
+    if meta["cache_key"] != key:
+        raise CacheEntryError(f"{side}: the solve of key {meta['cache_key']!r}, not {key!r}")
+    rec, want = dict(meta["transition"]), transition_record(problem.transition)
+    if problem.free_time:  # minimum time: T is the solver's; it must lie in the bounds
+        lo, hi = problem.T_bounds
+        if not lo <= rec["T"] <= hi:
+            raise CacheEntryError(f"{side}: T = {rec['T']} s outside {problem.T_bounds}")
+        rec["T"] = want["T"]
+    if rec != want:
+        raise CacheEntryError(
+            f"{side}: solved for another transition spec than transition {number}"
+        )
+    if meta["sample_rate_hz"] != settings.sample_rate:
+        raise CacheEntryError(
+            f"{side}: sampled at {meta['sample_rate_hz']} Hz, the settings ask for "
+            f"{settings.sample_rate} Hz"
+        )
+    weights = objective_weights(meta)
+    expected = (problem.time_weight, problem.energy_weight)
+    if any(
+        abs(a - b) > COST_RTOL * max(1.0, abs(b)) for a, b in zip(weights, expected, strict=True)
+    ):
+        raise CacheEntryError(f"{side}: the cost of another objective {weights}")
+    if meta["verification"]["passed"] is not True:
+        raise CacheEntryError(f"{side}: its verification did not pass")
+    v = verify(stored.knots, problem, settings.tol, stored.sampled)
+    if not v.passed:
+        raise CacheEntryError(f"{side}: fails the re-check: {v.reasons[0]}")
+    return stored
 
 
 def _snapshot(entry: Path, number: int) -> tuple[dict[str, bytes | None], int]:

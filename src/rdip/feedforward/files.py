@@ -161,9 +161,8 @@ def build_sidecar(result, settings: dict, key: str) -> dict:
     }
 
 
-def write_trajectory(directory: Path, number: int, sampled: Trajectory, sidecar: dict) -> None:
-    """Write the CSV and its sidecar atomically."""
-    directory = Path(directory)
+def csv_bytes(sampled: Trajectory) -> bytes:
+    """The trajectory file's CSV of uniform samples `sampled` (UTF-8)."""
     buf = io.StringIO()
     np.savetxt(
         buf,
@@ -173,7 +172,13 @@ def write_trajectory(directory: Path, number: int, sampled: Trajectory, sidecar:
         header=HEADER,
         comments="",
     )
-    atomic_write_text(directory / csv_name(number), buf.getvalue())
+    return buf.getvalue().encode("utf-8")
+
+
+def write_trajectory(directory: Path, number: int, sampled: Trajectory, sidecar: dict) -> None:
+    """Write the CSV and its sidecar atomically."""
+    directory = Path(directory)
+    atomic_write_text(directory / csv_name(number), csv_bytes(sampled).decode("utf-8"))
     atomic_write_text(directory / sidecar_name(number), json.dumps(sidecar, indent=1) + "\n")
 
 

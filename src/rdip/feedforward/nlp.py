@@ -44,7 +44,7 @@ class CollocationNLP:
     # The mapped NLP's derivatives assembled segment by segment (`_segment_derivatives`).
     derivatives: dict | None = None
 
-    def solver(self, max_iter: int, warm: bool = False) -> ca.Function:
+    def solver(self, max_iter: int, warm: bool | str = False) -> ca.Function:
         if (max_iter, warm) not in self._solvers:
             opts = {
                 "ipopt.print_level": 0,
@@ -59,7 +59,15 @@ class CollocationNLP:
                 "expand": self.expand,
                 **(self.derivatives or {}),
             }
-            if warm:
+            if warm == "continue":
+                # A verified motion of a nearby problem: a small barrier from the start, but no
+                # multipliers to warm-start (the library stores none). Measured on the 12
+                # continuations to the 10 %-off rig (docs/notes/2026-12-24-motion-library.md):
+                # 30-75 % fewer iterations on the large meshes than the refine settings below.
+                opts.update(
+                    {"ipopt.mu_init": 1e-3, "ipopt.bound_push": 1e-9, "ipopt.bound_frac": 1e-9}
+                )
+            elif warm:
                 opts.update(
                     {
                         "ipopt.mu_init": 1e-5,

@@ -45,6 +45,9 @@ class SolveError(RdipError):
     """No verified solution: the message names the transition, the active limits, what to try."""
 
 
+SEARCH_MODES = ("auto", "library", "full")
+
+
 @dataclass(frozen=True)
 class SolverSettings:
     """Choices of the pipeline. All defaults are what `rdip solve` uses."""
@@ -80,8 +83,14 @@ class SolverSettings:
     # leaves u no overshoot to absorb.
     min_time_backoff: float = 1e-4
 
+    # Where a transition's solve starts (not part of what is solved, so not of the cache key):
+    # "auto" continues the nearest library motions and searches only where none verifies,
+    # "library" only continues, "full" only searches (rdip.feedforward.library).
+    search: str = "auto"
+
     def as_dict(self) -> dict:
         d = dict(self.__dict__)
+        d.pop("search")
         d["tol"] = dict(self.tol.__dict__)
         d["explore"] = list(self.explore)
         d["mesh_ladder"] = list(self.mesh_ladder)
@@ -172,14 +181,14 @@ def solve_transition(
             continue
         refined = refine(problem, step, settings, attempts, progress)
         if refined is not None and problem.free_time:
-            refined = _converge_time(problem, refined, settings, attempts, progress)
+            refined = converge_time(problem, refined, settings, attempts, progress)
         if refined is not None:
             verified.append(refined)
     if not verified:
         raise SolveError(
             _failure_message(problem, attempts, "no refined solution passed verification")
         )
-    best, rule_text = _keep(problem, verified, choose)
+    best, rule_text = keep_best(problem, verified, choose)
     others = ", ".join(
         f"{c.origin}: J = {c.solution.energy:.2f} on N = {c.solution.n_segments}"
         for c in polished
@@ -202,7 +211,7 @@ def solve_transition(
     )
 
 
-def _converge_time(problem: TransitionProblem, step, settings, attempts, progress):
+def converge_time(problem: TransitionProblem, step, settings, attempts, progress):
     """Minimum time: refine a verified step on rungs >= 1.5 x its mesh while each verifies
     and T falls by more than `settings.min_time_converged` [s]; the last verified step."""
     while step.solution.n_segments < settings.mesh_ladder[-1]:
@@ -241,7 +250,7 @@ def _rival(problem: TransitionProblem, c, verified: list, choose, margin: float)
     return c.solution.cost <= margin * min(v.solution.cost for v in verified)
 
 
-def _keep(problem: TransitionProblem, verified: list, choose) -> tuple:
+def keep_best(problem: TransitionProblem, verified: list, choose) -> tuple:
     """The kept refinement step and why: the lowest-cost verified one, or the one of smallest
     `choose.score(...)["measure"]`."""
     if choose is None:

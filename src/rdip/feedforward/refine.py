@@ -41,8 +41,11 @@ def first_fine_mesh(problem, candidate: Candidate, settings) -> int:
     )
 
 
-def refine_step(problem, guess_traj, N, origin, settings, attempts, progress) -> RefineStep | None:
-    """One solve of the final transcription on N segments from `guess_traj`, verified."""
+def refine_step(
+    problem, guess_traj, N, origin, settings, attempts, progress, warm: bool | str = True
+) -> RefineStep | None:
+    """One solve of the final transcription on N segments from `guess_traj`, verified.
+    `warm`: the IPOPT start (rdip.feedforward.nlp.CollocationNLP.solver)."""
     tr = get_transcription(settings.final)
     guess, T_guess = start_from(problem, guess_traj, tr, N)
     # Fixed T: the mapped NLP on every rung (built in ~0.05 s; the expanded one of N = 80, 100
@@ -55,7 +58,7 @@ def refine_step(problem, guess_traj, N, origin, settings, attempts, progress) ->
         T_guess,
         settings.refine_max_iter,
         settings.backoff,
-        warm=True,
+        warm=warm,
         expand=expand,
     )
     if not sol.success:  # the warm start stalled: start the barrier afresh from the same guess

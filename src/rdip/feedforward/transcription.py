@@ -122,7 +122,7 @@ class Transcription:
         T_guess: float | None = None,
         max_iter: int = 3000,
         backoff: float = 1e-4,
-        warm: bool = False,
+        warm: bool | str = False,
         expand: bool | None = None,
     ) -> CollocationSolution:
         """Solve from `guess` (P, 8) on this transcription's points. Never raises on solver
