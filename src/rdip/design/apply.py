@@ -7,6 +7,7 @@ paper's design)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -199,10 +200,14 @@ def tracking_for(
     continuous: bool = False,
     workers: int = 1,
     dt: float | None = None,
+    cache: Path | None = None,
 ) -> dict:
     """The time-varying LQ gains of `design` along every transition's trajectory (terminal
-    weight: terminal_scale x the end equilibrium's hold Riccati matrix), by number."""
+    weight: terminal_scale x the end equilibrium's hold Riccati matrix), by number. `cache`:
+    the solve cache folder, whose tracking gains cache (rdip.feedback.gains_cache) answers the
+    transitions computed before with the same inputs; None: compute them all."""
     from rdip.core.hardware import SAMPLE_PERIOD
+    from rdip.feedback import gains_cache
 
     dt = SAMPLE_PERIOD if dt is None else dt
     w, s = design.tracking, design.tracking.terminal_scale
@@ -213,4 +218,12 @@ def tracking_for(
             (trajectories[tr.number], params, s * hd.P_c, s * hd.P_d, continuous, w.Q, w.R, dt)
         )
     numbers = [tr.number for tr in catalogue]
-    return _all_tracking(jobs, numbers, continuous, workers, design)
+    out = {n: gains_cache.lookup(cache, job) for n, job in zip(numbers, jobs, strict=True)}
+    todo = [(n, job) for n, job in zip(numbers, jobs, strict=True) if out[n] is None]
+    if todo:
+        fresh = _all_tracking([j for _, j in todo], [n for n, _ in todo], continuous, workers,
+                              design)  # fmt: skip
+        for n, job in todo:
+            gains_cache.store(cache, job, fresh[n])
+            out[n] = fresh[n]
+    return out

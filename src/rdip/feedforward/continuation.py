@@ -243,14 +243,4 @@ def continue_from_library(problem, seeds, settings, progress, choose=None):
         f"({len(verified)} of {len(tried)} library motion(s) continued)"
     )
     progress(f"{problem.label}: {why}")
-    result = FeedforwardResult(
-        problem,
-        best.trajectory,
-        best.sampled,
-        sol,
-        best.verification,
-        tuple(attempts),
-        why,
-        time.perf_counter() - t0,
-    )
-    return (result, motion), tried
+    return (FeedforwardResult.of(problem, best, attempts, why, t0), motion), tried

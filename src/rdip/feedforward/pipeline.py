@@ -111,6 +111,21 @@ class FeedforwardResult:
     kept: str
     wall_time: float
 
+    @classmethod
+    def of(cls, problem, step, attempts, kept: str, t_start: float) -> FeedforwardResult:
+        """The result kept from the verified RefineStep `step`; `t_start`: perf_counter at the
+        start of its solve."""
+        return cls(
+            problem,
+            step.trajectory,
+            step.sampled,
+            step.solution,
+            step.verification,
+            tuple(attempts),
+            kept,
+            time.perf_counter() - t_start,
+        )
+
     @property
     def cost(self) -> float:
         """The objective of the problem solved: the energy for a fixed duration,
@@ -199,16 +214,7 @@ def solve_transition(
     if others:
         why += f" (other motions on the coarse mesh: {others})"
     progress(f"{problem.label}: {why}")
-    return FeedforwardResult(
-        problem,
-        best.trajectory,
-        best.sampled,
-        sol,
-        best.verification,
-        tuple(attempts),
-        why,
-        time.perf_counter() - t_start,
-    )
+    return FeedforwardResult.of(problem, best, attempts, why, t_start)
 
 
 def converge_time(problem: TransitionProblem, step, settings, attempts, progress):

@@ -85,7 +85,9 @@ def plan_tour(
     trajs = {it.stored.number: it.stored.knots for it in items}
     t1 = time.perf_counter()
     holds = holds_for(design, params)
-    tracking = tracking_for(catalogue, trajs, params, design, holds, continuous_gains, workers)
+    tracking = tracking_for(
+        catalogue, trajs, params, design, holds, continuous_gains, workers, cache=cache_dir
+    )
     schedule = build_schedule(
         catalogue,
         trajs,
