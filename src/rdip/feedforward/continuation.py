@@ -1,21 +1,24 @@
 """Continuation: carry verified motions of the library to the problem asked.
 
 A motion verified on one rig (duration, limits) is, deformed, still a local optimum on a rig a
-few percent off: warm-started on the motion's own mesh, IPOPT converges to it in a handful of
-iterations. For each library motion offered (`rdip.feedforward.library.Library.seeds`):
+few percent off: warm-started from it, IPOPT converges to it in a handful of iterations. For
+the library motions offered (`rdip.feedforward.library.Library.seeds`, nearest first):
 
-1. **Direct step**: the final transcription on the motion's mesh, warm-started from it, for the
-   problem asked; verified (`rdip.feedforward.refine.refine_step`), and refined along the mesh
+1. **Distinct**: a motion within SAME_MOTION of a nearer one is dropped.
+2. **Screen**: each is continued on the coarse mesh SCREEN_N (a warm solve of at most
+   SCREEN_MAX_ITER iterations); two that land on one motion count once; cheapest first.
+3. **Direct step**: the cheapest is continued with the final transcription on the mesh its
+   coarse error predicts (its own mesh when there was nothing to screen), warm-started from the
+   motion itself, verified (`rdip.feedforward.refine.refine_step`) and refined along the mesh
    ladder if only the mesh is short (`refine`).
-2. **Homotopy** when the direct step does not converge: the problem is blended from the one the
+4. **Homotopy** when the direct step does not converge: the problem is blended from the one the
    motion solved (s = 0) to the one asked (s = 1), every parameter, T and limit linearly in s,
    with an adaptive step (double after a converged step, halve after a failed one, give up
    below 1/16); each step warm-starts the next; the last is the direct step above.
 
-Every motion offered is continued while it may still win: after the first verified one, a
-rival is continued only when its cost on its own problem is within `SolverSettings.rival_margin`
-of the cheapest offered (with a candidate rule: always, since the rule compares every motion).
-The kept one is chosen as by the full search (`rdip.feedforward.pipeline.keep_best`).
+After the first verified motion, a rival is continued only when its coarse cost is within
+SCREEN_MARGIN of the cheapest (minimum time: never); with a candidate rule, every motion within
+the rule's energy cap, and the rule picks (`rdip.feedforward.pipeline.keep_best`).
 """
 
 from __future__ import annotations
@@ -158,12 +161,12 @@ def _distinct(seeds, progress) -> list:
     return out
 
 
-def _fine_mesh(problem, screen, record, settings) -> int | None:
-    # Measured on the 10 %-off rig: 17.0 s of solving for the batch against 20.0 s on the
-    # motions' own meshes, the same energies (docs/notes/2026-12-24-motion-library.md).
+def _fine_mesh(problem, screen, settings) -> int | None:
     """The mesh the motion is continued on: predicted from the error of its coarse
     continuation `screen` (Hermite-Simpson's error falls as N^-4), as the full search's first
-    refinement rung is; the motion's own mesh when it was not screened."""
+    refinement rung is; None (the motion's own mesh) when it was not screened."""
+    # Measured on the 10 %-off rig: 17.0 s of solving for the batch against 20.0 s on the
+    # motions' own meshes, the same energies (docs/notes/2026-12-24-motion-library.md).
     if screen is None:
         return None
     err = float(np.max(knot_interval_errors(screen, problem)[:, :3]))
@@ -173,7 +176,8 @@ def _fine_mesh(problem, screen, record, settings) -> int | None:
 
 def _screened(problem, offered, settings, attempts, choose) -> list:
     """The distinct seeds with their cost continued on the coarse mesh SCREEN_N (one warm solve
-    each, ~0.05-0.2 s): [(motion, distance, stored, coarse cost)], cheapest first; a seed whose
+    each, ~0.05-0.2 s): [(motion, distance, seed, coarse cost, coarse Trajectory or None)],
+    cheapest first; a seed whose
     coarse solve fails comes last (inf) and is continued on its own mesh only if none before it
     verifies. One seed: not screened. With a candidate rule the margin is the rule's energy cap
     (`max_price`), since the rule weighs every motion within it."""
@@ -221,7 +225,7 @@ def continue_from_library(problem, seeds, settings, progress, choose=None):
             continue  # cannot win (its coarse cost is beyond the margin): not refined
         origin = f"{motion.label()}, {100 * dist:.1f} % away"
         tried.append(origin)
-        N = _fine_mesh(problem, screen, motion.record, settings)
+        N = _fine_mesh(problem, screen, settings)
         step = continue_motion(
             problem, motion.record, stored.knots, origin, settings, attempts, progress, N
         )
@@ -232,7 +236,7 @@ def continue_from_library(problem, seeds, settings, progress, choose=None):
     if not verified:
         return None, tried
     steps = [v for v, _ in verified]
-    if choose is None:  # of motions equal in cost to rounding, the nearest seed's (the first)
+    if choose is None:  # of motions equal in cost to rounding, the first continued
         least = min(v.solution.cost for v in steps)
         steps = [v for v in steps if v.solution.cost <= least * (1 + EQUAL_COST)][:1]
     best, rule_text = keep_best(problem, steps, choose)
