@@ -201,3 +201,49 @@ def test_a_continued_solve_joins_your_library(tmp_path):
     [second] = solve_transitions([CAT.get(8)], near, s, cache, 1, progress=_quiet)
     assert second.stored.meta["path"]["from"] == mine[0].key
     assert not second.stored.meta["path"]["from_shipped"]
+
+
+ONE = """schema = 1
+name = "one"
+
+[[transition]]
+number = 8
+start = "EP1"
+end = "EP0"
+T = 1.8
+theta_max = 1.5
+theta_dot_max = 7.0
+u_max = 50.0
+"""
+
+
+def test_rdip_library_build_writes_a_library_a_solve_takes_its_motions_from(tmp_path, capsys):
+    from rdip.cli.main import main
+
+    cat = tmp_path / "one.toml"
+    cat.write_text(ONE)
+    out, cache = tmp_path / "lib", tmp_path / "cache"
+    argv = ["library", "build", "--out", str(out), "--design", "paper", "--catalogue", str(cat)]
+    argv += ["--explore", "1", "--explore-off", "0.05", "--cache", str(cache), "--workers", "1"]
+    assert main(argv) == 0
+    doc = read_manifest(out)
+    prov = doc["provenance"]
+    assert prov["command"] == "rdip library build" and prov["designs"] == ["paper"]
+    assert prov["explored_rigs"] == {"count": 1, "off": 0.05, "seed": 7401}
+    motions = shipped_motions(out, _quiet)
+    assert motions and all(m.record["number"] == 8 for m in motions)
+    for m in motions:
+        stored = stored_from(m, None)
+        problem = TransitionProblem(stored.transition, Params.from_mapping(m.record["params"]))
+        assert verify(stored.knots, problem, SolverSettings().tol, stored.sampled).passed
+    # the paper design's motion is the exact answer on the paper's rig
+    [item] = solve_transitions([CAT.get(8)], Params(), SolverSettings(), None, 1,
+                               progress=_quiet, library_dir=out)  # fmt: skip
+    assert item.source == "library"
+    # a folder that is not a library is not replaced without --force
+    other = tmp_path / "mine"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    assert main(["library", "build", "--out", str(other), "--design", "paper"]) == 2
+    assert "holds no motion library" in capsys.readouterr().err
+    assert (other / "notes.txt").read_text() == "mine"
