@@ -247,3 +247,13 @@ def test_rdip_library_build_writes_a_library_a_solve_takes_its_motions_from(tmp_
     assert main(["library", "build", "--out", str(other), "--design", "paper"]) == 2
     assert "holds no motion library" in capsys.readouterr().err
     assert (other / "notes.txt").read_text() == "mine"
+
+
+def test_the_api_takes_the_search_by_name_and_refuses_another():
+    import rdip
+    from rdip.core.errors import RdipError
+
+    [item] = rdip.solve([7], search="library", cache=None).items
+    assert item.source == "library"
+    with pytest.raises(RdipError, match="search: expected one of auto, library, full"):
+        rdip.solve([7], search="everywhere", cache=None)

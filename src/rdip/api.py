@@ -109,6 +109,20 @@ class Solutions:
         write_solve_folder(Path(out), self.items, self.table(), figures, force)
 
 
+def _with_search(settings: SolverSettings, search: str | None) -> SolverSettings:
+    """`settings` with `search` (where each solve starts), checked."""
+    import dataclasses
+
+    from rdip.core.errors import RdipError
+    from rdip.feedforward.pipeline import SEARCH_MODES
+
+    if search is None:
+        return settings
+    if search not in SEARCH_MODES:
+        raise RdipError(f"search: expected one of {', '.join(SEARCH_MODES)}, got {search!r}")
+    return dataclasses.replace(settings, search=search)
+
+
 def solve(
     transitions: list[int] | None = None,
     *,
@@ -119,17 +133,20 @@ def solve(
     sets: tuple[str, ...] = (),
     cache: Any = _DEFAULT,
     workers: int | None = None,
+    search: str | None = None,
     progress=_quiet,
 ) -> Solutions:
     """Solve (or take from the cache) and verify the `transitions` of the catalogue (numbers;
     None: all), inside `design`'s margins and kept by its candidate rule (default: the
-    paper's, the cheapest verified motion at the catalogue's limits)."""
+    paper's, the cheapest verified motion at the catalogue's limits). `search`: "auto"
+    (default), "library" or "full" (rdip.feedforward.library; overrides `settings.search`)."""
     from rdip.design.apply import candidate_rule, with_margins
     from rdip.feedforward.batch import solve_transitions
 
     params, catalogue, design, settings, cache, workers = _inputs(
         params, catalogue, design, sets, settings, cache, workers
     )
+    settings = _with_search(settings, search)
     cat = with_margins(catalogue, design.feedforward)
     chosen = list(cat) if transitions is None else [cat.get(n) for n in transitions]
     rule = candidate_rule(design, params)
@@ -150,6 +167,7 @@ def plan(
     cache: Any = _DEFAULT,
     workers: int | None = None,
     continuous_gains: bool = False,
+    search: str | None = None,
     progress=_quiet,
 ) -> TourPlan:
     """The tour's plan: the catalogue's verified trajectories, the design's hold and tracking
@@ -161,6 +179,7 @@ def plan(
     params, catalogue, design, settings, cache, workers = _inputs(
         params, catalogue, design, sets, settings, cache, workers
     )
+    settings = _with_search(settings, search)
     p = _profile(profile)
     return plan_tour(
         params, catalogue, settings, cache, workers, p.quantise, p.noise_std,
