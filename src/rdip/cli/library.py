@@ -11,6 +11,7 @@ from rdip.cli.common import (
     add_solver_options,
     command,
     integer,
+    protected_caches,
     real,
     say,
     solve_inputs,
@@ -27,8 +28,10 @@ def cmd_library_build(args) -> int:
     as a library (library.json + one gzip file per motion, with checksums and this command's
     provenance). `--out src/rdip/data/library` rebuilds the library shipped with the package.
     """
+    from rdip.core.guards import check_output_folder
+    from rdip.core.outputs import output_folder
     from rdip.design.names import design_names
-    from rdip.feedforward.library import MANIFEST, write_library
+    from rdip.feedforward.library import KIND, MANIFEST, write_library
     from rdip.feedforward.library_build import EXPLORE_SEED, build_motions
 
     out = Path(args.out)
@@ -39,23 +42,32 @@ def cmd_library_build(args) -> int:
             f"{out}: not empty and holds no motion library ({MANIFEST}); give a new or empty "
             "folder, or --force"
         )
+    # A library folder is replaced whole (the shipped one carries no output marker); every
+    # other rule of an --out folder holds, checked now, before minutes of solving.
+    replace = args.force or (out / MANIFEST).is_file()
+    check_output_folder(out, KIND, replace, protected_caches(args))
     inp = solve_inputs(args)
     designs = args.design or list(design_names())
     motions, counts = build_motions(
         inp.params, inp.catalogue, designs, inp.settings, inp.cache, inp.workers,
         args.explore, args.explore_off, say,
     )  # fmt: skip
-    doc = write_library(
-        out,
-        motions,
-        {
-            "command": "rdip library build",
-            "designs": designs,
-            "explored_rigs": {"count": args.explore, "off": args.explore_off, "seed": EXPLORE_SEED},
-            "params_hash": inp.params.content_hash(),
-            "catalogue": str(inp.catalogue.source),
-        },
-    )
+    with output_folder(out, KIND, replace, protected_caches(args)) as stage:
+        doc = write_library(
+            stage,
+            motions,
+            {
+                "command": "rdip library build",
+                "designs": designs,
+                "explored_rigs": {
+                    "count": args.explore,
+                    "off": args.explore_off,
+                    "seed": EXPLORE_SEED,
+                },
+                "params_hash": inp.params.content_hash(),
+                "catalogue": str(inp.catalogue.source),
+            },
+        )
     print(
         f"wrote {len(doc['motions'])} motions to {out}: {counts['designs']} of the designs, "
         f"{counts['alternatives']} alternatives found on {counts['explored']} neighbouring rigs"

@@ -57,7 +57,7 @@ def job_key(job: tuple) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:24]
 
 
-def _expected(gains_dt: float, M: int, continuous: bool) -> dict:
+def _expected(M: int, continuous: bool) -> dict:
     shapes = {
         "t": (M + 1,),
         "K_d": (M, 7),
@@ -91,7 +91,7 @@ def lookup(root: Path | None, job: tuple) -> TrackingGains | None:
                 arrays = {k: np.array(z[k]) for k in z.files}
             dt = float(arrays.pop("dt"))
             M = arrays["K_d"].shape[0]
-            want = _expected(dt, M, bool(job[4]))
+            want = _expected(M, bool(job[4]))
             if set(arrays) != set(want) or any(arrays[k].shape != s for k, s in want.items()):
                 raise ValueError("layout")
             if not all(np.all(np.isfinite(a)) for a in arrays.values()) or dt != float(job[7]):

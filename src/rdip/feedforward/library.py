@@ -44,11 +44,18 @@ import numpy as np
 from rdip._version import __version__
 from rdip.core.errors import RdipError
 from rdip.core.params import Params
-from rdip.feedforward.files import StoredTrajectory, csv_bytes, csv_name, parse_trajectory
+from rdip.feedforward.files import (
+    StoredTrajectory,
+    csv_bytes,
+    csv_name,
+    parse_trajectory,
+    sidecar_name,
+)
 
 LIBRARY_FORMAT = "rdip-motion-library"
 LIBRARY_VERSION = 1
 MANIFEST = "library.json"
+KIND = "motion-library"  # the kind in a library folder's marker (rdip.core.outputs)
 # Boundary states match to this [rad, rad/s]: the catalogue's equilibria are exact multiples of
 # pi, so two transitions between the same equilibria agree to rounding.
 EDGE_TOL = 1e-9
@@ -161,31 +168,46 @@ def _sha(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def stored_from(motion: Motion, params: Params | None) -> StoredTrajectory:
-    """The motion as a trajectory file's contents (1 kHz samples rebuilt from its knots), parsed
-    with every self-consistency check of `rdip.feedforward.files`; LibraryError if one fails."""
+def _read(motion: Motion):
+    """(sidecar bytes, sidecar, knot Trajectory, its Params) of a motion whose bytes match their checksum,
+    whose sidecar has every field with its type (`check_sidecar`) and whose index record is its
+    sidecar's; LibraryError otherwise."""
+    from rdip.feedforward.file_checks import check_sidecar
     from rdip.feedforward.files import TrajectoryFileError
     from rdip.feedforward.trajectory import Trajectory
 
     side = motion.load()
     try:
         meta = json.loads(side.decode("utf-8"))
+        check_sidecar(meta, Path(motion.where))
         kn = meta["knots"]
         p = Params.from_mapping(meta["params"]["values"], source=motion.where)
         with np.errstate(all="ignore"):
             knots = Trajectory.from_knots(kn["kind"], kn["t"], kn["x"], kn["u"], p, kn["u_mid"])
+    except TrajectoryFileError as e:
+        raise LibraryError(" ".join(str(e).split())) from None
+    except (ValueError, KeyError, TypeError, RecursionError) as e:
+        raise LibraryError(f"{motion.where}: not a motion sidecar ({e})") from None
+    if index_record(meta, motion.record["candidate"]) != motion.record:
+        raise LibraryError(f"{motion.where}: its index record does not match its sidecar")
+    return side, meta, knots, p
+
+
+def stored_from(motion: Motion, params: Params | None) -> StoredTrajectory:
+    """The motion as a trajectory file's contents (1 kHz samples rebuilt from its knots), parsed
+    with every self-consistency check of `rdip.feedforward.files`; LibraryError if one fails."""
+    from rdip.feedforward.files import TrajectoryFileError
+
+    side, meta, knots, p = _read(motion)
+    try:
+        with np.errstate(all="ignore"):
             sampled = knots.sample(float(meta["sample_rate_hz"]), p)
-        number = int(meta["transition"]["number"])
-        stored = parse_trajectory(
-            csv_bytes(sampled), side, Path(motion.where) / csv_name(number), params
-        )
+        name = Path(motion.where) / csv_name(int(meta["transition"]["number"]))
+        return parse_trajectory(csv_bytes(sampled), side, name, params)
     except TrajectoryFileError as e:
         raise LibraryError(f"{motion.where}: {' '.join(str(e).split())}") from None
-    except (ValueError, KeyError, TypeError, RecursionError) as e:
-        raise LibraryError(f"{motion.where}: not a motion sidecar ({type(e).__name__})") from None
-    if index_record(stored.meta, motion.record["candidate"]) != motion.record:
-        raise LibraryError(f"{motion.where}: its index record does not match its sidecar")
-    return stored
+    except ValueError as e:
+        raise LibraryError(f"{motion.where}: not a motion sidecar ({e})") from None
 
 
 @dataclass
@@ -246,30 +268,12 @@ class Seed:
 
 
 def seed_trajectory(motion: Motion, progress) -> Seed | None:
-    """The motion as a start, or None with one warning line on `progress`: its bytes match their
-    checksum, its sidecar has every field with its type (`check_sidecar`), its index record is
-    its sidecar's, and its knots make a trajectory between the recorded boundary states. (Not
-    the 1 kHz samples' checks: a start is never flown, and what is continued from it is verified
-    as any solve.) A motion that fails is never continued."""
-    from rdip.feedforward.file_checks import check_sidecar
-    from rdip.feedforward.files import TrajectoryFileError
-    from rdip.feedforward.trajectory import Trajectory
-
+    """The motion as a start, or None with one warning line on `progress`: the checks of
+    `_read`, and its knots join the recorded boundary states. (Not the 1 kHz samples' checks: a
+    start is never flown, and what is continued from it is verified as any solve.) A motion
+    that fails is never continued."""
     try:
-        side = motion.load()
-        try:
-            meta = json.loads(side.decode("utf-8"))
-            check_sidecar(meta, Path(motion.where))
-            kn = meta["knots"]
-            p = Params.from_mapping(meta["params"]["values"], source=motion.where)
-            with np.errstate(all="ignore"):
-                knots = Trajectory.from_knots(kn["kind"], kn["t"], kn["x"], kn["u"], p, kn["u_mid"])
-        except TrajectoryFileError as e:
-            raise LibraryError(" ".join(str(e).split())) from None
-        except (ValueError, KeyError, TypeError, RecursionError) as e:
-            raise LibraryError(f"{motion.where}: not a motion sidecar ({e})") from None
-        if index_record(meta, motion.record["candidate"]) != motion.record:
-            raise LibraryError(f"{motion.where}: its index record does not match its sidecar")
+        _, meta, knots, _ = _read(motion)
         ends = (knots.x[0], knots.x[-1])
         if not (
             np.all(np.isfinite(knots.x))
@@ -334,7 +338,7 @@ def shipped_motions(folder: Path | None, progress) -> list[Motion]:
 def cache_motions(root: Path | None) -> list[Motion]:
     """Every cache entry whose marker carries an index record (entries stored before the
     library existed carry none and are skipped)."""
-    from rdip.core.marker import MARKER, MARKER_FORMAT
+    from rdip.core.marker import read_marker
 
     if root is None or not Path(root).is_dir():
         return []
@@ -347,19 +351,15 @@ def cache_motions(root: Path | None) -> list[Motion]:
         if name.startswith("."):
             continue
         entry = Path(root) / name
-        try:
-            marker = json.loads((entry / MARKER).read_bytes().decode("utf-8"))
-        except (OSError, ValueError):
-            continue
+        marker = read_marker(entry)
         if not (
-            isinstance(marker, dict)
-            and marker.get("format") == MARKER_FORMAT
+            marker is not None
             and isinstance(marker.get("motion"), dict)
             and isinstance(marker.get("files"), dict)
             and isinstance(marker.get("transition"), int)
         ):
             continue
-        side = f"transition_{marker['transition']:02d}.json"
+        side = sidecar_name(marker["transition"])
         sha = marker["files"].get(side)
         if not isinstance(sha, str):
             continue
@@ -376,13 +376,12 @@ def open_library(cache_root: Path | None, progress, shipped: Path | None = None)
 
 
 def write_library(folder: Path, motions: Iterable[tuple[dict, bytes]], provenance: dict) -> dict:
-    """Write a library folder from (index record, sidecar bytes) pairs: one gzip file per
-    motion (deterministic bytes: no time stamp in the gzip header) and the manifest. Returns
-    the manifest."""
+    """Write a library into the empty folder `folder` (a staging folder: rdip.core.outputs)
+    from (index record, sidecar bytes) pairs: one gzip file per motion (deterministic bytes: no
+    time stamp in the gzip header) and the manifest. Returns the manifest."""
     from rdip.core.fileio import atomic_write_bytes, atomic_write_text
 
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
     entries, seen = [], set()
     for record, side in motions:
         if record["key"] in seen:
@@ -395,10 +394,6 @@ def write_library(folder: Path, motions: Iterable[tuple[dict, bytes]], provenanc
         data = buf.getvalue()
         atomic_write_bytes(folder / name, data)
         entries.append({"file": name, "sha256": _sha(data), "record": record})
-    keep = {e["file"] for e in entries}
-    for old in folder.glob("motion_*.json.gz"):
-        if old.name not in keep:
-            old.unlink()
     doc = {
         "format": LIBRARY_FORMAT,
         "format_version": LIBRARY_VERSION,
